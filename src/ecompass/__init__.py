@@ -1,0 +1,2 @@
+"""ecompass."""
+__version__ = "0.1.0"

@@ -1,0 +1,30 @@
+"""``ecompass demo``: calibrate, report and score heading on bundled real data."""
+from __future__ import annotations
+
+import os
+
+from .. import calfile, pipeline
+from ..atomic import write_text
+from ..demo import run_demo
+from ..fit import MODELS
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="run the whole pipeline on the bundled BROAD trial and score it",
+                       description="Calibrate the bundled BROAD trial 01 (CC BY 4.0, Laidig et al. 2021), print "
+                                   "the report, compute heading and print its error against the optical reference.")
+    p.add_argument("--model", default="full", choices=list(MODELS))
+    p.add_argument("--out", metavar="DIR", help="also write calibration.json and heading.csv into DIR")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    res = run_demo(model=args.model)
+    print(res.text(), end="")
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        cal_path = os.path.join(args.out, "calibration.json")
+        calfile.save(res.run.calibration, cal_path)
+        write_text(os.path.join(args.out, "heading.csv"), pipeline.format_csv(res.heading.columns()))
+        print(f"wrote {cal_path} and {os.path.join(args.out, 'heading.csv')}")
+    return 0

@@ -1,0 +1,35 @@
+"""``ecompass heading FILE [--cal CAL.json] -o OUT.csv``."""
+from __future__ import annotations
+
+from .. import calfile, pipeline
+from ..atomic import write_text
+from .options import add_input_options, input_options, say
+
+
+def register(sub) -> None:
+    p = sub.add_parser("heading", help="compute roll, pitch and tilt-compensated heading per row",
+                       description="Write t, roll_deg, pitch_deg and heading_deg (compass heading of body +x, "
+                                   "degrees clockwise from magnetic north, [0, 360)) for every row.")
+    p.add_argument("file", help="data file")
+    p.add_argument("--cal", metavar="CAL.json", help="calibration file (without it the field is used as it is)")
+    p.add_argument("-o", "--output", default="-", metavar="OUT.csv", help="output CSV (default: - for stdout)")
+    add_input_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    cal = calfile.load(args.cal) if args.cal else None
+    opts = input_options(args)
+    if cal is not None:
+        # Conventions default to the ones the calibration was made with.
+        for k, v in cal.conventions.to_dict().items():
+            if opts.get(k) is None:
+                opts[k] = v
+    norm, _ = pipeline.load_normalised(args.file, **opts)
+    for m in norm.messages:
+        say("note: " + m)
+    res = pipeline.compute_heading(norm, cal)
+    write_text(args.output, pipeline.format_csv(res.columns()), inputs=(args.file, args.cal))
+    say(f"{len(res.t)} rows, {res.unusable} unusable (NaN)" +
+        ("" if args.output == "-" else f"; wrote {args.output}"))
+    return 0

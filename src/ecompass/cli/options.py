@@ -1,0 +1,33 @@
+"""Options shared by the commands that read data files."""
+from __future__ import annotations
+
+import sys
+
+
+def add_input_options(p) -> None:
+    """Conventions and reader options (all default to None = file format or detection)."""
+    g = p.add_argument_group("conventions (default: the file format's own, else detected)")
+    g.add_argument("--accel-convention", choices=["gravity", "specific-force", "auto"],
+                   help="accelerometer sign: gravity = +1 g on the downward axis (the note), "
+                        "specific-force = +1 g on the upward axis (real sensors)")
+    g.add_argument("--accel-axes", metavar="MAP", help="remap accelerometer columns onto body axes, e.g. y,x,-z")
+    g.add_argument("--mag-axes", metavar="MAP", help="remap magnetometer columns onto body axes, e.g. y,x,-z")
+    g.add_argument("--mag-units", choices=["gauss", "ut", "nt", "mgauss", "tesla", "auto"])
+    g.add_argument("--accel-units", choices=["g", "m/s2", "auto"])
+    g.add_argument("--frame", choices=["z-down", "z-up", "auto"],
+                   help="which way body z points when level (only roll and pitch depend on it)")
+    r = p.add_argument_group("readers")
+    r.add_argument("--instance", type=int, metavar="N", help="sensor instance in a multi-sensor log")
+    r.add_argument("--imu-topic", metavar="TOPIC", help="ROS topic of sensor_msgs/Imu")
+    r.add_argument("--mag-topic", metavar="TOPIC", help="ROS topic of sensor_msgs/MagneticField")
+
+
+def input_options(args) -> dict:
+    keys = ["accel_convention", "accel_axes", "mag_axes", "mag_units", "accel_units", "frame",
+            "instance", "imu_topic", "mag_topic"]
+    return {k: getattr(args, k, None) for k in keys}
+
+
+def say(msg: str) -> None:
+    """Progress and notes go to stderr so ``-o -`` output stays clean."""
+    print(msg, file=sys.stderr)

@@ -1,0 +1,58 @@
+"""The demo: calibrate the bundled BROAD trial, compute heading, score it.
+
+Used by ``ecompass demo`` and ``make demo``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+
+from . import pipeline
+from .evaluate import heading_error, quasi_static
+from .report import calibration_report
+
+#: Conventions of the bundled file (see ``data/README.md``).
+DEMO_CONVENTIONS = dict(accel_convention="specific-force", mag_units="gauss", accel_units="g",
+                        frame="z-up")
+#: Compare only where +x is within this of level: heading of +x is ill-defined near vertical.
+MAX_X_ELEVATION_DEG = 40.0
+
+
+def demo_path() -> str:
+    """Path of the bundled demo CSV."""
+    return str(resources.files("ecompass") / "data" / "broad_01_demo.csv")
+
+
+@dataclass
+class DemoResult:
+    run: pipeline.CalibrationRun
+    heading: pipeline.HeadingResult
+    error_raw: object
+    error_cal: object
+    quasi_static: int
+
+    def text(self) -> str:
+        r = self.run
+        out = ["== 1. calibrate: " + demo_path(),
+               calibration_report(r.calibration, r.residual_before_pct, r.messages).rstrip(),
+               "== 2. heading: " + f"{len(self.heading.t)} rows, {self.heading.unusable} unusable",
+               f"== 3. error against the optical reference on {self.quasi_static} quasi-static samples "
+               f"(|a| within 0.03 g of 1 g, rate < 0.35 rad/s, +x within {MAX_X_ELEVATION_DEG:.0f} deg of level)",
+               "   uncalibrated: " + self.error_raw.line(),
+               "   calibrated:   " + self.error_cal.line()]
+        return "\n".join(out) + "\n"
+
+
+def run_demo(model: str = "full") -> DemoResult:
+    """Calibrate the demo data with ``model`` and score the heading."""
+    path = demo_path()
+    norm, _ = pipeline.load_normalised(path, **DEMO_CONVENTIONS)
+    ref = np.genfromtxt(path, delimiter=",", names=True)
+    run = pipeline.calibrate(norm, model=model)
+    head = pipeline.compute_heading(norm, run.calibration)
+    raw = pipeline.compute_heading(norm, None)
+    qs = quasi_static(norm.down, norm.gyro) & (np.abs(ref["ref_x_elevation_deg"]) < MAX_X_ELEVATION_DEG)
+    return DemoResult(run, head, heading_error(raw.heading_deg, ref["ref_heading_x_deg"], qs),
+                      heading_error(head.heading_deg, ref["ref_heading_x_deg"], qs), int(qs.sum()))

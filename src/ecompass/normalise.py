@@ -1,0 +1,140 @@
+"""Normalise a recording: axes, units and sign, into body-frame down and field.
+
+After this stage every array is in the body frame: ``down`` is the
+gravity direction in g (whatever the accelerometer's sign convention) and
+``mag`` is in Gauss. Nothing downstream needs to know the file's conventions.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnits, Conventions, Frame,
+                          MagUnits, detect_accel_convention, detect_accel_units, detect_mag_units,
+                          parse_axes)
+from .errors import UserError
+from .recording import Recording
+
+
+@dataclass
+class Normalised:
+    """Body-frame samples ready for fitting and heading.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction (accelerometer with the sign made "down"), g.
+    mag : numpy.ndarray, shape (N, 3)
+        Raw (uncalibrated) field, Gauss, body axes.
+    gyro : numpy.ndarray or None
+        Body rates, rad/s, in the accelerometer's body axes.
+    conventions : Conventions
+        What was used, with ``detected`` filled for the detected ones.
+    messages : list of str
+        One line per detected convention: what, why, and how to override.
+    """
+
+    t: np.ndarray
+    down: np.ndarray
+    mag: np.ndarray
+    gyro: np.ndarray | None
+    conventions: Conventions
+    messages: list = field(default_factory=list)
+
+
+def _choice(name, value, enum):
+    try:
+        return enum(value).value
+    except ValueError:
+        allowed = "|".join(e.value for e in enum)
+        raise UserError(f"--{name.replace('_', '-')} {value!r}: use one of {allowed}") from None
+
+
+def normalise(rec: Recording, accel_convention: str | None = None, mag_units: str | None = None,
+              accel_units: str | None = None, accel_axes: str | None = None,
+              mag_axes: str | None = None, frame: str | None = None,
+              inclination_deg: float | None = None) -> Normalised:
+    """Resolve conventions and bring a recording into body axes, g and Gauss.
+
+    Each option is taken, in order, from the argument, from the format's own
+    conventions (``rec.conventions``), and otherwise detected (``"auto"``
+    forces detection).
+
+    Parameters
+    ----------
+    rec : Recording
+        Raw samples.
+    accel_convention : {"gravity", "specific-force", "auto"}, optional
+    mag_units : {"gauss", "ut", "nt", "mgauss", "tesla", "auto"}, optional
+    accel_units : {"g", "m/s2", "auto"}, optional
+    accel_axes, mag_axes : str, optional
+        Axis maps, for example ``"y,x,-z"`` (see :func:`ecompass.conventions.parse_axes`).
+    frame : {"z-down", "z-up", "auto"}, optional
+        Only affects roll and pitch.
+    inclination_deg : float, optional
+        Expected inclination (degrees, down positive) to resolve the sign in
+        the southern hemisphere.
+    """
+    fmt = rec.conventions
+    conv = Conventions()
+    msgs = []
+
+    def pick(name, given):
+        if given is not None:
+            return given
+        return fmt.get(name, "auto")
+
+    conv.accel_axes = pick("accel_axes", accel_axes)
+    conv.mag_axes = pick("mag_axes", mag_axes)
+    if conv.accel_axes == "auto":
+        conv.accel_axes = "x,y,z"
+    if conv.mag_axes == "auto":
+        conv.mag_axes = "x,y,z"
+    pa = parse_axes(conv.accel_axes, "--accel-axes")
+    pm = parse_axes(conv.mag_axes, "--mag-axes")
+    accel = rec.accel @ pa.T
+    mag = rec.mag @ pm.T
+    gyro = None if rec.gyro is None else rec.gyro @ pa.T
+
+    au = pick("accel_units", accel_units)
+    if au == "auto":
+        det = detect_accel_units(accel)
+        au = det.value
+        conv.detected["accel_units"] = det.reason
+        msgs.append(det.message("accel-units"))
+    conv.accel_units = _choice("accel_units", au, AccelUnits)
+    if conv.accel_units == AccelUnits.MPS2.value:
+        accel = accel / STANDARD_GRAVITY
+
+    mu = pick("mag_units", mag_units)
+    if mu == "auto":
+        det = detect_mag_units(mag)
+        mu = det.value
+        conv.detected["mag_units"] = det.reason
+        msgs.append(det.message("mag-units"))
+    conv.mag_units = _choice("mag_units", mu, MagUnits)
+    mag = mag * TO_GAUSS[MagUnits(conv.mag_units)]
+
+    ac = pick("accel_convention", accel_convention)
+    if ac == "auto":
+        det = detect_accel_convention(accel, mag, inclination_deg)
+        ac = det.value
+        conv.detected["accel_convention"] = det.reason
+        msgs.append(det.message("accel-convention"))
+    conv.accel_convention = _choice("accel_convention", ac, AccelConvention)
+    down = accel if conv.accel_convention == AccelConvention.GRAVITY.value else -accel
+
+    fr = pick("frame", frame)
+    if fr == "auto":
+        # The axis nearer to down most of the time tells which way z points.
+        ok = np.all(np.isfinite(down), axis=1)
+        zdown = float(np.median(down[ok, 2])) >= 0 if ok.any() else True
+        fr = Frame.Z_DOWN.value if zdown else Frame.Z_UP.value
+        conv.detected["frame"] = "median down-z " + ("positive" if zdown else "negative")
+        msgs.append(f"frame: detected {fr} (body z points {'down' if zdown else 'up'} on average); "
+                    "override with --frame z-down|z-up")
+    conv.frame = _choice("frame", fr, Frame)
+    return Normalised(rec.t, down, mag, gyro, conv, msgs)

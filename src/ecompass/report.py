@@ -1,0 +1,35 @@
+"""Human-readable calibration and heading reports."""
+from __future__ import annotations
+
+import numpy as np
+
+from .calfile import Calibration
+
+
+def _vec(v, fmt="{:+.5f}"):
+    return "[" + ", ".join(fmt.format(x) for x in v) + "]"
+
+
+def calibration_report(cal: Calibration, residual_before_pct: float | None = None,
+                       messages: list | None = None) -> str:
+    """Short report: samples, offset and matrix, field, residual, conventions, quality."""
+    lines = []
+    for m in messages or []:
+        lines.append("note: " + m)
+    lines.append(f"model: {cal.model}    samples used: {cal.samples}")
+    lines.append(f"apply: m_cal = M (m_raw - b)")
+    lines.append(f"offset b [G]: {_vec(cal.offset)}")
+    mat = np.asarray(cal.matrix)
+    for i, row in enumerate(mat):
+        lines.append(("matrix M:     " if i == 0 else "              ") + _vec(row, "{:+.5f}"))
+    lines.append(f"field strength: {cal.field_strength:.4f} G ({cal.field_strength * 100:.2f} uT)")
+    if residual_before_pct is not None:
+        lines.append(f"residual: {residual_before_pct:.2f} % before -> {cal.residual_pct:.2f} % after "
+                     "(RMS of |m| - mean, relative to the mean)")
+    else:
+        lines.append(f"residual: {cal.residual_pct:.2f} % (RMS of |m| - mean, relative to the mean)")
+    lines.append("conventions: " + "; ".join(cal.conventions.describe()))
+    q = cal.quality or {}
+    for line in q.get("report_lines", []):
+        lines.append(line)
+    return "\n".join(lines) + "\n"
