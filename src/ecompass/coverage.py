@@ -1,0 +1,64 @@
+"""Orientation coverage: how much of the sphere of field directions the data visit.
+
+The sphere is cut into 100 regions of equal area (MotionCal's measure of
+"gaps"): ten latitude bands holding 1, 6, 12, 15, 16, 16, 15, 12, 6 and 1
+regions, each band's height in z set so that every region has the same area
+(on a sphere, area is proportional to the z extent).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+BANDS = (1, 6, 12, 15, 16, 16, 15, 12, 6, 1)
+N_REGIONS = sum(BANDS)
+_CUM = np.concatenate([[0], np.cumsum(BANDS)])
+#: Upper z of each band, from the north pole down.
+_Z_EDGES = 1.0 - 2.0 * _CUM / N_REGIONS
+
+
+def region_index(directions: np.ndarray) -> np.ndarray:
+    """Equal-area region (0..99) of each direction; -1 for zero or non-finite rows.
+
+    Parameters
+    ----------
+    directions : numpy.ndarray, shape (N, 3)
+        Vectors of any length (for example hard-iron-corrected field, Gauss).
+    """
+    v = np.asarray(directions, float)
+    n = np.linalg.norm(v, axis=1)
+    ok = np.isfinite(n) & (n > 0)
+    out = np.full(len(v), -1, dtype=int)
+    u = v[ok] / n[ok, None]
+    z = np.clip(u[:, 2], -1.0, 1.0)
+    band = np.clip(np.searchsorted(-_Z_EDGES[1:-1], -z, side="right"), 0, len(BANDS) - 1)
+    lon = np.mod(np.arctan2(u[:, 1], u[:, 0]), 2 * np.pi)
+    counts = np.asarray(BANDS)[band]
+    sector = np.minimum((lon / (2 * np.pi) * counts).astype(int), counts - 1)
+    out[ok] = _CUM[band] + sector
+    return out
+
+
+def coverage_pct(directions: np.ndarray, min_count: int = 1) -> float:
+    """Percentage of the 100 equal-area regions holding at least ``min_count`` samples."""
+    idx = region_index(directions)
+    idx = idx[idx >= 0]
+    if idx.size == 0:
+        return 0.0
+    counts = np.bincount(idx, minlength=N_REGIONS)
+    return float(100.0 * np.count_nonzero(counts >= min_count) / N_REGIONS)
+
+
+def azimuth_coverage_deg(hx: np.ndarray, hy: np.ndarray, bins: int = 72) -> float:
+    """Degrees of horizontal-field azimuth visited (5-degree bins by default).
+
+    Parameters
+    ----------
+    hx, hy : numpy.ndarray, shape (N,)
+        Horizontal field components (tilt-compensated, offset removed), Gauss.
+    """
+    a = np.mod(np.arctan2(hy, hx), 2 * np.pi)
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        return 0.0
+    hit = np.unique((a / (2 * np.pi) * bins).astype(int) % bins)
+    return float(360.0 * hit.size / bins)
