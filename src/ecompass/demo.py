@@ -39,7 +39,7 @@ class DemoResult:
                calibration_report(r.calibration, r.residual_before_pct, r.messages).rstrip(),
                "== 2. heading: " + f"{len(self.heading.t)} rows, {self.heading.unusable} unusable",
                f"== 3. error against the optical reference on {self.quasi_static} quasi-static samples "
-               f"(|a| within 0.03 g of 1 g, rate < 0.35 rad/s, +x within {MAX_X_ELEVATION_DEG:.0f} deg of level)",
+               f"(|a| within 0.02 g of 1 g, rate < 1 rad/s, +x within {MAX_X_ELEVATION_DEG:.0f} deg of level)",
                "   uncalibrated: " + self.error_raw.line(),
                "   calibrated:   " + self.error_cal.line()]
         return "\n".join(out) + "\n"

@@ -11,8 +11,8 @@ def wrap180(deg: np.ndarray) -> np.ndarray:
     return (np.asarray(deg, float) + 180.0) % 360.0 - 180.0
 
 
-def quasi_static(down: np.ndarray, gyro: np.ndarray | None = None, accel_tol_g: float = 0.03,
-                 gyro_tol_rad_s: float = 0.35) -> np.ndarray:
+def quasi_static(down: np.ndarray, gyro: np.ndarray | None = None, accel_tol_g: float = 0.02,
+                 gyro_tol_rad_s: float = 1.0) -> np.ndarray:
     """Samples where the accelerometer measures gravity alone (to within tolerances).
 
     Parameters

@@ -1,0 +1,41 @@
+"""Synthetic IMU data with known truth, shared by tests."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def earth_field(field_g: float = 0.5, inclination_deg: float = 60.0) -> np.ndarray:
+    """Field in NED, Gauss, pointing north and down by the inclination."""
+    i = np.radians(inclination_deg)
+    return np.array([field_g * np.cos(i), 0.0, field_g * np.sin(i)])
+
+
+def attitudes(n: int, seed: int = 0, max_tilt_deg: float | None = None) -> Rotation:
+    """Random body-to-NED rotations (uniform heading; tilt optionally limited)."""
+    rng = np.random.default_rng(seed)
+    if max_tilt_deg is None:
+        return Rotation.random(n, random_state=seed)
+    yaw = rng.uniform(-180, 180, n)
+    pitch = rng.uniform(-max_tilt_deg, max_tilt_deg, n)
+    roll = rng.uniform(-max_tilt_deg, max_tilt_deg, n)
+    return Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll]), degrees=True)
+
+
+def body_samples(rot: Rotation, field_g=0.5, inclination_deg=60.0):
+    """(down, field) in body FRD axes for body-to-NED rotations ``rot``."""
+    down = rot.inv().apply([0.0, 0.0, 1.0])
+    mag = rot.inv().apply(earth_field(field_g, inclination_deg))
+    return down, mag
+
+
+def true_heading_deg(rot: Rotation) -> np.ndarray:
+    """Heading of body +x projected on the horizontal, degrees clockwise from north."""
+    x = rot.apply([1.0, 0.0, 0.0])
+    return np.degrees(np.arctan2(x[:, 1], x[:, 0])) % 360.0
+
+
+def distort(mag: np.ndarray, soft: np.ndarray, offset: np.ndarray, noise_g: float = 0.0, seed: int = 1):
+    """Raw readings ``soft @ m + offset + noise``; the true calibration is M = soft^-1, b = offset."""
+    rng = np.random.default_rng(seed)
+    return mag @ np.asarray(soft).T + offset + rng.normal(0.0, noise_g, mag.shape)

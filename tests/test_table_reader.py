@@ -1,0 +1,103 @@
+"""CSV/TSV/whitespace, .npy and .parquet readers; one-line errors with line numbers."""
+import numpy as np
+import pytest
+
+from ecompass import io
+from ecompass.errors import UserError
+
+
+def write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.mark.parametrize("header,sep", [
+    ("t,ax,ay,az,mx,my,mz", ","),
+    ("Time\tAccX\tAccY\tAccZ\tMagX\tMagY\tMagZ", "\t"),
+    ("time acc_x acc_y acc_z mag_x mag_y mag_z", " "),
+    ("timestamp;accel_x;accel_y;accel_z;magnetometer_x;magnetometer_y;magnetometer_z", ";"),
+    ("T,Acc_X [g],Acc_Y [g],Acc_Z [g],Mag_X (G),Mag_Y (G),Mag_Z (G)", ","),
+])
+def test_header_aliases(tmp_path, header, sep):
+    rows = ["1.5,0,0,1,0.2,0,0.4".replace(",", sep), "1.6,0,0.1,1,0.2,0.01,0.4".replace(",", sep)]
+    rec = io.read(write(tmp_path, "d.txt" if sep == " " else "d.csv", header + "\n" + "\n".join(rows) + "\n"))
+    assert len(rec) == 2 and rec.has_time
+    assert np.allclose(rec.t, [0.0, 0.1])
+    assert np.allclose(rec.mag[1], [0.2, 0.01, 0.4]) and np.allclose(rec.accel[1], [0, 0.1, 1])
+
+
+def test_column_order_and_extra_columns(tmp_path):
+    p = write(tmp_path, "d.csv", "mz,my,mx,temp,az,ay,ax\n3,2,1,25,6,5,4\n")
+    rec = io.read(p)
+    assert np.allclose(rec.mag[0], [1, 2, 3]) and np.allclose(rec.accel[0], [4, 5, 6])
+    assert not rec.has_time
+
+
+def test_headerless_six_and_seven_columns(tmp_path):
+    assert len(io.read(write(tmp_path, "a.csv", "0,0,1,0.2,0,0.4\n0,0,1,0.2,0,0.4\n"))) == 2
+    rec = io.read(write(tmp_path, "b.csv", "10,0,0,1,0.2,0,0.4\n11,0,0,1,0.2,0,0.4\n"))
+    assert np.allclose(rec.t, [0, 1])
+
+
+def test_time_in_microseconds(tmp_path):
+    rec = io.read(write(tmp_path, "d.csv", "time_us,ax,ay,az,mx,my,mz\n1000000,0,0,1,1,0,0\n1500000,0,0,1,1,0,0\n"))
+    assert np.allclose(rec.t, [0.0, 0.5])
+
+
+def test_comments_blank_lines_and_nan(tmp_path):
+    rec = io.read(write(tmp_path, "d.csv", "# logged by me\nax,ay,az,mx,my,mz\n\n0,0,1,nan,0,0.4\n0,0,1,0.2,0,0.4\n"))
+    assert len(rec) == 2 and np.isnan(rec.mag[0, 0])
+
+
+@pytest.mark.parametrize("text,match", [
+    ("ax,ay,az,mx,my,mz\n0,0,1,0.2,0,0.4\n0,0,1,0.2,0\n", "line 3: expected 6 fields, found 5"),
+    ("ax,ay,az,mx,my,mz\n0,0,1,0.2,0,0.4\n0,0,1,abc,0,0.4\n", "line 3: field 4 is 'abc'"),
+    ("ax,ay,az,mx,my\n0,0,1,0.2,0\n", "no column for mz"),
+    ("ax,ay,az,mx,my,mz\n", "no data rows"),
+    ("1,2,3\n", "no header and 3 columns"),
+])
+def test_malformed_rows_are_one_line_errors(tmp_path, text, match):
+    p = write(tmp_path, "bad.csv", text)
+    with pytest.raises(UserError, match=match) as e:
+        io.read(p)
+    assert p in str(e.value) and "\n" not in str(e.value)
+
+
+def test_binary_garbage_is_a_clear_error(tmp_path):
+    p = tmp_path / "x.csv"
+    p.write_bytes(bytes(range(256)) * 4)
+    with pytest.raises(UserError, match="not a text file"):
+        io.read(str(p))
+
+
+def test_missing_file():
+    with pytest.raises(UserError, match="no such file"):
+        io.read("/nonexistent/file.csv")
+
+
+def test_npy_plain_and_structured(tmp_path):
+    arr = np.array([[0.0, 0, 0, 1, 0.2, 0, 0.4], [0.5, 0, 0, 1, 0.2, 0, 0.4]])
+    np.save(tmp_path / "a.npy", arr)
+    assert np.allclose(io.read(str(tmp_path / "a.npy")).t, [0, 0.5])
+    st = np.zeros(2, dtype=[(n, float) for n in ("mx", "my", "mz", "ax", "ay", "az")])
+    st["mx"] = 0.3
+    np.save(tmp_path / "b.npy", st)
+    assert np.allclose(io.read(str(tmp_path / "b.npy")).mag[:, 0], 0.3)
+    np.save(tmp_path / "c.npy", np.zeros((4, 5)))
+    with pytest.raises(UserError, match="N x 6"):
+        io.read(str(tmp_path / "c.npy"))
+
+
+def test_parquet(tmp_path):
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+
+    table = pa.table({"time": [0.0, 1.0], "acc_x": [0.0, 0.0], "acc_y": [0.0, 0.0], "acc_z": [1.0, 1.0],
+                      "mag_x": [0.2, 0.3], "mag_y": [0.0, 0.0], "mag_z": [0.4, 0.4]})
+    pq.write_table(table, tmp_path / "d.parquet")
+    rec = io.read(str(tmp_path / "d.parquet"))
+    assert np.allclose(rec.mag[:, 0], [0.2, 0.3]) and rec.format == "parquet"
+    (tmp_path / "bad.parquet").write_bytes(b"PAR1 not really")
+    with pytest.raises(UserError, match="bad.parquet"):
+        io.read(str(tmp_path / "bad.parquet"))
