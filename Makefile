@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-python test-c bench clean
+.PHONY: demo test test-python test-c bench bench-c clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -17,10 +17,21 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+	$(MAKE) test-c
+
+# The C library: configure, build and run its test vectors (prints "N passed, M failed").
+test-c:
+	cmake -S c -B build/c -DCMAKE_BUILD_TYPE=Release > /dev/null
+	cmake --build build/c > /dev/null
+	build/c/ecompass_tests c/tests/vectors.csv
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[bench]'
 	$(PY) bench/accuracy.py
+
+# Instructions per heading update of the C library, under valgrind --tool=callgrind.
+bench-c:
+	$(PYTHON) bench/c_instructions.py
 
 clean:
 	rm -rf build .pytest_cache

@@ -1,8 +1,10 @@
-"""``ecompass heading FILE [--cal CAL.json] -o OUT.csv``."""
+"""``ecompass heading FILE [--cal CAL.json] [--location LAT,LON[,ALT_KM] [--date D]] -o OUT.csv``."""
 from __future__ import annotations
 
-from .. import calfile, pipeline
+from .. import calfile, pipeline, wmm
 from ..atomic import write_text
+from ..errors import UserError
+from .field import allow_negative_coordinates
 from .options import add_input_options, input_options, say
 
 
@@ -13,7 +15,13 @@ def register(sub) -> None:
     p.add_argument("file", help="data file")
     p.add_argument("--cal", metavar="CAL.json", help="calibration file (without it the field is used as it is)")
     p.add_argument("-o", "--output", default="-", metavar="OUT.csv", help="output CSV (default: - for stdout)")
+    p.add_argument("--location", metavar="LAT,LON[,ALT_KM]",
+                   help="where the data were recorded (degrees, km above the WGS-84 ellipsoid): adds "
+                        "true_heading_deg = heading_deg + declination from the World Magnetic Model, and "
+                        "resolves --accel-convention auto in the southern hemisphere")
+    p.add_argument("--date", metavar="YYYY-MM-DD", help="date for --location (default: today, UTC)")
     add_input_options(p)
+    allow_negative_coordinates(p)
     p.set_defaults(func=run)
 
 
@@ -25,11 +33,23 @@ def run(args) -> int:
         for k, v in cal.conventions.to_dict().items():
             if opts.get(k) is None:
                 opts[k] = v
-    norm, _ = pipeline.load_normalised(args.file, **opts)
+    site = None
+    if args.location:
+        site = wmm.field_at_location(args.location, args.date)
+        for w in site.warnings:
+            say("warning: " + w)
+        say(f"declination {site.declination_deg:+.2f} deg, inclination {site.inclination_deg:+.2f} deg "
+            f"at {args.location} on {site.date.isoformat()} ({site.model})")
+    elif args.date:
+        raise UserError("--date is used with --location only; add --location LAT,LON[,ALT_KM]")
+    norm, _ = pipeline.load_normalised(args.file, inclination_deg=site.inclination_deg if site else None, **opts)
     for m in norm.messages:
         say("note: " + m)
     res = pipeline.compute_heading(norm, cal)
-    write_text(args.output, pipeline.format_csv(res.columns()), inputs=(args.file, args.cal))
+    columns = res.columns()
+    if site is not None:
+        columns["true_heading_deg"] = wmm.true_heading_deg(res.heading_deg, site.declination_deg)
+    write_text(args.output, pipeline.format_csv(columns), inputs=(args.file, args.cal))
     say(f"{len(res.t)} rows, {res.unusable} unusable (NaN)" +
         ("" if args.output == "-" else f"; wrote {args.output}"))
     return 0

@@ -1,0 +1,47 @@
+# ecompass C library: C99, float32, no heap. Usable without CMake too:
+# copy include/ecompass.h and src/*.c into a firmware project.
+cmake_minimum_required(VERSION 3.10)
+project(ecompass_c VERSION 0.1.0 LANGUAGES C)
+
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(ECOMPASS_BUILD_TESTS "Build the test-vector program" ON)
+option(ECOMPASS_BUILD_BENCH "Build the benchmark loop" ON)
+
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  set(ECOMPASS_WARNINGS -Wall -Wextra -Werror -Wpedantic -Wshadow -Wconversion -Wdouble-promotion)
+  set(ECOMPASS_TEST_WARNINGS -Wall -Wextra -Werror -Wpedantic)
+endif()
+
+add_library(ecompass STATIC
+  src/apply.c
+  src/attitude.c
+  src/axes.c
+  src/heading.c
+  src/update.c)
+target_include_directories(ecompass PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_options(ecompass PRIVATE ${ECOMPASS_WARNINGS})
+find_library(ECOMPASS_LIBM m)
+if(ECOMPASS_LIBM)
+  target_link_libraries(ecompass PUBLIC ${ECOMPASS_LIBM})
+endif()
+
+if(ECOMPASS_BUILD_TESTS)
+  enable_testing()
+  add_executable(ecompass_tests tests/test_vectors.c)
+  target_include_directories(ecompass_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/tests)
+  target_compile_options(ecompass_tests PRIVATE ${ECOMPASS_TEST_WARNINGS})
+  target_link_libraries(ecompass_tests PRIVATE ecompass)
+  add_test(NAME vectors COMMAND ecompass_tests ${CMAKE_CURRENT_SOURCE_DIR}/tests/vectors.csv)
+endif()
+
+if(ECOMPASS_BUILD_BENCH)
+  add_executable(ecompass_bench bench/bench_update.c)
+  target_compile_options(ecompass_bench PRIVATE ${ECOMPASS_TEST_WARNINGS})
+  target_link_libraries(ecompass_bench PRIVATE ecompass)
+endif()
