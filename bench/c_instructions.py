@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Instructions per heading update of the ecompass C library, measured with callgrind.
 
-Builds c/ (Release, -O2 by CMake's default flags) into build/c-bench, runs
+Builds c/ (Release, -O2) into build/c-bench, runs
 the benchmark loop under ``valgrind --tool=callgrind`` with N = 10**6
 updates and with N = 0, and reports (Ir(N) - Ir(0)) / N: the instructions
 of one update, plus the few instructions of the loop around it. Also
@@ -30,7 +30,8 @@ MODES = ("update", "apply", "heading", "rollpitch")
 
 def build(folder: Path) -> Path:
     subprocess.run(["cmake", "-S", str(ROOT / "c"), "-B", str(folder), "-DCMAKE_BUILD_TYPE=Release",
-                    "-DECOMPASS_BUILD_TESTS=OFF", "-DCMAKE_C_FLAGS_RELEASE=-O2 -DNDEBUG"], check=True, stdout=subprocess.DEVNULL)
+                    "-DECOMPASS_BUILD_TESTS=OFF", "-DCMAKE_C_FLAGS_RELEASE=-O2 -DNDEBUG"],
+                   check=True, stdout=subprocess.DEVNULL)
     subprocess.run(["cmake", "--build", str(folder), "--target", "ecompass_bench"], check=True,
                    stdout=subprocess.DEVNULL)
     return folder / "ecompass_bench"

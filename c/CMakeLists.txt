@@ -10,10 +10,17 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
-option(ECOMPASS_BUILD_TESTS "Build the test-vector program" ON)
-option(ECOMPASS_BUILD_BENCH "Build the benchmark loop" ON)
+# Tests, benchmark and -Werror only when this is the top-level project,
+# not when a firmware project adds it with add_subdirectory().
+if(CMAKE_SOURCE_DIR STREQUAL CMAKE_CURRENT_SOURCE_DIR)
+  set(ECOMPASS_TOP_LEVEL ON)
+else()
+  set(ECOMPASS_TOP_LEVEL OFF)
+endif()
+option(ECOMPASS_BUILD_TESTS "Build the test-vector program" ${ECOMPASS_TOP_LEVEL})
+option(ECOMPASS_BUILD_BENCH "Build the benchmark loop" ${ECOMPASS_TOP_LEVEL})
 
-if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang" AND ECOMPASS_TOP_LEVEL)
   set(ECOMPASS_WARNINGS -Wall -Wextra -Werror -Wpedantic -Wshadow -Wconversion -Wdouble-promotion)
   set(ECOMPASS_TEST_WARNINGS -Wall -Wextra -Werror -Wpedantic)
 endif()

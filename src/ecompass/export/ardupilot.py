@@ -25,7 +25,8 @@ from .common import Export, axes_note, check_axes, check_units, header_lines, in
 
 NAME = "ardupilot-params"
 SUMMARY = "ArduPilot COMPASS_OFS/DIA/ODI/SCALE (milligauss, D scale (raw + ofs)) as a .param file"
-EQUATION = "m = D * SCALE * (raw + [OFS_X, OFS_Y, OFS_Z]), D = [[DIA_X, ODI_X, ODI_Y], [ODI_X, DIA_Y, ODI_Z], [ODI_Y, ODI_Z, DIA_Z]]"
+EQUATION = ("m = D * SCALE * (raw + [OFS_X, OFS_Y, OFS_Z]), "
+            "D = [[DIA_X, ODI_X, ODI_Y], [ODI_X, DIA_Y, ODI_Z], [ODI_Y, ODI_Z, DIA_Z]]")
 UNITS = "mgauss"
 DEFAULT_AXES = "body"
 INSTANCES = range(3)
@@ -101,7 +102,10 @@ def parse(text: str) -> dict:
             continue
         f = re.split(r"[\t ,]+", s)
         if len(f) >= 2 and re.fullmatch(r"COMPASS_(OFS|DIA|ODI)\d?_[XYZ]|COMPASS_SCALE\d?", f[0]):
-            out[f[0]] = float(f[1])
+            try:
+                out[f[0]] = float(f[1])
+            except ValueError:
+                raise UserError(f"{NAME}: {f[0]} = {f[1]!r} is not a number") from None
     return out
 
 

@@ -54,6 +54,7 @@ def to_text(cal: Calibration, units=None, axes=None, **_) -> Export:
     conv = ("ECOMPASS_GRAVITY" if nums["accel_convention"] == AccelConvention.GRAVITY.value
             else "ECOMPASS_SPECIFIC_FORCE")
     frame = "ECOMPASS_Z_DOWN" if nums["frame"] == Frame.Z_DOWN.value else "ECOMPASS_Z_UP"
+    fs = c_float(nums["field_strength"]) if np.isfinite(nums["field_strength"]) else "0.0f"
     if axes == "body":
         usage = [" *   ecompass_remap(ECOMPASS_MAG_AXES, raw_mag, mag);      raw registers -> body axes",
                  " *   ecompass_apply(&ECOMPASS_CALIBRATION, mag, m);        m = M (mag - offset)"]
@@ -71,8 +72,7 @@ def to_text(cal: Calibration, units=None, axes=None, **_) -> Export:
               f'#define ECOMPASS_CAL_MAG_UNITS "{units}"',
               f"#define ECOMPASS_CAL_ACCEL_CONVENTION {conv}",
               f"#define ECOMPASS_CAL_FRAME {frame}",
-              f"#define ECOMPASS_CAL_FIELD_STRENGTH {c_float(nums['field_strength']) if np.isfinite(nums['field_strength']) else '0.0f'}"
-              f"  /* |m| after calibration, {units} */", "",
+              f"#define ECOMPASS_CAL_FIELD_STRENGTH {fs}  /* |m| after calibration, {units} */", "",
               "/* body[i] = sign * raw[|code| - 1] (from mag_axes " + cal.conventions.mag_axes
               + " and accel_axes " + cal.conventions.accel_axes + ") */",
               "static const signed char ECOMPASS_MAG_AXES[3] = {" + ", ".join(map(str, nums["mag_axes"])) + "};",

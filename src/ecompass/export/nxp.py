@@ -16,7 +16,8 @@ import numpy as np
 
 from ..calfile import Calibration
 from ..errors import UserError
-from .common import NUMBER_RE, Export, axes_note, c_float, floats_in, check_axes, check_units, header_lines, in_target_frame
+from .common import (NUMBER_RE, Export, axes_note, c_float, check_axes, check_units, floats_in, header_lines,
+                     in_target_frame)
 
 NAME = "nxp"
 SUMMARY = "NXP sensor fusion V, invW, B (uT, invW (Bp - V)) as C initialisers"

@@ -20,7 +20,8 @@ from .common import Export, axes_note, check_axes, check_units, header_lines, in
 
 NAME = "px4-params"
 SUMMARY = "PX4 CAL_MAGn_* (Gauss, S (raw - ofs)) as a QGroundControl parameter file"
-EQUATION = "m = S (raw - [XOFF, YOFF, ZOFF]), S = [[XSCALE, XODIAG, YODIAG], [XODIAG, YSCALE, ZODIAG], [YODIAG, ZODIAG, ZSCALE]]"
+EQUATION = ("m = S (raw - [XOFF, YOFF, ZOFF]), "
+            "S = [[XSCALE, XODIAG, YODIAG], [XODIAG, YSCALE, ZODIAG], [YODIAG, ZODIAG, ZSCALE]]")
 UNITS = "gauss"
 DEFAULT_AXES = "sensor"
 INSTANCES = range(4)
@@ -85,7 +86,10 @@ def parse(text: str) -> dict:
         else:
             continue
         if re.fullmatch(r"CAL_MAG\d_(" + "|".join(_SUFFIXES) + ")", name):
-            out[name] = float(value)
+            try:
+                out[name] = float(value)
+            except ValueError:
+                raise UserError(f"{NAME}: {name} = {value!r} is not a number") from None
     return out
 
 
