@@ -39,7 +39,7 @@ def run(args) -> int:
         for w in site.warnings:
             say("warning: " + w)
         say(f"declination {site.declination_deg:+.2f} deg, inclination {site.inclination_deg:+.2f} deg "
-            f"at {args.location} on {site.date.isoformat()} ({site.model})")
+            f"at {args.location} on {site.date.isoformat()}, from {site.model}")
     elif args.date:
         raise UserError("--date is used with --location only; add --location LAT,LON[,ALT_KM]")
     norm, _ = pipeline.load_normalised(args.file, inclination_deg=site.inclination_deg if site else None, **opts)
