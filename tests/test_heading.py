@@ -66,6 +66,12 @@ def test_unusable_rows_are_nan():
     assert np.isnan(h[:3]).all() and np.isfinite(h[3])
 
 
+def test_x_axis_vertical_has_no_heading():
+    # Nose straight up: +x is along -down, so its horizontal projection vanishes.
+    assert np.isnan(heading_deg([-1.0, 0.0, 0.0], [0.4, 0.1, 0.2]))
+    assert np.isfinite(heading_deg([-1.0, 0.0, 0.01], [0.4, 0.1, 0.2]))
+
+
 def test_accel_sign_flip_mirrors_heading():
     # The classic bug: using specific force as if it were gravity mirrors the heading.
     mag = field_at_heading(40.0)

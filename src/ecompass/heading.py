@@ -15,6 +15,9 @@ import numpy as np
 
 from .conventions import Frame
 
+#: Shortest horizontal projection of unit +x that still has a heading.
+MIN_HORIZONTAL = 1e-4
+
 
 def _unit(v: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -57,12 +60,15 @@ def heading_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
     -------
     numpy.ndarray, shape (N,) or scalar
         NaN where the heading is undefined (zero or non-finite input, field
-        parallel to gravity).
+        parallel to gravity, body +x within about 0.006 deg of vertical).
     """
     down = np.asarray(down, float)
     scalar = down.ndim == 1
     n, e, _ = level_frame(np.atleast_2d(down), np.atleast_2d(mag))
     h = np.degrees(np.arctan2(e[:, 0], n[:, 0]))
+    # +x within ~0.006 deg of vertical has no heading (same rule as the C library).
+    with np.errstate(invalid="ignore"):
+        h = np.where(np.hypot(e[:, 0], n[:, 0]) > MIN_HORIZONTAL, h, np.nan)
     h = np.where(h < 0, h + 360.0, h)
     h = np.where(h >= 360.0, h - 360.0, h)  # -0.0 + 360 rounds to 360.0
     return h[0] if scalar else h
