@@ -40,7 +40,9 @@ MAGIC = (
     (b"#ROSBAG", ("rosbag", "read_rosbag")),
     (b"\x89MCAP", ("rosbag", "read_rosbag")),
 )
-_MOTIONCAL = re.compile(rb"Raw:\s*-?\d+(\s*,\s*-?\d+){8}")
+# Any "Raw:" followed by a number: even a capture of only cut lines goes to the MotionCal
+# reader, which then says so.
+_MOTIONCAL = re.compile(rb"Raw:\s*[-+]?\d")
 _DF_TEXT = re.compile(rb"^FMT, ?\d+, ?\d+, ?FMT", re.M)
 SNIFF_BYTES = 1 << 18
 

@@ -63,7 +63,7 @@ def _open(path: str):
     try:
         # pyulog prints corruption notices to stdout; keep them for the notes.
         with contextlib.redirect_stdout(sink):
-            ulog = ULog(path, message_name_filter_list=list(MAG_TOPICS) + ["sensor_gyro"],
+            ulog = ULog(path, message_name_filter_list=list(MAG_TOPICS) + ["sensor_accel", "sensor_gyro"],
                         disable_str_exceptions=True)
     except Exception as e:  # pyulog raises plain Exceptions and struct errors for bad files
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
