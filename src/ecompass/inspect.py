@@ -116,7 +116,8 @@ class Inspection:
         if self.topics:
             out.append("using: " + ", ".join(f"{k} from {v}" for k, v in self.topics.items()))
         if self.has_time and self.duration_s is not None:
-            rates = ", ".join(f"{k} {v:.1f} Hz" for k, v in self.rates_hz.items() if v)
+            label = {"accel": "accelerometer", "mag": "magnetometer", "mag_kept": "magnetometer kept"}
+            rates = ", ".join(f"{label.get(k, k)} {v:.1f} Hz" for k, v in self.rates_hz.items() if v)
             out.append(f"rows: {self.rows} over {self.duration_s:.1f} s" + (f"; rates: {rates}" if rates else ""))
         else:
             out.append(f"rows: {self.rows} (no time stamps in the file)")
@@ -330,7 +331,7 @@ def _as_g(rec: Recording, accel_units: str | None):
     fmt_units = rec.conventions.get("accel_units")
     if accel_units and accel_units != "auto":
         units, why = AccelUnits(accel_units).value, "given"
-    elif fmt_units:
+    elif fmt_units and accel_units != "auto":
         units, why = fmt_units, f"the {rec.format} format's"
     else:
         det = detect_accel_units(rec.accel)
@@ -343,7 +344,7 @@ def _as_gauss(rec: Recording, mag_units: str | None):
     fmt_units = rec.conventions.get("mag_units")
     if mag_units and mag_units != "auto":
         units, why = MagUnits(mag_units).value, "given"
-    elif fmt_units:
+    elif fmt_units and mag_units != "auto":
         units, why = fmt_units, f"the {rec.format} format's"
     else:
         det = detect_mag_units(rec.mag)
@@ -438,7 +439,8 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
 
     fmt_axes = rec.conventions.get("mag_axes")
     given_axes = mag_axes
-    fixed_sign = accel_convention if accel_convention not in (None, "auto") else rec.conventions.get("accel_convention")
+    fixed_sign = accel_convention if accel_convention != "auto" else None
+    fixed_sign = fixed_sign or (None if accel_convention == "auto" else rec.conventions.get("accel_convention"))
     if given_axes:
         chosen = parse_axes(given_axes, "--mag-axes")
         how = "given"
@@ -496,7 +498,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     # Accelerometer sign.
     if accel_convention not in (None, "auto"):
         conv, conv_why = accel_convention, "given"
-    elif rec.conventions.get("accel_convention"):
+    elif rec.conventions.get("accel_convention") and accel_convention != "auto":
         conv = rec.conventions["accel_convention"]
         conv_why = f"the {rec.format} format's"
     else:
@@ -521,7 +523,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     fmt_frame = rec.conventions.get("frame")
     if frame not in (None, "auto"):
         frame_why = "given"
-    elif fmt_frame:
+    elif fmt_frame and frame != "auto":
         frame, frame_why = fmt_frame, f"the {rec.format} format's"
     else:
         zdown = float(np.median(down[:, 2])) >= 0
