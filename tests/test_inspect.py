@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from conftest import shared
 
-from ecompass import io
 from ecompass.cli import main
 from ecompass.conventions import format_axes, parse_axes, signed_permutations
 from ecompass.evaluate import wrap180

@@ -13,7 +13,6 @@ each, otherwise the ones named by ``imu_topic`` and ``mag_topic``.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
