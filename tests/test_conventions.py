@@ -32,7 +32,7 @@ def test_48_signed_permutations_round_trip():
     assert sum(np.linalg.det(m) > 0 for m in mats) == 24
 
 
-@pytest.mark.parametrize("scale,unit", [(1.0, "gauss"), (100.0, "ut"), (1e5, "nt")])
+@pytest.mark.parametrize("scale,unit", [(1.0, "gauss"), (100.0, "ut"), (1e5, "nt"), (1e-4, "tesla")])
 def test_mag_units_detected_from_magnitude(scale, unit):
     _, mag = body_samples(attitudes(100, seed=2), 0.45, 65)
     assert detect_mag_units(mag * scale).value == unit

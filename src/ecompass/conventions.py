@@ -149,8 +149,10 @@ class Detection:
 def detect_mag_units(mag: np.ndarray) -> Detection:
     """Decide the magnetometer units from the median field magnitude.
 
-    The Earth's field is 0.25-0.65 G = 25-65 uT = 25 000-65 000 nT; hard iron
-    can add a few times that, so the decision uses wide bands in decades.
+    The Earth's field is 0.25-0.65 G = 25-65 uT = 25 000-65 000 nT
+    = 2.5e-5-6.5e-5 T; hard iron can add a few times that, so the decision
+    uses wide bands. Milligauss (250-650) is not told from uT by magnitude
+    and must be given.
 
     Parameters
     ----------
@@ -162,13 +164,15 @@ def detect_mag_units(mag: np.ndarray) -> Detection:
     if norm.size == 0:
         raise UserError("magnetometer: no finite, non-zero samples to decide the units from; pass --mag-units")
     med = float(np.median(norm))
-    if med < 8.0:
+    if med < 1e-3:
+        unit = MagUnits.TESLA      # ROS sensor_msgs/MagneticField
+    elif med < 8.0:
         unit = MagUnits.GAUSS
     elif med < 8000.0:
         unit = MagUnits.UT
     else:
         unit = MagUnits.NT
-    return Detection(unit.value, f"median |m| = {med:.4g}", "--mag-units gauss|ut|nt")
+    return Detection(unit.value, f"median |m| = {med:.4g}", "--mag-units gauss|ut|nt|mgauss|tesla")
 
 
 def detect_accel_units(accel: np.ndarray) -> Detection:

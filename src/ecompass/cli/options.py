@@ -20,11 +20,14 @@ def add_input_options(p) -> None:
     r.add_argument("--instance", type=int, metavar="N", help="sensor instance in a multi-sensor log")
     r.add_argument("--imu-topic", metavar="TOPIC", help="ROS topic of sensor_msgs/Imu")
     r.add_argument("--mag-topic", metavar="TOPIC", help="ROS topic of sensor_msgs/MagneticField")
+    r.add_argument("--ardupilot-raw", dest="raw_mag", action="store_true", default=None,
+                   help="ArduPilot logs: undo the onboard correction (raw = stored field minus offsets) "
+                        "instead of using the corrected field ArduPilot stored")
 
 
 def input_options(args) -> dict:
     keys = ["accel_convention", "accel_axes", "mag_axes", "mag_units", "accel_units", "frame",
-            "instance", "imu_topic", "mag_topic"]
+            "instance", "imu_topic", "mag_topic", "raw_mag"]
     return {k: getattr(args, k, None) for k in keys}
 
 

@@ -324,7 +324,7 @@ def read_dataflash(path: str, instance: int | None = None, raw_mag: bool = False
         o = "" if ofs is None else \
             f" (offsets in the log: {np.round(np.nanmedian(ofs, axis=0), 1).tolist()} mG, which ArduPilot adds)"
         notes.append(f"magnetometer: {mag_name}, the field as ArduPilot stored it, already corrected by its own "
-                     f"calibration{o}; raw = stored - offsets is available with raw_mag=True")
+                     f"calibration{o}; raw = stored - offsets is available with --ardupilot-raw")
 
     t_imu = _time_s(imu_tab, imu_name, path)
     acc = _vec(imu_tab, ["AccX", "AccY", "AccZ"])
