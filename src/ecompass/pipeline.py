@@ -37,23 +37,92 @@ def load_normalised(path: str, inclination_deg: float | None = None, **options) 
 
 @dataclass
 class CalibrationRun:
+    """A calibration with the numbers and notes of the run that made it.
+
+    Attributes
+    ----------
+    calibration : Calibration
+    residual_before_pct : float
+    messages : list of str
+        Convention notes (detected units, signs, frame).
+    normalised : Normalised
+    segments : list of ecompass.segments.Segment
+        Distortion segments found in the log (one when there is no step).
+    rows : numpy.ndarray
+        Indices (into the normalised arrays) of the samples calibrated on.
+    fit : ecompass.fit.FitResult
+    """
+
     calibration: Calibration
     residual_before_pct: float
     messages: list = field(default_factory=list)
     normalised: Normalised | None = None
+    segments: list = field(default_factory=list)
+    rows: np.ndarray | None = None
+    fit: object = None
 
 
-def calibrate(norm: Normalised, model: str = "full", field_strength: float | None = None,
-              messages: list | None = None) -> CalibrationRun:
-    """Fit a calibration to normalised data and wrap it with its conventions."""
-    res = fit_calibration(norm.down, norm.mag, model=model, field_strength=field_strength)
+def calibrate(norm: Normalised, model: str = "auto", field_strength: float | None = None,
+              messages: list | None = None, inclination_deg: float | None = None,
+              align: str = "auto", segment="auto") -> CalibrationRun:
+    """Fit a calibration to normalised data and wrap it with its conventions.
+
+    Step changes of the distortion are looked for first
+    (:func:`ecompass.segments.detect_segments`); when there are several
+    segments, the fit uses the one asked for (``segment``, 1-based) or the
+    longest, together with the segments of the same distortion state.
+
+    Parameters
+    ----------
+    norm : Normalised
+    model : {"auto", "offset", "diagonal", "full", "2d", "note-2d"}
+    field_strength : float, optional
+        Known field strength, Gauss.
+    messages : list of str, optional
+        Notes to carry (default: the normalisation's).
+    inclination_deg : float, optional
+        Known inclination, degrees, positive down.
+    align : {"auto", "on", "off"}
+    segment : int or "auto"
+
+    Raises
+    ------
+    ecompass.fit.CalibrationRefused
+        When the data cannot support a calibration (the reasons say why).
+    """
+    from .quality import add_reason, report_lines
+    from .segments import choose, detect_segments
+
+    ok = valid_rows(norm.down, norm.mag)
+    idx = np.flatnonzero(ok)
+    segs = detect_segments(norm.mag[idx], norm.t[idx])
+    chosen, k = choose(segs, segment)
+    rows = idx[np.concatenate([np.arange(sg.start, sg.stop) for sg in chosen])]
+    gyro = None if norm.gyro is None else norm.gyro[rows]
+    res = fit_calibration(norm.down[rows], norm.mag[rows], model=model, field_strength=field_strength,
+                          inclination_deg=inclination_deg, align=align, gyro=gyro)
+    q = res.quality
+    q["segments"] = [{"segment": i + 1, "t_start": sg.t_start, "t_end": sg.t_end, "samples": sg.samples,
+                      "state": "ABCDEFGH"[sg.state],
+                      "sphere_centre_g": None if sg.offset is None else [float(x) for x in sg.offset]}
+                     for i, sg in enumerate(segs)]
+    q["segment_used"] = k
+    if len(segs) > 1:
+        same = [i + 1 for i, sg in enumerate(segs) if sg in chosen and i + 1 != k]
+        with_same = f" together with segment{'s' if len(same) > 1 else ''} {', '.join(map(str, same))} " \
+                    "(same distortion)" if same else ""
+        add_reason(q, "step-change",
+                   f"step change: the distortion changes within the log ({len(segs)} segments, "
+                   f"{len({sg.state for sg in segs})} distortion states); a calibration over the whole log "
+                   f"would mix them. Calibrated on segment {k}{with_same}; choose another with --segment N")
+        q.setdefault("segment_lines", [sg.describe(i + 1) for i, sg in enumerate(segs)])
+    q["report_lines"] = report_lines(q, res)
     cal = Calibration(offset=res.offset, matrix=res.matrix, model=res.model,
                       conventions=norm.conventions, field_strength=res.field_strength,
                       residual_pct=res.residual_pct, samples=res.samples,
-                      quality=dict(res.quality, residual_before_pct=res.residual_before_pct,
-                                   rejected=res.rejected),
+                      quality=dict(q, residual_before_pct=res.residual_before_pct, rejected=res.rejected),
                       extra=res.details)
-    return CalibrationRun(cal, res.residual_before_pct, list(messages or norm.messages), norm)
+    return CalibrationRun(cal, res.residual_before_pct, list(messages or norm.messages), norm, segs, rows, res)
 
 
 @dataclass

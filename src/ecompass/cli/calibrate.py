@@ -1,31 +1,57 @@
 """``ecompass calibrate FILE -o CAL.json``."""
 from __future__ import annotations
 
+import sys
+
 from .. import calfile, pipeline
-from ..fit import MODELS
+from ..fit import ALIGN, MODELS, CalibrationRefused
 from ..report import calibration_report
 from .options import add_input_options, input_options
 
 
 def register(sub) -> None:
-    p = sub.add_parser("calibrate", help="fit a magnetometer calibration and print its report",
-                       description="Fit a magnetometer calibration (m_cal = M (m_raw - b)) and print its report.")
+    p = sub.add_parser(
+        "calibrate", help="fit a magnetometer calibration and print its quality report",
+        description="Fit a magnetometer calibration (m_cal = M (m_raw - b)) and print its quality report. "
+                    "With --model auto (the default) only the parameters the data determine are fitted; "
+                    "data that cannot support a calibration are refused with the reasons and the motion "
+                    "to add, and no file is written.")
     p.add_argument("file", help="data file (CSV/TSV/whitespace, .npy, .parquet, ...)")
-    p.add_argument("--model", default="full", choices=list(MODELS),
-                   help="offset (sphere), diagonal, full (symmetric soft iron), 2d (the note's planar method)")
-    p.add_argument("--field", type=float, metavar="G", help="known field strength, Gauss")
+    p.add_argument("--model", default="auto", choices=list(MODELS),
+                   help="auto (default: what the data determine), offset (sphere), diagonal, full "
+                        "(symmetric soft iron), 2d (level turns: robust ellipse, z offset from "
+                        "--inclination/--field or the tilts), note-2d (the application note's method)")
+    p.add_argument("--align", default="auto", choices=list(ALIGN),
+                   help="magnetometer-to-accelerometer rotation: auto keeps it only where it reduces the "
+                        "dip-angle spread beyond noise")
+    p.add_argument("--field", type=float, metavar="G", help="known field strength at the site, Gauss")
+    p.add_argument("--inclination", type=float, metavar="DEG",
+                   help="known inclination at the site, degrees, positive down (fixes the z offset of "
+                        "level data and the accelerometer sign)")
+    p.add_argument("--segment", default="auto", metavar="N|auto",
+                   help="when the distortion changes within the log, calibrate on segment N "
+                        "(default: the longest)")
     p.add_argument("-o", "--output", metavar="CAL.json", help="write the calibration file here (- for stdout)")
     add_input_options(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    norm, _ = pipeline.load_normalised(args.file, **input_options(args))
-    result = pipeline.calibrate(norm, model=args.model, field_strength=args.field)
+    norm, _ = pipeline.load_normalised(args.file, inclination_deg=args.inclination, **input_options(args))
+    try:
+        result = pipeline.calibrate(norm, model=args.model, field_strength=args.field,
+                                    inclination_deg=args.inclination, align=args.align,
+                                    segment=args.segment)
+    except CalibrationRefused as e:
+        for m in norm.messages:
+            print("note: " + m, file=sys.stderr)
+        print(f"ecompass calibrate: error: {args.file}: {e.summary}; no calibration written", file=sys.stderr)
+        for r in e.reasons:
+            print("  - " + r, file=sys.stderr)
+        return 2
     text = calibration_report(result.calibration, result.residual_before_pct, result.messages)
     if args.output == "-":
         calfile.save(result.calibration, "-")
-        import sys
         sys.stderr.write(text)
     else:
         print(text, end="")

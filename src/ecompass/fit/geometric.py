@@ -1,112 +1,492 @@
-"""Geometric refinement: minimise ``|M (m - b)| - B`` with scipy's least squares."""
+"""Geometric refinement with scipy's least squares: field magnitude and dip angle.
+
+Two residuals are minimised together, each in units of its own noise:
+
+``r1 = (|M (m - b)| - 1) / g``, ``g = det(M)^(1/3)``
+    the calibrated field has constant magnitude (``M`` is normalised so the
+    field is 1); every sample. Dividing by the gain ``g`` puts the residual
+    in raw units (Gauss), so its noise does not depend on the parameters: a
+    fit of ``|M (m - b)| - 1`` alone could lower the noise term by lowering
+    the gain where the data do not pin it (the vertical of level data).
+``r2 = asin(d . M (m - b) / |M (m - b)|) - delta``
+    the angle between gravity ``d`` and the field is constant (``delta`` is
+    the dip angle, radians); quasi-static samples only. The residual is an
+    angle, not its sine, because the angle's noise does not depend on the
+    dip: with the sine, a fit could lower the accelerometer-noise term
+    ``sigma_a cos(delta)`` by steepening the dip, which biases the z offset
+    of level data.
+
+The second residual is what makes partial coverage (tilts within +/-30 deg)
+well determined, and it is the only one that can see a rotation between the
+magnetometer and accelerometer axes (``M = R S``), because a rotation leaves
+``|M (m - b)|`` unchanged.
+
+Parameter layouts (``delta`` always last)::
+
+    none      k                  M = k I, b = 0 (the raw readings as they are)
+    offset    b(3), k            M = k I
+    diagonal  b(3), d(3)         M = diag(d)
+    full      b(3), s(6)         M = symmetric(s)
+    2d        b'(2 or 3), s(3)   M = U^T blockdiag(S2, sqrt(det S2)) U, b = U^T b'
+    align     + w(3)             M <- Rotation(w) M     (3-D models only)
+
+For ``2d``, ``U`` rotates body axes into the mean level frame, ``S2`` is the
+horizontal soft iron and the vertical gain is the horizontal geometric mean
+(level turns cannot measure it); the level-frame z offset ``b'_z`` is either
+estimated or held at a given value.
+"""
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from .robust import REJECT_SIGMA, mad_sigma
 
 _IU = np.triu_indices(3)
+#: Smallest noise scales used to normalise residuals (dimensionless), so a
+#: noise-free synthetic set does not divide by zero.
+_MIN_SIGMA = 1e-5
+#: Clip of the sine of the dip inside asin (keeps its derivative finite).
+_XMAX = 1.0 - 1e-9
 
 
-def _unpack(p, model):
-    b = p[:3]
-    if model == "offset":
-        m = np.eye(3)
-    elif model == "diagonal":
+def gain(m: np.ndarray) -> float:
+    """Geometric-mean gain of ``M``: ``|det M|^(1/3)`` (1/Gauss for a normalised ``M``)."""
+    return float(np.cbrt(abs(np.linalg.det(m))))
+
+
+def _dip(mu: float) -> float:
+    return float(np.arcsin(np.clip(mu, -_XMAX, _XMAX)))
+
+
+@dataclass
+class Spec:
+    """What is being fitted.
+
+    Attributes
+    ----------
+    model : {"none", "offset", "diagonal", "full", "2d"}
+    align : bool
+        Fit a magnetometer-to-accelerometer rotation (3-D models).
+    level : numpy.ndarray, shape (3, 3), optional
+        ``2d``: rotation from body axes to the mean level frame.
+    bz : float, optional
+        ``2d``: level-frame z offset held fixed (Gauss); ``None`` = estimated.
+    soft2d : bool
+        ``2d``: fit the horizontal soft iron (ellipse) or only a gain (circle).
+    """
+
+    model: str
+    align: bool = False
+    level: np.ndarray | None = None
+    bz: float | None = None
+    soft2d: bool = True
+
+    @property
+    def n_params(self) -> int:
+        """Number of calibration parameters (excluding ``mu``)."""
+        k = {"none": 1, "offset": 4, "diagonal": 6, "full": 9}.get(self.model)
+        if k is None:
+            k = 2 + (1 if self.bz is None else 0) + (3 if self.soft2d else 1)
+        return k + (3 if self.align else 0)
+
+    def name(self) -> str:
+        return self.model + ("+align" if self.align else "")
+
+
+def _sym(s):
+    m = np.zeros((3, 3))
+    m[_IU] = s
+    return m + m.T - np.diag(np.diag(m))
+
+
+def unpack(p: np.ndarray, spec: Spec):
+    """Parameter vector -> ``(b, M, mu)``: ``b`` in Gauss, ``M`` in 1/Gauss, ``mu`` sine of the dip."""
+    p = np.asarray(p, float)
+    mu = np.sin(p[-1])
+    if spec.model == "2d":
+        u = spec.level
+        i = 2
+        bl = np.array([p[0], p[1], spec.bz if spec.bz is not None else p[2]])
+        if spec.bz is None:
+            i = 3
+        if spec.soft2d:
+            s2 = np.array([[p[i], p[i + 1]], [p[i + 1], p[i + 2]]])
+        else:
+            s2 = np.eye(2) * p[i]
+        ml = np.zeros((3, 3))
+        ml[:2, :2] = s2
+        ml[2, 2] = np.sqrt(abs(np.linalg.det(s2)))
+        return u.T @ bl, u.T @ ml @ u, mu
+    if spec.model == "none":
+        b = np.zeros(3)
+        m = np.eye(3) * p[0]
+        j = 1
+    elif spec.model == "offset":
+        b = p[:3]
+        m = np.eye(3) * p[3]
+        j = 4
+    elif spec.model == "diagonal":
+        b = p[:3]
         m = np.diag(p[3:6])
+        j = 6
     else:
-        m = np.zeros((3, 3))
-        m[_IU] = p[3:9]
-        m = m + m.T - np.diag(np.diag(m))
-    return b, m
+        b = p[:3]
+        m = _sym(p[3:9])
+        j = 9
+    if spec.align:
+        m = Rotation.from_rotvec(p[j:j + 3]).as_matrix() @ m
+    return b, m, mu
 
 
-def _pack(b, m, model):
-    if model == "offset":
-        return np.asarray(b, float).copy()
-    if model == "diagonal":
-        return np.concatenate([b, np.diag(m)])
-    return np.concatenate([b, m[_IU]])
+def pack(b: np.ndarray, m: np.ndarray, mu: float, spec: Spec) -> np.ndarray:
+    """Start values for ``spec`` from a symmetric (or near-symmetric) ``M`` and ``b``.
+
+    The rotation, where fitted, starts at zero; ``M`` is projected onto the
+    model's form (its diagonal, its mean gain, its level-frame block).
+    """
+    b = np.asarray(b, float)
+    m = np.asarray(m, float)
+    m = 0.5 * (m + m.T)
+    if spec.model == "2d":
+        u = spec.level
+        bl = u @ b
+        ml = u @ m @ u.T
+        s2 = ml[:2, :2]
+        head = [bl[0], bl[1]] + ([bl[2]] if spec.bz is None else [])
+        if spec.soft2d:
+            soft = [s2[0, 0], s2[0, 1], s2[1, 1]]
+        else:
+            soft = [np.sqrt(abs(np.linalg.det(s2)))]
+        return np.array(head + soft + [_dip(mu)], float)
+    if spec.model in ("none", "offset"):
+        core = [np.cbrt(abs(np.linalg.det(m)))]
+    elif spec.model == "diagonal":
+        core = list(np.diag(m))
+    else:
+        core = list(m[_IU])
+    rot = [0.0, 0.0, 0.0] if spec.align else []
+    head = [] if spec.model == "none" else list(b)
+    return np.array(head + core + rot + [_dip(mu)], float)
 
 
-def geometric_fit(mag: np.ndarray, offset: np.ndarray, matrix: np.ndarray, model: str = "full",
-                  loss: str = "linear", f_scale: float = 1.0):
-    """Refine ``(offset, matrix)`` on the geometric residual.
+@dataclass
+class Priors:
+    """Known facts about the site.
 
-    The residual is ``|M (m - b)| - 1`` with ``M`` scaled so the initial
-    field is 1; the scale is restored afterwards, so the returned matrix keeps
-    the initial normalisation's *shape* and the field comes out of the fit.
+    Attributes
+    ----------
+    inclination_deg : float, optional
+        Inclination, degrees, positive down.
+    inclination_sigma_deg : float
+        Its uncertainty, degrees (the World Magnetic Model is good to a
+        fraction of a degree away from local anomalies).
+    field_g : float, optional
+        Field strength, Gauss.
+    field_sigma : float
+        Its relative uncertainty.
+    use_field_for_gain : bool
+        Take the field as a constraint on the sensor's gain (2-D only: with
+        the raw readings in correct Gauss it fixes the vertical offset).
+    use_inclination : bool
+        Use the inclination as a residual (otherwise it is only reported).
+    z_offset_g, z_sigma_g : float
+        ``2d`` with a free z offset: a weak prior on the level-frame z offset
+        (Gauss) that keeps the fit from wandering where level turns leave
+        it undetermined; wide enough not to move it where the tilts do
+        determine it.
+    """
+
+    inclination_deg: float | None = None
+    inclination_sigma_deg: float = 0.5
+    field_g: float | None = None
+    field_sigma: float = 0.02
+    use_field_for_gain: bool = False
+    use_inclination: bool = True
+    z_offset_g: float | None = None
+    z_sigma_g: float = 0.3
+
+
+def _prior_rows(p, spec: Spec, priors: Priors | None):
+    """Residual rows for the priors (already in units of their uncertainty)."""
+    if priors is None:
+        return np.zeros(0)
+    rows = []
+    if priors.inclination_deg is not None and priors.use_inclination:
+        rows.append((p[-1] - np.radians(priors.inclination_deg)) / np.radians(priors.inclination_sigma_deg))
+    if priors.z_offset_g is not None and spec.model == "2d" and spec.bz is None:
+        rows.append((p[2] - priors.z_offset_g) / priors.z_sigma_g)
+    if priors.field_g and priors.use_field_for_gain:
+        _, m, _ = unpack(p, spec)
+        gain = np.cbrt(abs(np.linalg.det(m)))      # 1 / field in raw units
+        rows.append((1.0 / gain - priors.field_g) / (priors.field_sigma * priors.field_g))
+    return np.asarray(rows, float)
+
+
+@dataclass
+class Problem:
+    """Samples of one fit: raw field, unit gravity and which rows enter ``r2``."""
+
+    mag: np.ndarray
+    down: np.ndarray
+    use_dip: np.ndarray
+
+    def subset(self, rows: np.ndarray) -> "Problem":
+        return Problem(self.mag[rows], self.down[rows], self.use_dip[rows])
+
+
+def residual_parts(p, spec: Spec, prob: Problem):
+    """Unscaled ``r1`` (all rows) and ``r2`` (rows with ``use_dip``, NaN elsewhere)."""
+    b, m, mu = unpack(p, spec)
+    c = (prob.mag - b) @ m.T
+    n = np.sqrt(np.einsum("ij,ij->i", c, c))
+    r1 = (n - 1.0) / gain(m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x = np.clip(np.einsum("ij,ij->i", prob.down, c) / n, -_XMAX, _XMAX)
+        r2 = np.arcsin(x) - p[-1]
+    r2 = np.where(prob.use_dip, r2, np.nan)
+    return r1, r2
+
+
+def _param_derivatives(p, spec: Spec):
+    """``db/dp`` (3, P), ``dM/dp`` (9, P) and ``dmu/dp`` (P,) by central differences.
+
+    These are tiny functions of the parameters only, so differencing them is
+    cheap and exact enough; the per-sample part of the Jacobian is analytic.
+    """
+    k = len(p)
+    jb = np.zeros((3, k))
+    jm = np.zeros((9, k))
+    jmu = np.zeros(k)
+    jmu[-1] = 1.0
+    for j in range(k - 1):
+        h = 1e-7 * max(1.0, abs(p[j]))
+        pp = np.array(p, float)
+        pm = np.array(p, float)
+        pp[j] += h
+        pm[j] -= h
+        b1, m1, _ = unpack(pp, spec)
+        b0, m0, _ = unpack(pm, spec)
+        jb[:, j] = (b1 - b0) / (2 * h)
+        jm[:, j] = (m1 - m0).ravel() / (2 * h)
+    return jb, jm, jmu
+
+
+def jacobian_parts(p, spec: Spec, prob: Problem):
+    """Jacobians of unscaled ``r1`` and ``r2`` with respect to ``p``."""
+    b, m, mu = unpack(p, spec)
+    jb, jm, jmu = _param_derivatives(p, spec)
+    x = prob.mag - b
+    c = x @ m.T
+    n = np.sqrt(np.einsum("ij,ij->i", c, c))
+    n = np.where(n > 0, n, 1.0)
+    u = c / n[:, None]
+    g1 = u
+    dd = np.clip(np.einsum("ij,ij->i", prob.down, u), -_XMAX, _XMAX)
+    g2 = (prob.down - dd[:, None] * u) / (n * np.sqrt(1.0 - dd * dd))[:, None]
+
+    def chain(g):
+        dm = (g[:, :, None] * x[:, None, :]).reshape(len(x), 9)
+        return dm @ jm - (g @ m) @ jb
+
+    g = gain(m)
+    dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)      # d det^(1/3) = g/3 tr(M^-1 dM)
+    j1 = chain(g1) / g - ((n - 1.0) / g ** 2)[:, None] * dg[None, :]
+    j2 = chain(g2) - jmu[None, :]
+    return j1, j2
+
+
+def covariance_from_normal(jtj: np.ndarray) -> np.ndarray:
+    """Inverse of ``J^T J``; directions the data do not determine get a huge variance.
+
+    A plain pseudo-inverse would give such directions *zero* variance and make
+    an undetermined parameter look exact.
+    """
+    jtj = 0.5 * (jtj + jtj.T)
+    w, v = np.linalg.eigh(jtj)
+    top = max(float(w.max()), 1e-300) if w.size else 1.0
+    w = np.where(w > top * 1e-13, w, top * 1e-13 if top > 0 else 1e-300)
+    return (v / w) @ v.T
+
+
+@dataclass
+class GeometricFit:
+    """Result of :func:`refine`.
+
+    Attributes
+    ----------
+    p : numpy.ndarray
+        Parameters (layout in the module docstring).
+    spec : Spec
+    sigma1, sigma2 : float
+        Noise of ``r1`` (Gauss) and ``r2`` (radians), RMS over the inliers.
+    inlier1, inlier2 : numpy.ndarray of bool
+        Rows kept for ``r1`` and ``r2``.
+    cov : numpy.ndarray
+        Parameter covariance (from the Jacobian at the solution, inliers).
+    rss : float
+        Sum of squared scaled inlier residuals.
+    """
+
+    p: np.ndarray
+    spec: Spec
+    sigma1: float
+    sigma2: float
+    inlier1: np.ndarray
+    inlier2: np.ndarray
+    cov: np.ndarray
+    rss: float
+    success: bool = True
+    extra: dict = field(default_factory=dict)
+    sigma_accel: float = 0.0
+
+    def calibration(self):
+        """``(offset, M, mu)`` with ``|M (m - b)| ~ 1``."""
+        return unpack(self.p, self.spec)
+
+
+def dip_scale(m: np.ndarray, s1: float, sa: float) -> float:
+    """Noise of ``r2`` (radians): accelerometer part ``sa`` and field part ``s1 * gain``.
+
+    Field noise of ``s1`` Gauss turns the field direction by ``s1 * g``
+    radians; keeping this dependence on the gain in the weights takes away a
+    fit's incentive to lower the gain to make the dip residual look quieter.
+    """
+    return float(np.sqrt(sa * sa + (s1 * gain(m)) ** 2))
+
+
+def scaled(p, spec: Spec, prob: Problem, s1: float, sa: float, rows1, rows2, want_jac: bool = False):
+    """``r1/s1`` on ``rows1``, ``r2/w`` on ``rows2`` (and their Jacobian)."""
+    p1 = Problem(prob.mag[rows1], prob.down[rows1], np.zeros(len(rows1), bool))
+    p2 = Problem(prob.mag[rows2], prob.down[rows2], np.ones(len(rows2), bool))
+    r1, _ = residual_parts(p, spec, p1)
+    _, r2 = residual_parts(p, spec, p2)
+    _, m, _ = unpack(p, spec)
+    w = dip_scale(m, s1, sa)
+    r = np.concatenate([r1 / s1, r2 / w])
+    if not want_jac:
+        return r
+    j1, _ = jacobian_parts(p, spec, p1)
+    _, j2 = jacobian_parts(p, spec, p2)
+    # w depends on the gain: d(r2/w) = dr2/w - r2 dw / w^2
+    _, jm, _ = _param_derivatives(p, spec)
+    g = gain(m)
+    dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)
+    dw = (s1 * s1 * g / w) * dg
+    j2s = j2 / w - (r2 / w ** 2)[:, None] * dw[None, :]
+    return r, np.vstack([j1 / s1, j2s])
+
+
+def _solve(p0, spec, prob, s1, sa, w1, w2, priors, loss, f_scale, max_nfev):
+    rows1 = np.flatnonzero(w1)
+    rows2 = np.flatnonzero(w2 & prob.use_dip)
+
+    def fun(p):
+        return np.concatenate([scaled(p, spec, prob, s1, sa, rows1, rows2), _prior_rows(p, spec, priors)])
+
+    def jac(p):
+        _, j = scaled(p, spec, prob, s1, sa, rows1, rows2, want_jac=True)
+        jp = _prior_jac(p, spec, priors)
+        return j if jp is None else np.vstack([j, jp])
+
+    return least_squares(fun, p0, jac=jac, loss=loss, f_scale=f_scale, method="trf",
+                         x_scale="jac", max_nfev=max_nfev)
+
+
+def noise_scales(p, spec: Spec, prob: Problem, rows1=None, rows2=None, robust: bool = True):
+    """``(s1, sa, s2)``: noise of ``r1`` (Gauss), accelerometer part and total of ``r2`` (radians).
+
+    Robust (median absolute deviation) or RMS over the given rows.
+    """
+    r1, r2 = residual_parts(p, spec, prob)
+    rows1 = np.arange(len(r1)) if rows1 is None else rows1
+    rows2 = np.flatnonzero(prob.use_dip) if rows2 is None else rows2
+    if robust:
+        s1 = mad_sigma(r1[rows1])
+        s2 = mad_sigma(r2[rows2]) if len(rows2) else 0.0
+    else:
+        s1 = float(np.sqrt(np.mean(r1[rows1] ** 2))) if len(rows1) else 0.0
+        s2 = float(np.sqrt(np.mean(r2[rows2] ** 2))) if len(rows2) else 0.0
+    s1 = max(s1, _MIN_SIGMA * 0.1)
+    _, m, _ = unpack(p, spec)
+    if not len(rows2):
+        return s1, 1.0, 1.0
+    s2 = max(s2, _MIN_SIGMA)
+    field_part = s1 * gain(m)
+    sa = float(np.sqrt(max(s2 * s2 - field_part ** 2, (0.2 * s2) ** 2)))
+    return s1, sa, s2
+
+
+def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = None,
+           robust: bool = True, max_nfev: int = 60) -> GeometricFit:
+    """Robust geometric refinement from start values ``p0``.
+
+    1. Noise scales of ``r1`` and ``r2`` from the median absolute deviation
+       at the start.
+    2. A Huber-loss fit (disturbed samples pull with bounded force).
+    3. Samples beyond 4.5 robust standard deviations are rejected, scales
+       re-estimated, and an ordinary least-squares fit is run on the rest
+       (fully efficient for the Gaussian inliers).
 
     Parameters
     ----------
-    mag : numpy.ndarray, shape (N, 3)
-        Raw field, Gauss.
-    offset : array_like, shape (3,)
-        Initial offset, Gauss.
-    matrix : array_like, shape (3, 3)
-        Initial symmetric matrix; ``|M (m - b)|`` should be near the field.
-    model : {"offset", "diagonal", "full"}
-    loss : str
-        scipy ``least_squares`` loss (``"linear"``, ``"soft_l1"``, ``"huber"``, ``"cauchy"``).
-    f_scale : float
-        Residual scale at which a robust loss turns over, in units of the field.
+    prob : Problem
+        Raw field (Gauss), unit gravity, rows allowed in the dip residual.
+    spec : Spec
+    p0 : numpy.ndarray
+        Start values (see :func:`pack`).
+    priors : Priors, optional
+    robust : bool
+        Use the robust loss and rejection (otherwise plain least squares).
+    max_nfev : int
+        Function evaluations per stage.
 
     Returns
     -------
-    offset : numpy.ndarray, shape (3,)
-    matrix : numpy.ndarray, shape (3, 3)
-        Symmetric; ``|M (m - b)| ~ 1`` (field-normalised), except for
-        ``offset`` where ``M`` is the identity.
-    jac_cov : numpy.ndarray
-        Unscaled inverse of ``J^T J`` at the solution (multiply by the
-        residual variance for a covariance).
-    result : scipy.optimize.OptimizeResult
+    GeometricFit
     """
-    mag = np.asarray(mag, float)
-    b0 = np.asarray(offset, float)
-    m0 = np.asarray(matrix, float)
-    r0 = np.median(np.linalg.norm((mag - b0) @ m0.T, axis=1))
-    if model == "offset":
-        scale = r0
-        m0n = np.eye(3)
+    n = len(prob.mag)
+    use_dip = prob.use_dip
+    p = np.asarray(p0, float)
+    s1, sa, s2 = noise_scales(p, spec, prob)
+    all1 = np.ones(n, bool)
+    if robust:
+        res = _solve(p, spec, prob, s1, sa, all1, use_dip, priors, "huber", 2.0, max_nfev)
+        p = res.x
+        r1, r2 = residual_parts(p, spec, prob)
+        s1, sa, s2 = noise_scales(p, spec, prob)
+        in1 = np.abs(r1 - np.median(r1)) < REJECT_SIGMA * s1
+        # A sample disturbed in magnitude is not trusted for the dip either.
+        in2 = use_dip & in1 & (np.abs(np.nan_to_num(r2, nan=np.inf)) < REJECT_SIGMA * s2)
     else:
-        m0n = m0 / r0
-        scale = 1.0
+        in1 = all1
+        in2 = use_dip.copy()
+    res = _solve(p, spec, prob, s1, sa, in1, in2, priors, "linear", 1.0, max_nfev)
+    p = res.x
+    rows1, rows2 = np.flatnonzero(in1), np.flatnonzero(in2)
+    s1n, san, s2n = noise_scales(p, spec, prob, rows1, rows2, robust=False)
+    _, j = scaled(p, spec, prob, s1n, san, rows1, rows2, want_jac=True)
+    jtj = j.T @ j
+    jp = _prior_jac(p, spec, priors)
+    if jp is not None:
+        jtj += jp.T @ jp
+    cov = covariance_from_normal(jtj)
+    rss = float(np.sum(scaled(p, spec, prob, s1n, san, rows1, rows2) ** 2))
+    return GeometricFit(p, spec, s1n, s2n, in1, in2, cov, rss, bool(res.success), sigma_accel=san)
 
-    def resid(p):
-        b, m = _unpack(p, model)
-        v = (mag - b) @ m.T
-        n = np.linalg.norm(v, axis=1)
-        if model == "offset":
-            return n / scale - 1.0
-        return n - 1.0
 
-    def jac(p):
-        b, m = _unpack(p, model)
-        d = mag - b
-        v = d @ m.T
-        n = np.linalg.norm(v, axis=1)
-        u = v / np.where(n > 0, n, 1.0)[:, None]          # d|v|/dv
-        jb = -(u @ m)                                      # d/db
-        if model == "offset":
-            return jb / scale
-        if model == "diagonal":
-            jm = u * d                                     # d|v|/dM_ii = u_i d_i
-            return np.hstack([jb, jm])
-        cols = []
-        for i, j in zip(*_IU):
-            if i == j:
-                cols.append(u[:, i] * d[:, i])
-            else:
-                cols.append(u[:, i] * d[:, j] + u[:, j] * d[:, i])
-        return np.hstack([jb, np.column_stack(cols)])
-
-    p0 = _pack(b0, m0n, model)
-    res = least_squares(resid, p0, jac=jac, loss=loss, f_scale=f_scale, method="trf", x_scale="jac")
-    b, m = _unpack(res.x, model)
-    if model == "offset":
-        m = np.eye(3)   # the field is the sphere radius, |m - b|
-    try:
-        jtj_inv = np.linalg.pinv(res.jac.T @ res.jac)
-    except np.linalg.LinAlgError:
-        jtj_inv = np.full((len(res.x), len(res.x)), np.nan)
-    return b, m, jtj_inv, res
+def _prior_jac(p, spec: Spec, priors: Priors | None):
+    """Jacobian of the prior rows (forward differences), or ``None`` without priors."""
+    pr = _prior_rows(p, spec, priors)
+    if not pr.size:
+        return None
+    jp = np.zeros((pr.size, len(p)))
+    for k in range(len(p)):
+        h = 1e-7 * max(1.0, abs(p[k]))
+        q = np.array(p, float)
+        q[k] += h
+        jp[:, k] = (_prior_rows(q, spec, priors) - pr) / h
+    return jp

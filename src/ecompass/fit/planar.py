@@ -90,3 +90,93 @@ def level_axes(down: np.ndarray) -> np.ndarray:
             f"{np.degrees(np.arccos(min(1.0, abs(dz)))):.0f} deg on average; "
             "remap the axes with --accel-axes/--mag-axes or use a 3-D model")
     return np.diag([1.0, np.sign(dz), np.sign(dz)])
+
+
+# ------------------------------------------------------------ improved 2-D model
+
+
+def level_rotation(down: np.ndarray) -> np.ndarray:
+    """Rotation ``U`` from body axes to the mean level frame (mean gravity on +z).
+
+    It is the smallest rotation taking the mean gravity direction onto +z,
+    except for a body that is (nearly) upside down, where it is the 180 deg
+    turn about body x (so a z-up board gives ``diag(1, -1, -1)`` as in
+    :func:`level_axes`).
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction samples, body axes, g (quasi-static ones).
+    """
+    d = np.asarray(down, float)
+    d = d[np.all(np.isfinite(d), axis=1)]
+    u = d / np.linalg.norm(d, axis=1, keepdims=True)
+    g = np.median(u, axis=0)
+    g /= np.linalg.norm(g)
+    z = np.array([0.0, 0.0, 1.0])
+    if g[2] < -0.5:                       # upside down: flip about x first
+        flip = np.diag([1.0, -1.0, -1.0])
+        return _smallest_rotation(flip @ g, z) @ flip
+    return _smallest_rotation(g, z)
+
+
+def _smallest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation matrix turning unit vector ``a`` onto unit vector ``b`` (not antiparallel)."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + k + k @ k / (1.0 + c)
+
+
+def tilt_deg(down: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """Angle of each gravity sample from the mean level frame's +z, degrees."""
+    d = np.asarray(down, float) @ level.T
+    n = np.linalg.norm(d, axis=1)
+    return np.degrees(np.arccos(np.clip(d[:, 2] / np.where(n > 0, n, 1.0), -1.0, 1.0)))
+
+
+def conic_fit_2d(x: np.ndarray, y: np.ndarray, ellipse: bool = True, weights: np.ndarray | None = None):
+    """Algebraic circle or ellipse fit to points (Gauss).
+
+    Returns ``(centre (2,), S2 (2, 2))`` with ``|S2 (p - centre)| = 1`` on the
+    fitted curve (``S2`` symmetric), or ``None`` when the points do not
+    define an ellipse.
+    """
+    cx, cy = np.median(x), np.median(y)
+    sc = float(np.median(np.hypot(x - cx, y - cy))) or 1.0
+    u, v = (x - cx) / sc, (y - cy) / sc
+    one = np.ones_like(u)
+    if ellipse:
+        d = np.column_stack([u * u, 2 * u * v, v * v, u, v, one])
+    else:
+        d = np.column_stack([u * u + v * v, u, v, one])
+    if weights is not None:
+        d = d * np.sqrt(weights)[:, None]
+    _, _, vt = np.linalg.svd(d, full_matrices=False)
+    c = vt[-1]
+    if ellipse:
+        a = np.array([[c[0], c[1]], [c[1], c[2]]])
+        g = c[3:5]
+        k0 = c[5]
+    else:
+        a = np.eye(2) * c[0]
+        g = c[1:3]
+        k0 = c[3]
+    try:
+        ctr = -0.5 * np.linalg.solve(a, g)
+    except np.linalg.LinAlgError:
+        return None
+    k = ctr @ a @ ctr - k0
+    q = a / k
+    w, vec = np.linalg.eigh(q)
+    if not np.all(np.isfinite(w)) or w.min() <= 0:
+        return None
+    s2 = (vec * np.sqrt(w)) @ vec.T
+    return np.array([cx, cy]) + sc * ctr, s2 / sc
+
+
+def azimuth_coverage(hx: np.ndarray, hy: np.ndarray, bins: int = 72) -> float:
+    """Degrees of azimuth (5-degree bins) visited by the horizontal field."""
+    from ..coverage import azimuth_coverage_deg
+
+    return azimuth_coverage_deg(hx, hy, bins)

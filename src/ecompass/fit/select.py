@@ -1,0 +1,137 @@
+"""Choose the parameters the data can determine.
+
+Three tests, in order:
+
+1. **Determined.** A model is a candidate only if its parameter covariance
+   leaves an expected heading error (at 30 deg tilt, from the parameter
+   uncertainty alone) below :data:`DETERMINED_DEG`.
+2. **Held out.** A more complex candidate replaces a simpler one only if it
+   lowers the residual on held-out samples: the samples are cut into short
+   blocks in time, every fifth block is held out in turn, and the paired
+   per-block differences must be clearly positive (``t > 2.5``) and at
+   least :data:`MIN_GAIN` of the held-out loss.
+3. **Alignment.** The rotation is kept only if it lowers the held-out
+   *dip-angle* spread by more than its noise in the same way.
+
+Blocks in time, not single samples, are held out, because neighbouring
+samples of a real recording share their errors; holding out single samples
+would let a model fit those shared errors and look better than it is.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometric import GeometricFit, Priors, Problem, Spec, refine, residual_parts
+from .uncertainty import expected_heading_error
+
+#: Largest expected heading error from parameter uncertainty (30 deg tilt) for a determined model.
+DETERMINED_DEG = 1.0
+#: Smallest relative held-out improvement that counts.
+MIN_GAIN = 0.01
+#: Paired t statistic a held-out improvement must exceed.
+MIN_T = 2.5
+FOLDS = 5
+
+
+def block_folds(n: int, folds: int = FOLDS, blocks: int = 60) -> np.ndarray:
+    """Fold number (0..folds-1) of each of ``n`` time-ordered samples, by interleaved blocks."""
+    size = max(1, int(np.ceil(n / blocks)))
+    return (np.arange(n) // size) % folds
+
+
+def block_ids(n: int, blocks: int = 60) -> np.ndarray:
+    size = max(1, int(np.ceil(n / blocks)))
+    return np.arange(n) // size
+
+
+def _huber(u: np.ndarray, c: float = 2.5) -> np.ndarray:
+    a = np.abs(u)
+    return np.where(a <= c, 0.5 * a * a, c * (a - 0.5 * c))
+
+
+@dataclass
+class HeldOut:
+    """Held-out losses per time block for one model."""
+
+    loss1: np.ndarray      # per-block magnitude loss
+    loss2: np.ndarray      # per-block dip loss
+    dip_rms_deg: float     # held-out RMS dip-angle residual, degrees
+
+    @property
+    def total(self) -> np.ndarray:
+        return self.loss1 + self.loss2
+
+
+def held_out(prob: Problem, fit: GeometricFit, scale1: float, scale2: float,
+             priors: Priors | None = None, folds: int = FOLDS) -> HeldOut:
+    """Refit ``fit.spec`` with each fold held out and score the held-out samples.
+
+    Each refit starts from ``fit`` and keeps its outlier decisions (rejected
+    samples are neither fitted nor scored), so it is an ordinary
+    least-squares refit and cheap.
+
+    Parameters
+    ----------
+    scale1, scale2 : float
+        Common noise scales for all models being compared (dimensionless).
+    """
+    n = len(prob.mag)
+    fold = block_folds(n, folds)
+    blk = block_ids(n)
+    nb = blk.max() + 1
+    l1 = np.zeros(nb)
+    l2 = np.zeros(nb)
+    dip_sq = []
+    for k in range(folds):
+        test = fold == k
+        train = ~test
+        sub = Problem(prob.mag[train], prob.down[train], prob.use_dip[train] & fit.inlier2[train])
+        keep = fit.inlier1[train]
+        sub = Problem(sub.mag[keep], sub.down[keep], sub.use_dip[keep])
+        try:
+            f = refine(sub, fit.spec, fit.p, priors, robust=False, max_nfev=50)
+            p = f.p
+        except (ValueError, np.linalg.LinAlgError):
+            p = fit.p
+        tp = prob.subset(np.flatnonzero(test))
+        r1, r2 = residual_parts(p, fit.spec, tp)
+        ok1 = fit.inlier1[test]
+        ok2 = fit.inlier2[test] & tp.use_dip
+        tb = blk[test]
+        np.add.at(l1, tb[ok1], _huber(r1[ok1] / scale1))
+        np.add.at(l2, tb[ok2], _huber(r2[ok2] / scale2))
+        dip_sq.append(np.degrees(r2[ok2]) ** 2)        # r2 is the dip-angle residual, radians
+    d = np.concatenate(dip_sq) if dip_sq else np.zeros(0)
+    return HeldOut(l1, l2, float(np.sqrt(np.mean(d))) if d.size else float("nan"))
+
+
+def better(simple: np.ndarray, complex_: np.ndarray) -> tuple[bool, float, float]:
+    """Is ``complex_`` clearly better on held-out blocks?  Returns (verdict, t, relative gain)."""
+    d = simple - complex_
+    tot = float(np.sum(simple))
+    if len(d) < 3 or tot <= 0:
+        return False, 0.0, 0.0
+    se = float(np.std(d, ddof=1) / np.sqrt(len(d)))
+    t = float(np.mean(d) / se) if se > 0 else (np.inf if np.mean(d) > 0 else 0.0)
+    gain = float(np.sum(d) / tot)
+    return (t > MIN_T and gain > MIN_GAIN), t, gain
+
+
+def heading_uncertainty(fit: GeometricFit, inflation: float = 1.0) -> tuple[float, float]:
+    """Expected heading error (degrees) from parameter uncertainty, level and at 30 deg tilt."""
+    cov = fit.cov * inflation
+    return (expected_heading_error(fit.p, fit.spec, cov, 0.0),
+            expected_heading_error(fit.p, fit.spec, cov, 30.0))
+
+
+def fit_candidates(prob: Problem, starts: dict, priors: Priors | None):
+    """Robust fit of each 3-D model from its start values; returns name -> GeometricFit."""
+    out = {}
+    for name, (spec, p0) in starts.items():
+        try:
+            out[name] = refine(prob, spec, p0, priors)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+    return out

@@ -1,0 +1,112 @@
+"""From parameter covariance to expected heading error.
+
+The fit's covariance says how well each parameter is determined; what a
+user needs is what that does to the heading. We propagate it, to first
+order, through the heading of a set of test attitudes: 24 headings level,
+and the same headings at 30 deg of tilt in eight tilt directions, in the
+field the fit found (its dip angle).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..heading import heading_deg
+from .geometric import Spec, unpack
+
+
+def test_attitudes(tilt_deg: float, headings: int = 24, directions: int = 8) -> Rotation:
+    """Body-to-NED attitudes: evenly spaced headings at one tilt (degrees)."""
+    yaw = np.arange(headings) * 360.0 / headings
+    if tilt_deg == 0:
+        return Rotation.from_euler("Z", yaw[:, None], degrees=True)
+    az = np.arange(directions) * 2 * np.pi / directions
+    rots = []
+    for a in az:
+        axis = np.array([np.cos(a), np.sin(a), 0.0]) * np.radians(tilt_deg)
+        t = Rotation.from_rotvec(axis)
+        rots.append(Rotation.from_euler("Z", yaw[:, None], degrees=True) * t)
+    return Rotation.concatenate(rots)
+
+
+def _wrap(d):
+    return (d + 180.0) % 360.0 - 180.0
+
+
+def heading_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float) -> np.ndarray:
+    """Derivative of the heading (degrees) with respect to each parameter.
+
+    The raw readings are synthesised from the fitted calibration itself (the
+    field of unit strength and the fitted dip), so the derivative is that of
+    the heading error a parameter error would cause.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_attitudes, n_params)
+    """
+    b, m, mu = unpack(p, spec)
+    dip = np.arcsin(np.clip(mu, -1.0, 1.0))
+    f = np.array([np.cos(dip), 0.0, np.sin(dip)])
+    rot = test_attitudes(tilt_deg)
+    inv = rot.inv()
+    down = inv.apply([0.0, 0.0, 1.0])
+    h = inv.apply(f)
+    raw = h @ np.linalg.inv(m).T + b
+    k = len(p)
+    out = np.zeros((len(rot), k))
+    for j in range(k - 1):          # mu does not enter the calibration
+        step = 1e-6 * max(1.0, abs(p[j]))
+        pp = np.array(p, float)
+        pm = np.array(p, float)
+        pp[j] += step
+        pm[j] -= step
+        b1, m1, _ = unpack(pp, spec)
+        b0, m0, _ = unpack(pm, spec)
+        h1 = heading_deg(down, (raw - b1) @ m1.T)
+        h0 = heading_deg(down, (raw - b0) @ m0.T)
+        out[:, j] = _wrap(h1 - h0) / (2 * step)
+    return out
+
+
+def expected_heading_error(p: np.ndarray, spec: Spec, cov: np.ndarray, tilt_deg: float) -> float:
+    """RMS heading error (degrees) that the parameter uncertainty alone causes.
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Fitted parameters.
+    spec : Spec
+    cov : numpy.ndarray, shape (P, P)
+        Their covariance.
+    tilt_deg : float
+        Tilt of the test attitudes, degrees (0 = level).
+    """
+    j = heading_sensitivity(p, spec, tilt_deg)
+    var = np.einsum("ij,jk,ik->i", j, cov, j)
+    return float(np.sqrt(max(np.mean(var), 0.0)))
+
+
+def noise_heading_error(sigma_rel: float, mu: float) -> float:
+    """Per-sample heading noise (degrees) from field noise ``sigma_rel`` (relative to the field).
+
+    Noise across the horizontal field ``H = F cos(dip)`` turns the heading by
+    ``noise / H`` radians.
+    """
+    c = np.sqrt(max(1.0 - mu * mu, 1e-12))
+    return float(np.degrees(sigma_rel / c))
+
+
+def z_offset_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float = 30.0, dz_g: float = 0.01) -> float:
+    """RMS heading change (degrees) at ``tilt_deg`` for a level-frame z offset error of ``dz_g`` Gauss."""
+    b, m, mu = unpack(p, spec)
+    dip = np.arcsin(np.clip(mu, -1.0, 1.0))
+    f = np.array([np.cos(dip), 0.0, np.sin(dip)])
+    rot = test_attitudes(tilt_deg)
+    inv = rot.inv()
+    down = inv.apply([0.0, 0.0, 1.0])
+    raw = inv.apply(f) @ np.linalg.inv(m).T + b
+    up = spec.level if spec.level is not None else np.eye(3)
+    shift = up.T @ np.array([0.0, 0.0, dz_g])
+    h0 = heading_deg(down, (raw - b) @ m.T)
+    h1 = heading_deg(down, (raw - b - shift) @ m.T)
+    return float(np.sqrt(np.mean(_wrap(h1 - h0) ** 2)))
