@@ -225,7 +225,7 @@ def run_real():
             r2 = pipeline.calibrate(norm, segment=k)
             cals2 = dict(cals, ecompass=(r2.calibration.offset, r2.calibration.matrix))
             parts.append((f"magnet part (ecompass --segment {k})", on, cals2))
-            notes.append(f"BROAD 32 segments found: " + "; ".join(sg.describe(i + 1) for i, sg in
+            notes.append("BROAD 32 segments found: " + "; ".join(sg.describe(i + 1) for i, sg in
                                                                enumerate(run.segments))
                          + f". Segment {k} alone: offset "
                          + ", ".join(f"{x:+.3f}" for x in r2.calibration.offset) + " G (DATA.md, from the "

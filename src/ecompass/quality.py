@@ -323,7 +323,8 @@ def report_lines(q: dict, res) -> list:
                      + f"] G; matrix entries up to +/- {float(np.max(sm)):.5f}")
     e = q["expected_heading_error_deg"]
     lines.append(f"expected heading error from the calibration: {_fmt(e['level'])} deg level, "
-                 f"{_fmt(e['tilt30'])} deg at 30 deg tilt (per-sample noise adds {_fmt(e['per_sample_noise'])} deg)")
+                 f"{_fmt(e['tilt30'])} deg at 30 deg tilt (parameter uncertainty); the field scatter left "
+                 f"per sample is worth about {_fmt(e['per_sample_noise'], '{:.1f}')} deg more")
     lines.append(f"rejected: {q['rejected']} samples ({q['rejected_pct']:.1f} %) as disturbed")
     for s in q.get("segment_lines", []):
         lines.append("segments: " + s)

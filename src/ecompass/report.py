@@ -17,7 +17,14 @@ def calibration_report(cal: Calibration, residual_before_pct: float | None = Non
     for m in messages or []:
         lines.append("note: " + m)
     lines.append(f"model: {cal.model}    samples used: {cal.samples}")
-    lines.append(f"apply: m_cal = M (m_raw - b)")
+    ex = cal.extra or {}
+    if cal.model == "none":
+        lines.append("model none: no correction fits held-out samples better than the raw readings "
+                     "(they are already calibrated); the calibration is the identity")
+    if ex.get("aligned"):
+        lines.append(f"alignment: M includes a magnetometer-to-accelerometer rotation of "
+                     f"{ex.get('alignment_deg', float('nan')):.2f} deg (M = R S)")
+    lines.append("apply: m_cal = M (m_raw - b)")
     lines.append(f"offset b [G]: {_vec(cal.offset)}")
     mat = np.asarray(cal.matrix)
     for i, row in enumerate(mat):

@@ -510,6 +510,9 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     else:
         log.append(f"tilts within {tilt95:.1f} deg of level (95th percentile): planar data, 2d model")
     if fit is None:
+        if align == "on":
+            log.append("alignment: not fitted for the 2d model (level turns cannot tell a rotation about "
+                       "the vertical from a heading offset)")
         fit, info = _fit_2d(down, mag, qs, prob, priors, log, rows)
         if fit is None:
             raise _refuse(down, mag, qs, "cannot calibrate these data", refusal, planar, None, tilt95)

@@ -1,19 +1,25 @@
-"""Algebraic (linear) sphere, axis-aligned and full ellipsoid fits.
+"""Algebraic (linear) quadric models: sphere, axis-aligned and general ellipsoid.
 
-Each fit accumulates a small scatter matrix over chunks of samples, so memory
+The fits themselves stream over the samples in chunks and accumulate a small
+scatter matrix (:func:`ecompass.fit.robust.robust_algebraic_fit`), so memory
 does not grow with the number of samples. The samples are shifted and scaled
-first (by a rough centre and radius) to keep the normal equations well
+first (by a rough centre and radius) to keep the scatter matrix well
 conditioned; the result is mapped back to the caller's units.
 """
 from __future__ import annotations
 
 import numpy as np
 
+#: Samples per chunk in the streamed stages.
 CHUNK = 65536
 
 
-def _design(x: np.ndarray, model: str) -> np.ndarray:
-    """Rows of the quadric design matrix for ``model`` on (shifted, scaled) samples."""
+def design(x: np.ndarray, model: str) -> np.ndarray:
+    """Rows of the quadric design matrix for ``model`` on (shifted, scaled) samples.
+
+    ``offset``: ``[|x|^2, x, y, z, 1]``; ``diagonal``: ``[x^2, y^2, z^2, x, y, z, 1]``;
+    ``full``: ``[x^2, y^2, z^2, 2xy, 2xz, 2yz, x, y, z, 1]``.
+    """
     a, b, c = x[:, 0], x[:, 1], x[:, 2]
     one = np.ones_like(a)
     if model == "offset":
@@ -23,17 +29,9 @@ def _design(x: np.ndarray, model: str) -> np.ndarray:
     return np.column_stack([a * a, b * b, c * c, 2 * a * b, 2 * a * c, 2 * b * c, a, b, c, one])
 
 
-def scatter(x: np.ndarray, model: str, weights: np.ndarray | None = None) -> np.ndarray:
-    """``D^T W D`` for the quadric design ``D``, accumulated in chunks."""
-    k = {"offset": 5, "diagonal": 7}.get(model, 10)
-    s = np.zeros((k, k))
-    for i in range(0, len(x), CHUNK):
-        d = _design(x[i:i + CHUNK], model)
-        if weights is not None:
-            s += (d * weights[i:i + CHUNK, None]).T @ d
-        else:
-            s += d.T @ d
-    return s
+def n_coefficients(model: str) -> int:
+    """Number of quadric coefficients of ``model``."""
+    return {"offset": 5, "diagonal": 7}.get(model, 10)
 
 
 def quadric_to_calibration(v: np.ndarray, model: str):
@@ -66,52 +64,11 @@ def quadric_to_calibration(v: np.ndarray, model: str):
     return b, q
 
 
-def algebraic_fit(mag: np.ndarray, model: str = "full", weights: np.ndarray | None = None):
-    """Linear least-squares quadric fit.
-
-    Parameters
-    ----------
-    mag : numpy.ndarray, shape (N, 3)
-        Raw field samples, Gauss.
-    model : {"offset", "diagonal", "full"}
-        Sphere (4 parameters), axis-aligned ellipsoid (7) or general (10).
-    weights : numpy.ndarray, shape (N,), optional
-        Per-sample weights (for iterative reweighting).
-
-    Returns
-    -------
-    (offset, Q) or None
-        ``offset`` in Gauss and ``Q`` (1/Gauss^2) such that
-        ``(m - offset)^T Q (m - offset) = 1`` on the fitted surface; ``None``
-        if the data do not define an ellipsoid of this model.
-    """
-    mag = np.asarray(mag, float)
-    centre = np.median(mag, axis=0)
-    scale = float(np.median(np.linalg.norm(mag - centre, axis=1))) or 1.0
-    x = (mag - centre) / scale
-    s = scatter(x, model, weights)
-    # The smallest eigenvector of the scatter minimises |D v| with |v| = 1.
-    w, vec = np.linalg.eigh(s)
-    v = vec[:, 0]
-    out = quadric_to_calibration(v, model)
-    if out is None:
-        return None
-    b, q = out
-    return centre + scale * b, q / scale ** 2
-
-
 def sqrt_spd(q: np.ndarray) -> np.ndarray:
-    """Symmetric square root of a symmetric positive-definite matrix."""
+    """Symmetric square root of a symmetric positive-definite matrix.
+
+    For an ellipsoid ``(m-b)^T Q (m-b) = 1`` it is the symmetric ``M`` with
+    ``|M (m - b)| = 1`` on the surface.
+    """
     w, v = np.linalg.eigh(q)
     return (v * np.sqrt(w)) @ v.T
-
-
-def unit_determinant(q: np.ndarray):
-    """From ``Q`` give ``(M, field)``: ``M`` symmetric with det 1, ``|M(m-b)| = field``.
-
-    As in MATLAB ``magcal``, ``field`` is then the geometric mean of the
-    ellipsoid's semi-axes.
-    """
-    r = sqrt_spd(q)
-    s = np.linalg.det(r) ** (-1.0 / 3.0)
-    return r * s, s

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ellipsoid import CHUNK, _design, quadric_to_calibration
+from .ellipsoid import CHUNK, design, n_coefficients, quadric_to_calibration, sqrt_spd
 
 #: MAD of a unit normal distribution.
 MAD_TO_SIGMA = 1.4826
@@ -41,21 +41,6 @@ def tukey_weights(u: np.ndarray, c: float = 4.685) -> np.ndarray:
     """Tukey biweight for residuals ``u`` in units of the robust standard deviation."""
     u = np.abs(np.asarray(u, float)) / c
     return np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
-
-
-def norm_residuals(mag: np.ndarray, offset: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """``|M (m - b)| - 1`` for every sample, computed in chunks (dimensionless)."""
-    out = np.empty(len(mag))
-    for i in range(0, len(mag), CHUNK):
-        c = (mag[i:i + CHUNK] - offset) @ matrix.T
-        out[i:i + CHUNK] = np.sqrt(np.einsum("ij,ij->i", c, c)) - 1.0
-    return out
-
-
-def _normalised_matrix(q: np.ndarray) -> np.ndarray:
-    """Symmetric ``M`` with ``|M (m - b)| = 1`` on the quadric ``(m-b)^T Q (m-b) = 1``."""
-    w, v = np.linalg.eigh(q)
-    return (v * np.sqrt(w)) @ v.T
 
 
 def robust_algebraic_fit(mag: np.ndarray, model: str = "full", iterations: int = 2):
@@ -90,10 +75,10 @@ def robust_algebraic_fit(mag: np.ndarray, model: str = "full", iterations: int =
     sig = None
     best = None
     for it in range(iterations + 1):
-        k = {"offset": 5, "diagonal": 7}.get(model, 10)
+        k = n_coefficients(model)
         s = np.zeros((k, k))
         for i in range(0, len(mag), CHUNK):
-            d = _design((mag[i:i + CHUNK] - centre) / scale, model)
+            d = design((mag[i:i + CHUNK] - centre) / scale, model)
             if v is not None:
                 w = tukey_weights((d @ v) / sig)
                 s += (d * w[:, None]).T @ d
@@ -105,11 +90,11 @@ def robust_algebraic_fit(mag: np.ndarray, model: str = "full", iterations: int =
         if out is None:
             break
         best = out
-        ra = _design((mag[::step] - centre) / scale, model) @ v
+        ra = design((mag[::step] - centre) / scale, model) @ v
         sig = mad_sigma(ra - np.median(ra))
         if sig <= 0:
             break
     if best is None:
         return None
     b, q = best
-    return centre + scale * b, _normalised_matrix(q) / scale
+    return centre + scale * b, sqrt_spd(q) / scale

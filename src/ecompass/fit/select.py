@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometric import GeometricFit, Priors, Problem, Spec, refine, residual_parts
+from .geometric import GeometricFit, Priors, Problem, refine, residual_parts
 from .uncertainty import expected_heading_error
 
 #: Largest expected heading error from parameter uncertainty (30 deg tilt) for a determined model.
@@ -124,14 +124,3 @@ def heading_uncertainty(fit: GeometricFit, inflation: float = 1.0) -> tuple[floa
     cov = fit.cov * inflation
     return (expected_heading_error(fit.p, fit.spec, cov, 0.0),
             expected_heading_error(fit.p, fit.spec, cov, 30.0))
-
-
-def fit_candidates(prob: Problem, starts: dict, priors: Priors | None):
-    """Robust fit of each 3-D model from its start values; returns name -> GeometricFit."""
-    out = {}
-    for name, (spec, p0) in starts.items():
-        try:
-            out[name] = refine(prob, spec, p0, priors)
-        except (ValueError, np.linalg.LinAlgError):
-            continue
-    return out
