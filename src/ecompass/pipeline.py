@@ -17,7 +17,7 @@ from .heading import heading_deg, roll_pitch_deg
 from .normalise import Normalised, normalise
 
 CONVENTION_KEYS = ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame")
-READER_KEYS = ("instance", "imu_topic", "mag_topic")
+READER_KEYS = ("instance", "imu_topic", "mag_topic", "raw_mag")
 
 
 def split_options(options: dict):
