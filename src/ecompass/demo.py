@@ -45,7 +45,7 @@ class DemoResult:
         return "\n".join(out) + "\n"
 
 
-def run_demo(model: str = "full") -> DemoResult:
+def run_demo(model: str = "auto") -> DemoResult:
     """Calibrate the demo data with ``model`` and score the heading."""
     path = demo_path()
     norm, _ = pipeline.load_normalised(path, **DEMO_CONVENTIONS)

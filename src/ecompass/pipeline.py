@@ -162,3 +162,34 @@ def format_csv(columns: dict, precision: dict | None = None) -> str:
     if arrs and len(arrs[0]):
         np.savetxt(buf, np.column_stack(arrs), delimiter=",", fmt=fmts)
     return buf.getvalue()
+
+
+def note_figures(norm: Normalised, out_dir: str, rows=None) -> list:
+    """Write the application note's figures for these data (``calibrate --plot DIR``).
+
+    The note works in a z-down body frame with the gravity sign, so a z-up
+    body is turned about x (y and z negated) first; heading is unchanged.
+
+    Parameters
+    ----------
+    norm : Normalised
+    out_dir : str
+        Folder for the PNG files (created if needed).
+    rows : array_like, optional
+        Rows to use (default: every usable row).
+
+    Returns
+    -------
+    list of str
+        The files written.
+    """
+    from .plots import write_note_figures
+
+    ok = valid_rows(norm.down, norm.mag)
+    if rows is not None:
+        keep = np.zeros(len(ok), bool)
+        keep[rows] = True
+        ok &= keep
+    flip = np.diag([1.0, -1.0, -1.0]) if norm.conventions.frame == "z-up" else np.eye(3)
+    data = np.hstack([norm.down[ok] @ flip, norm.mag[ok] @ flip])
+    return write_note_figures(data, data, out_dir)

@@ -13,7 +13,7 @@ def register(sub) -> None:
     p = sub.add_parser("demo", help="run the whole pipeline on the bundled BROAD trial and score it",
                        description="Calibrate the bundled BROAD trial 01 (CC BY 4.0, Laidig et al. 2021), print "
                                    "the report, compute heading and print its error against the optical reference.")
-    p.add_argument("--model", default="full", choices=list(MODELS))
+    p.add_argument("--model", default="auto", choices=list(MODELS))
     p.add_argument("--out", metavar="DIR", help="also write calibration.json and heading.csv into DIR")
     p.set_defaults(func=run)
 
