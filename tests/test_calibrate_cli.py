@@ -17,7 +17,7 @@ SF = ["--accel-convention", "specific-force"]
 
 def test_broad01_full_sphere(tmp_path, capsys):
     cal = tmp_path / "cal.json"
-    assert main(["calibrate", shared(BROAD01), *SF, "-o", str(cal)]) == 0
+    assert main(["calibrate", shared(BROAD01), *SF, "--verbose", "-o", str(cal)]) == 0
     out = capsys.readouterr().out
     for word in ("coverage:", "dip angle:", "expected heading error", "residual:", "selection:"):
         assert word in out

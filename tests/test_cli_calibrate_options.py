@@ -45,3 +45,10 @@ def test_plot_writes_the_notes_figures(tmp_path):
     files = sorted(p.name for p in plots.glob("*.png"))
     assert len(files) >= 11
     assert all((plots / f).stat().st_size > 1000 for f in files)
+
+
+def test_selection_log_only_with_verbose(capsys):
+    assert main(["calibrate", shared(BROAD01), "--accel-convention", "specific-force"]) == 0
+    out = capsys.readouterr().out
+    assert "selection:" not in out and "add --verbose" in out
+    assert "residual:" in out and "coverage:" in out

@@ -11,8 +11,12 @@ def _vec(v, fmt="{:+.5f}"):
 
 
 def calibration_report(cal: Calibration, residual_before_pct: float | None = None,
-                       messages: list | None = None) -> str:
-    """Short report: samples, offset and matrix, field, residual, conventions, quality."""
+                       messages: list | None = None, verbose: bool = False) -> str:
+    """Short report: samples, offset and matrix, field, residual, conventions, quality.
+
+    The model-selection log (``selection:`` lines) is printed only with
+    ``verbose``; it is always kept in the calibration file's ``quality``.
+    """
     lines = []
     for m in messages or []:
         lines.append("note: " + m)
@@ -37,6 +41,12 @@ def calibration_report(cal: Calibration, residual_before_pct: float | None = Non
         lines.append(f"residual: {cal.residual_pct:.2f} % (RMS of |m| - mean, relative to the mean)")
     lines.append("conventions: " + "; ".join(cal.conventions.describe()))
     q = cal.quality or {}
+    hidden = 0
     for line in q.get("report_lines", []):
+        if line.startswith("selection:") and not verbose:
+            hidden += 1
+            continue
         lines.append(line)
+    if hidden:
+        lines.append(f"({hidden} lines of model-selection detail: add --verbose, or see 'quality' in the file)")
     return "\n".join(lines) + "\n"

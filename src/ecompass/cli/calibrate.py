@@ -37,6 +37,7 @@ def register(sub) -> None:
     p.add_argument("--segment", default="auto", metavar="N|auto",
                    help="when the distortion changes within the log, calibrate on segment N "
                         "(default: the longest)")
+    p.add_argument("-v", "--verbose", action="store_true", help="also print the model-selection log")
     p.add_argument("-o", "--output", metavar="CAL.json", help="write the calibration file here (- for stdout)")
     add_input_options(p)
     p.set_defaults(func=run)
@@ -66,7 +67,8 @@ def run(args) -> int:
         for r in e.reasons:
             print("  - " + r, file=sys.stderr)
         return 2
-    text = calibration_report(result.calibration, result.residual_before_pct, result.messages)
+    text = calibration_report(result.calibration, result.residual_before_pct, result.messages,
+                              verbose=args.verbose)
     if args.output == "-":
         calfile.save(result.calibration, "-")
         sys.stderr.write(text)
