@@ -9,6 +9,16 @@ from pathlib import Path
 from .errors import UserError
 
 
+def write_bytes(path: str, data: bytes, inputs: tuple = ()) -> None:
+    """Write binary ``data`` to ``path`` atomically (``-`` is stdout's binary stream)."""
+    if path == "-":
+        sys.stdout.flush()
+        sys.stdout.buffer.write(data)
+        sys.stdout.buffer.flush()
+        return
+    _write(path, data, "wb", inputs)
+
+
 def write_text(path: str, text: str, inputs: tuple = ()) -> None:
     """Write ``text`` to ``path`` atomically, or to stdout when ``path`` is ``-``.
 
@@ -25,6 +35,10 @@ def write_text(path: str, text: str, inputs: tuple = ()) -> None:
         sys.stdout.write(text)
         sys.stdout.flush()
         return
+    _write(path, text, "w", inputs)
+
+
+def _write(path: str, data, mode: str, inputs: tuple) -> None:
     target = Path(path)
     for p in inputs:
         try:
@@ -37,8 +51,8 @@ def write_text(path: str, text: str, inputs: tuple = ()) -> None:
         raise UserError(f"{path}: folder {folder} does not exist; create it or choose another -o")
     fd, tmp = tempfile.mkstemp(prefix="." + target.name + ".", suffix=".tmp", dir=folder)
     try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
+        with os.fdopen(fd, mode, **({"newline": ""} if mode == "w" else {})) as f:
+            f.write(data)
         os.replace(tmp, target)
     except OSError as e:
         try:

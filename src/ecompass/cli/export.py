@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 from .. import calfile
-from ..atomic import write_text
+from ..atomic import write_bytes, write_text
+from ..errors import UserError
 from ..export import TARGETS, export, target
 from .options import say
 
@@ -27,6 +28,8 @@ def register(sub) -> None:
                         "(default: where the target applies its calibration)")
     p.add_argument("--instance", type=int, default=0, metavar="N",
                    help="sensor slot: CAL_MAG<N> for px4-params (0..3), compass N+1 for ardupilot-params (0..2)")
+    p.add_argument("--packet", metavar="FILE.bin",
+                   help="with --to motioncal: also write the 68-byte binary calibration packet to FILE.bin")
     p.add_argument("--lang", choices=["c", "python"], help="snippet language for --to fusion (default c)")
     p.set_defaults(func=run)
 
@@ -34,7 +37,12 @@ def register(sub) -> None:
 def run(args) -> int:
     cal = calfile.load(args.cal)
     out = export(cal, args.to, units=args.units, axes=args.axes, instance=args.instance, lang=args.lang)
+    if args.packet and args.to != "motioncal":
+        raise UserError("--packet is for --to motioncal only")
     write_text(args.output, out.text, inputs=(args.cal,))
+    if args.packet:
+        write_bytes(args.packet, out.packet, inputs=(args.cal, args.output))
+        say(f"wrote {args.packet} (68-byte MotionCal calibration packet)")
     for w in out.warnings:
         say("warning: " + w)
     for n in out.notes:
