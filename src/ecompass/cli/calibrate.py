@@ -3,11 +3,10 @@ from __future__ import annotations
 
 import sys
 
-from .. import calfile, pipeline, wmm
-from ..errors import UserError
+from .. import calfile, pipeline
 from ..fit import ALIGN, MODELS, CalibrationRefused
 from ..report import calibration_report
-from .options import add_input_options, input_options
+from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
 
 def register(sub) -> None:
@@ -29,10 +28,8 @@ def register(sub) -> None:
     p.add_argument("--inclination", type=float, metavar="DEG",
                    help="known inclination at the site, degrees, positive down (fixes the z offset of "
                         "level data and the accelerometer sign)")
-    p.add_argument("--location", metavar="LAT,LON[,ALT_KM]",
-                   help="site: the World Magnetic Model gives the expected field and inclination "
-                        "(as --field and --inclination, which take precedence)")
-    p.add_argument("--date", metavar="YYYY-MM-DD", help="date for --location (default: today, UTC)")
+    add_location_options(p, "site: the World Magnetic Model gives the expected field and inclination "
+                            "(as --field and --inclination, which take precedence)")
     p.add_argument("--plot", metavar="DIR", help="also write the application note's figures for these data into DIR")
     p.add_argument("--segment", default="auto", metavar="N|auto",
                    help="when the distortion changes within the log, calibrate on segment N "
@@ -44,14 +41,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    if args.location:
-        field, incl = wmm.priors_from_location(args.location, args.date)
-        print(f"note: World Magnetic Model at {args.location}: field {field:.4f} G, inclination "
-              f"{incl:+.2f} deg (used as priors; override with --field/--inclination)", file=sys.stderr)
+    site = site_from_args(args)
+    if site is not None:
+        field, incl = site.intensity_gauss, site.inclination_deg
+        say(f"note: World Magnetic Model at {args.location} on {site.date.isoformat()}: field {field:.4f} G, "
+            f"inclination {incl:+.2f} deg (used as priors; override with --field/--inclination)")
         args.field = field if args.field is None else args.field
         args.inclination = incl if args.inclination is None else args.inclination
-    elif args.date:
-        raise UserError("--date is used with --location only; add --location LAT,LON[,ALT_KM]")
     norm, _ = pipeline.load_normalised(args.file, inclination_deg=args.inclination, **input_options(args))
     if args.plot:
         files = pipeline.note_figures(norm, args.plot)

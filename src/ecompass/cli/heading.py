@@ -3,9 +3,7 @@ from __future__ import annotations
 
 from .. import calfile, pipeline, wmm
 from ..atomic import write_text
-from ..errors import UserError
-from .field import allow_negative_coordinates
-from .options import add_input_options, input_options, say
+from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
 
 def register(sub) -> None:
@@ -15,13 +13,10 @@ def register(sub) -> None:
     p.add_argument("file", help="data file")
     p.add_argument("--cal", metavar="CAL.json", help="calibration file (without it the field is used as it is)")
     p.add_argument("-o", "--output", default="-", metavar="OUT.csv", help="output CSV (default: - for stdout)")
-    p.add_argument("--location", metavar="LAT,LON[,ALT_KM]",
-                   help="where the data were recorded (degrees, km above the WGS-84 ellipsoid): adds "
-                        "true_heading_deg = heading_deg + declination from the World Magnetic Model, and "
-                        "resolves --accel-convention auto in the southern hemisphere")
-    p.add_argument("--date", metavar="YYYY-MM-DD", help="date for --location (default: today, UTC)")
+    add_location_options(p, "where the data were recorded (degrees, km above the WGS-84 ellipsoid): adds "
+                            "true_heading_deg = heading_deg + declination from the World Magnetic Model, and "
+                            "resolves --accel-convention auto in the southern hemisphere")
     add_input_options(p)
-    allow_negative_coordinates(p)
     p.set_defaults(func=run)
 
 
@@ -33,15 +28,10 @@ def run(args) -> int:
         for k, v in cal.conventions.to_dict().items():
             if opts.get(k) is None:
                 opts[k] = v
-    site = None
-    if args.location:
-        site = wmm.field_at_location(args.location, args.date)
-        for w in site.warnings:
-            say("warning: " + w)
+    site = site_from_args(args)
+    if site is not None:
         say(f"declination {site.declination_deg:+.2f} deg, inclination {site.inclination_deg:+.2f} deg "
             f"at {args.location} on {site.date.isoformat()}, from {site.model}")
-    elif args.date:
-        raise UserError("--date is used with --location only; add --location LAT,LON[,ALT_KM]")
     norm, _ = pipeline.load_normalised(args.file, inclination_deg=site.inclination_deg if site else None, **opts)
     for m in norm.messages:
         say("note: " + m)

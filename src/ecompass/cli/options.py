@@ -34,3 +34,27 @@ def input_options(args) -> dict:
 def say(msg: str) -> None:
     """Progress and notes go to stderr so ``-o -`` output stays clean."""
     print(msg, file=sys.stderr)
+
+
+def add_location_options(p, what: str) -> None:
+    """``--location LAT,LON[,ALT_KM]`` and ``--date`` (World Magnetic Model)."""
+    from .field import allow_negative_coordinates
+
+    allow_negative_coordinates(p)
+    p.add_argument("--location", metavar="LAT,LON[,ALT_KM]", help=what)
+    p.add_argument("--date", metavar="YYYY-MM-DD", help="date for --location (default: today, UTC)")
+
+
+def site_from_args(args):
+    """The World Magnetic Model field at ``--location`` (None without it); prints its warnings."""
+    from .. import wmm
+    from ..errors import UserError
+
+    if not args.location:
+        if args.date:
+            raise UserError("--date is used with --location only; add --location LAT,LON[,ALT_KM]")
+        return None
+    site = wmm.field_at_location(args.location, args.date)
+    for w in site.warnings:
+        say("warning: " + w)
+    return site
