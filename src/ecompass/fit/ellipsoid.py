@@ -51,13 +51,21 @@ def quadric_to_calibration(v: np.ndarray, model: str):
         a = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
         g = v[6:9]
         c = v[9]
-    # x^T A x + g^T x + c = 0  ->  (x-b)^T A (x-b) = b^T A b - c with b = -A^-1 g / 2
+    return quadric_centre(a, g, c)
+
+
+def quadric_centre(a: np.ndarray, g: np.ndarray, c: float):
+    """Centre and shape of the quadric ``x^T A x + g^T x + c = 0`` in any dimension.
+
+    Returns ``(b, Q)`` with ``(x - b)^T Q (x - b) = 1``, or ``None`` when the
+    quadric is not an ellipse or ellipsoid.
+    """
+    # (x-b)^T A (x-b) = b^T A b - c with b = -A^-1 g / 2
     try:
         b = -0.5 * np.linalg.solve(a, g)
     except np.linalg.LinAlgError:
         return None
-    k = b @ a @ b - c
-    q = a / k
+    q = a / (b @ a @ b - c)
     w = np.linalg.eigvalsh(q)
     if not np.all(np.isfinite(w)) or w.min() <= 0:
         return None

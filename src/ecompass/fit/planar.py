@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..heading import horizontal_field
+from .ellipsoid import quadric_centre, sqrt_spd
 
 
 def rot2(theta: float) -> np.ndarray:
@@ -162,17 +163,11 @@ def conic_fit_2d(x: np.ndarray, y: np.ndarray, ellipse: bool = True, weights: np
         a = np.eye(2) * c[0]
         g = c[1:3]
         k0 = c[3]
-    try:
-        ctr = -0.5 * np.linalg.solve(a, g)
-    except np.linalg.LinAlgError:
+    out = quadric_centre(a, g, k0)
+    if out is None:
         return None
-    k = ctr @ a @ ctr - k0
-    q = a / k
-    w, vec = np.linalg.eigh(q)
-    if not np.all(np.isfinite(w)) or w.min() <= 0:
-        return None
-    s2 = (vec * np.sqrt(w)) @ vec.T
-    return np.array([cx, cy]) + sc * ctr, s2 / sc
+    ctr, q = out
+    return np.array([cx, cy]) + sc * ctr, sqrt_spd(q) / sc
 
 
 def azimuth_coverage(hx: np.ndarray, hy: np.ndarray, bins: int = 72) -> float:
