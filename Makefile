@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-python test-c bench bench-c clean
+.PHONY: demo test test-python test-c bench bench-c bench-memory clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -28,6 +28,10 @@ test-c:
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[bench]'
 	$(PY) bench/accuracy.py
+
+# Peak memory of the fit against the sample count (tracemalloc).
+bench-memory: $(STAMP)
+	$(PY) bench/memory.py
 
 # Instructions per heading update of the C library, under valgrind --tool=callgrind.
 bench-c:
