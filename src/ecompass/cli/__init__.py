@@ -13,7 +13,7 @@ import sys
 from .. import __version__
 from ..errors import UserError
 
-COMMANDS = ["calibrate", "heading", "demo", "export", "field", "inspect"]
+COMMANDS = ["inspect", "calibrate", "heading", "export", "field", "demo"]
 
 
 def build_parser() -> argparse.ArgumentParser:
