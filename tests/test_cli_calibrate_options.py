@@ -52,3 +52,20 @@ def test_selection_log_only_with_verbose(capsys):
     out = capsys.readouterr().out
     assert "selection:" not in out and "add --verbose" in out
     assert "residual:" in out and "coverage:" in out
+
+
+@pytest.mark.parametrize("args,match", [
+    (["--field", "-1"], "--field -1.0: the field strength must be a positive"),
+    (["--inclination", "120"], "--inclination 120.0: give degrees in -90..90"),
+])
+def test_bad_priors_are_one_line_errors(args, match, capsys):
+    assert main(["calibrate", shared(BROAD01), "--accel-convention", "specific-force", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert match in err[-1]
+
+
+def test_detection_errors_name_the_file(tmp_path, capsys):
+    p = tmp_path / "allnan.csv"
+    p.write_text("ax,ay,az,mx,my,mz\nnan,nan,nan,nan,nan,nan\nnan,0,1,0.2,0,0.4\n")
+    assert main(["calibrate", str(p)]) == 2
+    assert f"{p}: accelerometer: no finite samples" in capsys.readouterr().err

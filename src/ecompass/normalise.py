@@ -53,7 +53,21 @@ def _choice(name, value, enum):
         raise UserError(f"--{name.replace('_', '-')} {value!r}: use one of {allowed}") from None
 
 
-def normalise(rec: Recording, accel_convention: str | None = None, mag_units: str | None = None,
+def normalise(rec: Recording, *args, **kwargs) -> Normalised:
+    """Resolve conventions and bring a recording into body axes, g and Gauss.
+
+    See :func:`_normalise` for the parameters; errors name the file.
+    """
+    try:
+        return _normalise(rec, *args, **kwargs)
+    except UserError as e:
+        msg = str(e)
+        if rec.source and not msg.startswith(rec.source) and not msg.startswith("--"):
+            raise UserError(f"{rec.source}: {msg}") from None
+        raise
+
+
+def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: str | None = None,
               accel_units: str | None = None, accel_axes: str | None = None,
               mag_axes: str | None = None, frame: str | None = None,
               inclination_deg: float | None = None) -> Normalised:

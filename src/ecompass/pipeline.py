@@ -12,6 +12,7 @@ import numpy as np
 from . import io
 from .apply import apply_calibration
 from .calfile import Calibration
+from .errors import UserError
 from .fit import fit_calibration, valid_rows
 from .heading import heading_deg, roll_pitch_deg
 from .normalise import Normalised, normalise
@@ -92,6 +93,12 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
     """
     from .quality import add_reason, report_lines
     from .segments import choose, detect_segments
+
+    if field_strength is not None and not (np.isfinite(field_strength) and field_strength > 0):
+        raise UserError(f"--field {field_strength}: the field strength must be a positive number of Gauss "
+                        "(the Earth's is 0.25-0.65 G)")
+    if inclination_deg is not None and not (np.isfinite(inclination_deg) and abs(inclination_deg) <= 90):
+        raise UserError(f"--inclination {inclination_deg}: give degrees in -90..90, positive down")
 
     ok = valid_rows(norm.down, norm.mag)
     idx = np.flatnonzero(ok)
