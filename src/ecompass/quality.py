@@ -128,7 +128,7 @@ def motion_hints(rot: dict, three_d: bool = True) -> list:
 
 def _parameter_sigma(res, field_g):
     """1-sigma of the output offset (Gauss) and matrix entries from the fit covariance."""
-    from .fit import _final_matrix
+    from .fit.result import _final_matrix
     from .fit.geometric import unpack
 
     f = res.fit

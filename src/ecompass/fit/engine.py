@@ -1,0 +1,219 @@
+"""The public entry point :func:`fit_calibration`: checks, the choice between
+the 3-D and 2-D paths, the refusals, and the final statistics over all samples."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..apply import apply_calibration
+from ..errors import UserError
+from ..heading import horizontal_field
+from ..quality import angle_coverage_deg
+from . import select
+from .ellipsoid import CHUNK
+from .fit2d import _fit_2d
+from .fit3d import _fit_3d
+from .geometric import Priors, Problem, gain, residual_parts, unpack
+from .planar import level_rotation, note_2d_fit, tilt_deg
+from .residual import _inflation, _norm_residual_pct, residual_pct
+from .result import CalibrationRefused, FitResult, _final_matrix, _polar
+from .robust import REJECT_SIGMA
+from .samples import MAX_FIT, thin_rows, valid_rows
+from .static import static_mask, unit_down
+from .uncertainty import noise_heading_error, z_offset_sensitivity
+
+MODELS = ("auto", "offset", "diagonal", "full", "2d", "note-2d")
+ALIGN = ("auto", "on", "off")
+MIN_SAMPLES = {"offset": 4, "diagonal": 7, "full": 10, "2d": 6, "note-2d": 3, "auto": 4}
+#: Quasi-static tilts (95th percentile, degrees) below which data count as planar.
+PLANAR_TILT_DEG = 12.0
+#: Least heading coverage (degrees of azimuth of the horizontal field) for a 2-D fit.
+MIN_AZIMUTH_DEG = 90.0
+#: Above this expected heading error (degrees, at level) an explicitly asked-for
+#: model is refused rather than written.
+REFUSE_DEG = 5.0
+
+
+def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
+                    field_strength: float | None = None, inclination_deg: float | None = None,
+                    align: str = "auto", gyro: np.ndarray | None = None,
+                    max_fit: int = MAX_FIT, assess: bool = True) -> FitResult:
+    """Fit a calibration.
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, body axes, g.
+    mag : numpy.ndarray, shape (N, 3)
+        Raw field, Gauss, body axes.
+    model : {"auto", "offset", "diagonal", "full", "2d", "note-2d"}
+    field_strength : float, optional
+        Known field strength, Gauss: ``M`` is scaled so ``|m_cal|`` equals it,
+        and the ``2d`` model uses it for the z offset.
+    inclination_deg : float, optional
+        Known inclination, degrees, positive down (``2d`` z offset; checked
+        against the fitted dip otherwise).
+    align : {"auto", "on", "off"}
+        Magnetometer-to-accelerometer rotation.
+    gyro : numpy.ndarray, shape (N, 3), optional
+        Body rates, rad/s (sharpens the quasi-static gate).
+    max_fit : int
+        Samples in the nonlinear fits (thinned in time beyond this).
+    assess : bool
+        Compute the quality report (:func:`ecompass.quality.assess`).
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    CalibrationRefused
+        When the data do not determine any model (or the one asked for).
+    """
+    if model not in MODELS:
+        raise UserError(f"--model {model!r}: use one of {'|'.join(MODELS)}")
+    if align not in ALIGN:
+        raise UserError(f"--align {align!r}: use one of {'|'.join(ALIGN)}")
+    down = np.asarray(down, float)
+    mag = np.asarray(mag, float)
+    ok = valid_rows(down, mag)
+    down, mag = down[ok], mag[ok]
+    gyro = None if gyro is None else np.asarray(gyro, float)[ok]
+    n = len(mag)
+    need = MIN_SAMPLES[model] * 3
+    if n < need:
+        raise CalibrationRefused(f"only {n} usable samples", [
+            f"samples: the {model} model needs at least {need}; record more samples while turning the sensor"])
+    priors = Priors(inclination_deg=inclination_deg, field_g=field_strength)
+    before = residual_pct(mag)
+    if model == "note-2d":
+        b, m, details = note_2d_fit(down, mag)
+        cal = apply_calibration(mag, b, m)
+        if field_strength:
+            m = m * field_strength / np.linalg.norm(cal, axis=1).mean()
+            cal = apply_calibration(mag, b, m)
+        res = FitResult("note-2d", b, m, float(np.linalg.norm(cal, axis=1).mean()), residual_pct(cal),
+                        before, n, 0, False, dict(details, selection=["note-2d: the application note's method"]))
+        if assess:
+            from ..quality import assess as _assess
+            res.quality = _assess(down, mag, res, gyro=gyro, priors=priors)
+        return res
+
+    qs = static_mask(down, gyro)
+    rows = thin_rows(n, max_fit)
+    prob = Problem(mag[rows], unit_down(down[rows]), qs[rows])
+    log = []
+    dq = down[qs] if np.count_nonzero(qs) >= 10 else down
+    dq = dq[::max(1, len(dq) // 20000)]
+    tilts = tilt_deg(dq, level_rotation(dq))
+    tilt95 = float(np.percentile(tilts, 95))
+    planar = tilt95 < PLANAR_TILT_DEG
+    details = {"tilt95_deg": tilt95, "static_samples": int(np.count_nonzero(qs)), "fit_samples": int(len(rows))}
+    fit = None
+    table = {}
+    infl = 1.0
+    refusal = []
+    if model in ("offset", "diagonal", "full") and planar:
+        refusal.append(f"coverage: the tilts stay within {tilt95:.1f} deg of level (95th percentile), which "
+                       f"cannot determine the 3-D {model} model; use --model 2d (or auto), or tilt the "
+                       "sensor through large angles")
+        raise _refuse(down, mag, qs, f"cannot fit the {model} model", refusal, planar, None, tilt95)
+    if model in ("offset", "diagonal", "full") or (model == "auto" and not planar):
+        models = ("none", "offset", "diagonal", "full") if model == "auto" else (model,)
+        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log)
+        if model == "auto":
+            for name, (e0, e30, det) in table.items():
+                log.insert(0, f"{name}: expected heading error from parameter uncertainty {e0:.2f} deg level, "
+                              f"{e30:.2f} deg at 30 deg tilt (independent samples): {'determined' if det else 'NOT determined'}")
+            if fit is None:
+                log.append("no 3-D model is determined by these data (coverage); trying 2d")
+        elif fit is not None and table.get(fit.spec.name(), (0, 0))[0] > REFUSE_DEG:
+            e0 = table[fit.spec.name()][0]
+            refusal.append(f"coverage: the {model} model is not determined by these data (expected heading "
+                           f"error {e0:.0f} deg at level)")
+            fit = None
+        if fit is None and model != "auto":
+            raise _refuse(down, mag, qs, f"cannot fit the {model} model", refusal, planar, None, tilt95)
+    elif model == "2d":
+        log.append("2d model (--model 2d)")
+    else:
+        log.append(f"tilts within {tilt95:.1f} deg of level (95th percentile): planar data, 2d model")
+    if fit is None:
+        if align == "on":
+            log.append("alignment: not fitted for the 2d model (level turns cannot tell a rotation about "
+                       "the vertical from a heading offset)")
+        fit, info = _fit_2d(down, mag, qs, prob, priors, log, rows)
+        if fit is None:
+            raise _refuse(down, mag, qs, "cannot calibrate these data", refusal, planar, None, tilt95)
+        infl = _inflation(np.where(fit.inlier1, residual_parts(fit.p, fit.spec, prob)[0], np.nan))
+        e0, e30 = select.heading_uncertainty(fit)
+        table["2d"] = (e0, e30, e0 <= select.DETERMINED_DEG)
+        b2, m2, _ = unpack(fit.p, fit.spec)
+        h = horizontal_field(prob.down[prob.use_dip] if prob.use_dip.any() else prob.down,
+                             apply_calibration(prob.mag[prob.use_dip] if prob.use_dip.any() else prob.mag, b2, m2))
+        az = angle_coverage_deg(np.arctan2(h[:, 1], h[:, 0]))
+        if az < MIN_AZIMUTH_DEG:
+            refusal.append(f"coverage: a 2-D calibration needs the heading to turn through at least "
+                           f"{MIN_AZIMUTH_DEG:.0f} deg (a full circle for a good one); these data turn through "
+                           f"{az:.0f} deg")
+        elif e0 > select.DETERMINED_DEG:
+            refusal.append(f"coverage: not even the 2d model is determined (the parameter uncertainty "
+                           f"leaves {e0:.1f} deg of heading error at level)")
+        if az < MIN_AZIMUTH_DEG or e0 > select.DETERMINED_DEG:
+            raise _refuse(down, mag, qs, "cannot calibrate these data", refusal, planar, fit, tilt95)
+    # Every sample: residual and rejection count.
+    b, mn, mu = unpack(fit.p, fit.spec)
+    mout = _final_matrix(mn, fit.spec.model, field_strength)
+    r_all = np.empty(n)
+    norms = np.empty(n)
+    for i in range(0, n, CHUNK):          # magnitude residual only: no gravity needed
+        mc = mag[i:i + CHUNK]
+        r_all[i:i + CHUNK] = residual_parts(fit.p, fit.spec, Problem(mc, mc, np.zeros(len(mc), bool)))[0]
+        norms[i:i + CHUNK] = np.linalg.norm(apply_calibration(mc, b, mout), axis=1)
+    inl = np.abs(r_all) < REJECT_SIGMA * fit.sigma1
+    norms = norms[inl]
+    e0, e30 = select.heading_uncertainty(fit, infl)
+    details.update({
+        "selection": log,
+        "candidates": {k: {"heading_error_level_deg": v[0], "heading_error_30deg_deg": v[1], "determined": v[2]}
+                       for k, v in table.items()},
+        "inflation": infl,
+        "dip_deg": float(np.degrees(np.arcsin(np.clip(mu, -1, 1)))),
+        "sigma_field_g": fit.sigma1,
+        "sigma_field_rel": fit.sigma1 * gain(mn),
+        "sigma_dip": fit.sigma2,
+        "heading_error_level_deg": e0,
+        "heading_error_30deg_deg": e30,
+        "heading_noise_deg": noise_heading_error(fit.sigma1 * gain(mn), mu),
+        "aligned": fit.spec.align,
+    })
+    details.update({k: v for k, v in fit.extra.items()})
+    if fit.spec.align:
+        r, s = _polar(mout)
+        details["alignment_rotation"] = r
+        details["alignment_deg"] = float(np.degrees(np.linalg.norm(Rotation.from_matrix(r).as_rotvec())))
+        details["soft_iron_symmetric"] = s
+    if fit.spec.model == "2d":
+        details["level_rotation"] = fit.spec.level
+        details["z_offset_held_g"] = fit.spec.bz
+        details["z_heading_deg_per_0.01G_at_30deg"] = z_offset_sensitivity(fit.p, fit.spec, 30.0, 0.01)
+        details["soft2d"] = fit.spec.soft2d
+    res = FitResult(fit.spec.model, np.asarray(b, float), np.asarray(mout, float),
+                    float(norms.mean()), _norm_residual_pct(norms), before, n,
+                    int(n - np.count_nonzero(inl)), fit.spec.align, details, {}, fit)
+    if assess:
+        from ..quality import assess as _assess
+        res.quality = _assess(down, mag, res, gyro=gyro, priors=priors, static=qs)
+    return res
+
+
+def _refuse(down, mag, qs, summary, reasons, planar, fit=None, tilt95=None):
+    from ..quality import refusal_reasons
+
+    out = list(reasons) + refusal_reasons(down, mag, qs, planar, fit, tilt95)
+    seen = []
+    for r in out:
+        if r not in seen:
+            seen.append(r)
+    return CalibrationRefused(summary, seen)
