@@ -78,10 +78,6 @@ def _fit_2d(down, mag, qs, prob: Problem, priors: Priors, log: list, rows):
     return chosen, info
 
 
-def _has_z_prior(priors: Priors) -> bool:
-    return priors.inclination_deg is not None or bool(priors.field_g)
-
-
 def _z_offset_from_priors(priors: Priors, rh: float, mz: float):
     """Level-frame z offset (Gauss) implied by a known inclination or field, or ``None``.
 
