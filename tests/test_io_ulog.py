@@ -103,7 +103,7 @@ def test_broken_files_give_one_line_errors(tmp_path, capsys, how):
 
 # ---------------------------------------------------------------- newer-PX4 topics, written here
 
-_TYPES = {"uint64_t": "Q", "uint32_t": "I", "float": "f"}
+_TYPES = {"uint64_t": "Q", "uint32_t": "I", "int32_t": "i", "float": "f", "bool": "?"}
 
 
 def write_ulog(path, topics, params=None):
@@ -164,9 +164,16 @@ def test_sensor_mag_instances_are_selected_with_instance(tmp_path):
     r1 = io.read(p, instance=1)
     assert r1.info["topics"]["mag"] == "sensor_mag[1]"
     np.testing.assert_allclose(r1.mag[:, [0, 2]], np.tile([-0.1, 0.45], (len(r1), 1)), atol=1e-6)
-    # sensor_mag is in the sensor frame: the reader says which rotation PX4 would still apply.
-    assert any("CAL_MAG1_ROT=2" in n for n in r1.info["notes"])
+    # CAL_MAG1_ROT is set but no CAL_MAGn_ID names device 3: PX4's slot for it is unknown,
+    # so the raw axes are kept (checked above) and the note says how to override.
+    note = next(n for n in r1.info["notes"] if n.startswith("sensor_mag[1] device 3:"))
+    assert "rotation unknown" in note and "--mag-axes" in note
     assert not any("CAL_MAG0_ROT" in n for n in r0.info["notes"])
+    # The accelerometer (internal: no CAL_ACCn slot) gets SENS_BOARD_ROT = 0, so only the
+    # magnetometer is off the body axes, and the reader says so.
+    assert ("sensor_accel[0] device 1: rotated into body FRD by SENS_BOARD_ROT = 0 (ROTATION_NONE; internal, "
+            "assumed: no CAL_ACCn_ID equals the device id)") in r1.info["notes"]
+    assert any("accelerometer is in body axes but the magnetometer is not" in n for n in r1.info["notes"])
 
 
 def test_vehicle_magnetometer_is_preferred_and_topics_can_be_forced(tmp_path):
@@ -185,3 +192,141 @@ def test_missing_instance_lists_the_ones_there(tmp_path):
         io.read(p, instance=3)
     with pytest.raises(UserError, match="instance"):
         io.read(shared("px4/sample.ulg"), instance=1)
+
+
+# ---------------------------------------------------------------- PX4 sensor rotations
+
+# Independently written sensor-to-body matrices, v_body = R @ v_sensor (PX4 applies
+# get_rot_matrix(rotation) to the raw reading this way). ROTATION_YAW_90: the sensor's +x
+# axis points along body +y (right), so a field along sensor x reads as body y.
+YAW_90 = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]], float)
+ROLL_180 = np.diag([1.0, -1.0, -1.0])                 # upside down: y and z flip
+KNOWN = {
+    0: ("ROTATION_NONE", np.eye(3)),
+    2: ("ROTATION_YAW_90", YAW_90),
+    4: ("ROTATION_YAW_180", np.diag([-1.0, -1.0, 1.0])),
+    6: ("ROTATION_YAW_270", YAW_90.T),
+    8: ("ROTATION_ROLL_180", ROLL_180),
+    10: ("ROTATION_ROLL_180_YAW_90", np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1]], float)),
+    12: ("ROTATION_PITCH_180", np.diag([-1.0, 1.0, -1.0])),
+    16: ("ROTATION_ROLL_90", np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float)),
+    18: ("ROTATION_ROLL_90_YAW_90", np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], float)),
+    24: ("ROTATION_PITCH_90", np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]], float)),
+    1: ("ROTATION_YAW_45", np.array([[1, -1, 0], [1, 1, 0], [0, 0, np.sqrt(2)]]) / np.sqrt(2)),
+    38: ("ROTATION_ROLL_90_PITCH_68_YAW_293", None),
+}
+
+
+@pytest.mark.parametrize("index", sorted(KNOWN))
+def test_px4_rotation_table_against_known_matrices(index):
+    from ecompass.io.px4_rotation import rotation_matrix, rotation_name
+
+    name, want = KNOWN[index]
+    assert rotation_name(index) == name
+    got = rotation_matrix(index)
+    if want is not None:
+        np.testing.assert_allclose(got, want, atol=1e-12)
+    np.testing.assert_allclose(got @ got.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(got) == pytest.approx(1.0)
+
+
+def test_px4_rotation_table_is_complete_and_unknown_indices_raise():
+    from ecompass.io.px4_rotation import ROTATIONS, rotation_matrix
+
+    assert sorted(ROTATIONS) == list(range(48))
+    assert len({v[0] for v in ROTATIONS.values()}) == 48          # names are distinct
+    for bad in (-1, 48):
+        with pytest.raises(KeyError):
+            rotation_matrix(bad)
+
+
+MAG_DEV = 396809
+ACC_DEV = 1310988
+
+
+def _rotated_log(tmp_path, params, mag_dev=MAG_DEV, mag_extra=None):
+    """Body-frame truth turned into sensor-frame raw with the inverse of PX4's rotations.
+
+    The magnetometer is mounted ROTATION_YAW_90 (when external) and the board ROTATION_ROLL_180;
+    ``mag_extra`` adds fields (e.g. ``is_external``) to sensor_mag.
+    """
+    t = np.arange(1, 401) * 10000                     # 100 Hz, microseconds
+    s = t * 1e-6
+    mag_body = np.column_stack([0.2 * np.cos(s), 0.2 * np.sin(s), 0.4 + 0.01 * s])
+    acc_body = np.column_stack([0.5 * np.sin(s), -0.3 * np.cos(s), -9.7 + 0.01 * s])
+    mag_R = ROLL_180 if params.get("CAL_MAG0_ROT", 2) == -1 else YAW_90
+    mag_raw = mag_body @ mag_R                        # rows of R.T @ v: the sensor-frame reading
+    acc_raw = acc_body @ ROLL_180
+    # The accelerometer is sampled at the magnetometer times (plus one row each side), so the
+    # interpolated value at a magnetometer time is the stored sample itself.
+    t_acc = np.r_[t[0] - 5000, t, t[-1] + 5000]
+    acc_rows = np.vstack([acc_raw[:1], acc_raw, acc_raw[-1:]])
+    fields = XYZ + [f for f, _ in (mag_extra or [])]
+    mag_rows = [(int(ti), mag_dev, *map(float, m), *[v for _, v in (mag_extra or [])])
+                for ti, m in zip(t, mag_raw)]
+    acc = [(int(ti), ACC_DEV, *map(float, a)) for ti, a in zip(t_acc, acc_rows)]
+    p = write_ulog(tmp_path / "rot.ulg", [("sensor_accel", 0, XYZ, acc), ("sensor_mag", 0, fields, mag_rows)],
+                   params)
+    # Truth as stored: float32 raw mapped back exactly (a quarter turn is a signed permutation).
+    f32 = lambda a: a.astype(np.float32).astype(float)  # noqa: E731
+    return p, t * 1e-6, f32(mag_raw) @ mag_R.T, f32(acc_raw) @ ROLL_180.T
+
+
+def test_sensor_mag_and_accel_are_rotated_into_body_frd(tmp_path):
+    params = {"CAL_MAG0_ID": MAG_DEV, "CAL_MAG0_ROT": 2, "SENS_BOARD_ROT": 8,
+              "CAL_ACC0_ID": ACC_DEV, "CAL_ACC0_ROT": -1}
+    p, t, mag_body, acc_body = _rotated_log(tmp_path, params)
+    rec = io.read(p)
+    assert rec.info["topics"] == {"mag": "sensor_mag[0]", "accel": "sensor_accel"}
+    assert len(rec) == len(t)
+    np.testing.assert_allclose(rec.mag, mag_body, atol=1e-6)
+    np.testing.assert_allclose(rec.accel, acc_body, atol=1e-6)
+    notes = rec.info["notes"]
+    assert "sensor_mag[0] device 396809: rotated into body FRD by CAL_MAG0_ROT = 2 (ROTATION_YAW_90; external)" \
+        in notes
+    assert ("sensor_accel[0] device 1310988: rotated into body FRD by SENS_BOARD_ROT = 8 "
+            "(ROTATION_ROLL_180; internal: CAL_ACC0_ROT = -1)") in notes
+    assert any("before its CAL_MAG* calibration" in n and "not applied" in n for n in notes)
+    assert not any("body axes but" in n for n in notes)
+    # The raw field really was off the body axes: without the rotation it would not match.
+    assert np.abs(rec.mag - mag_body @ YAW_90).max() > 0.1          # mag_body @ YAW_90: the raw rows
+
+
+def test_internal_magnetometer_uses_the_board_rotation(tmp_path):
+    # A device id above 2^31 is stored by PX4 as a negative int32 parameter.
+    dev = 2**31 + 777
+    params = {"CAL_MAG0_ID": dev - 2**32, "CAL_MAG0_ROT": -1, "SENS_BOARD_ROT": 8}
+    p, _, mag_body, acc_body = _rotated_log(tmp_path, params, mag_dev=dev)
+    rec = io.read(p)
+    np.testing.assert_allclose(rec.mag, mag_body, atol=1e-6)
+    np.testing.assert_allclose(rec.accel, acc_body, atol=1e-6)
+    assert (f"sensor_mag[0] device {dev}: rotated into body FRD by SENS_BOARD_ROT = 8 "
+            "(ROTATION_ROLL_180; internal: CAL_MAG0_ROT = -1)") in rec.info["notes"]
+
+
+def test_is_external_field_decides_internal_without_a_slot(tmp_path):
+    # Newer sensor_mag logs is_external; an internal magnetometer needs no CAL_MAGn slot.
+    params = {"CAL_MAG0_ROT": -1, "SENS_BOARD_ROT": 8}
+    p, _, mag_body, _ = _rotated_log(tmp_path, params, mag_extra=[(("bool", "is_external"), False)])
+    rec = io.read(p)
+    np.testing.assert_allclose(rec.mag, mag_body, atol=1e-6)
+    assert (f"sensor_mag[0] device {MAG_DEV}: rotated into body FRD by SENS_BOARD_ROT = 8 "
+            "(ROTATION_ROLL_180; internal: sensor_mag.is_external is false)") in rec.info["notes"]
+
+
+def test_unknown_magnetometer_slot_keeps_the_raw_axes_and_says_how_to_override(tmp_path):
+    params = {"CAL_MAG0_ID": 12345, "CAL_MAG0_ROT": 2, "SENS_BOARD_ROT": 8}
+    p, _, mag_body, acc_body = _rotated_log(tmp_path, params)
+    rec = io.read(p)
+    np.testing.assert_allclose(rec.mag, mag_body @ YAW_90, atol=1e-6)     # raw = R.T @ body, unrotated
+    np.testing.assert_allclose(rec.accel, acc_body, atol=1e-6)
+    note = next(n for n in rec.info["notes"] if n.startswith(f"sensor_mag[0] device {MAG_DEV}:"))
+    assert "rotation unknown" in note and "CAL_MAGn_ID" in note and "--mag-axes" in note
+    assert any("accelerometer is in body axes but the magnetometer is not: give --mag-axes" in n
+               for n in rec.info["notes"])
+
+
+def test_vehicle_magnetometer_note_says_px4_calibrated_it(tmp_path):
+    rec = io.read(_newer_log(tmp_path, with_vehicle_mag=True))
+    assert any("vehicle_magnetometer instance 0" in n and "already calibrated by PX4" in n
+               for n in rec.info["notes"])

@@ -11,13 +11,22 @@ Where the magnetometer comes from, in order of preference:
    ``timestamp + magnetometer_timestamp_relative``.
 2. ``vehicle_magnetometer`` (newer PX4): body frame, calibrated, one
    instance per magnetometer.
-3. ``sensor_mag``: the driver's uncalibrated output, in the sensor frame
-   (``CAL_MAG{n}_ROT`` and ``SENS_BOARD_ROT`` not yet applied).
+3. ``sensor_mag``: the driver's raw output, *before* PX4's calibration,
+   in the sensor (board) frame. The reader rotates it into body FRD the
+   way PX4 does: the calibration slot is the ``CAL_MAGn_ID`` equal to the
+   sample's ``device_id``; an external magnetometer uses ``CAL_MAGn_ROT``,
+   an internal one (``CAL_MAGn_ROT = -1``, or ``is_external`` false) uses
+   ``SENS_BOARD_ROT``. The ``CAL_MAGn`` offsets and scales are deliberately
+   not applied: ecompass fits its own calibration to the raw field.
 
 ``mag_topic`` forces one of these; ``instance`` selects the magnetometer
 instance (``multi_id``). The accelerometer and gyro come from
 ``sensor_combined`` (body frame) when present, else ``sensor_accel`` /
-``sensor_gyro`` (``imu_topic="sensor_accel"`` forces that).
+``sensor_gyro`` (``imu_topic="sensor_accel"`` forces that), which are in the
+sensor frame and are rotated the same way (``CAL_ACCn_ROT`` /
+``CAL_GYROn_ROT`` for an external sensor, else ``SENS_BOARD_ROT``). The
+parameters are the log's initial ones; rotations are from
+:mod:`ecompass.io.px4_rotation`.
 """
 from __future__ import annotations
 
@@ -28,6 +37,7 @@ import numpy as np
 
 from ..errors import UserError
 from .align import align, to_recording
+from .px4_rotation import FIRST_VERSION_DEPENDENT, rotation_matrix, rotation_name
 
 CONVENTIONS = {"accel_convention": "specific-force", "accel_units": "m/s2", "mag_units": "gauss",
                "frame": "z-down", "accel_axes": "x,y,z", "mag_axes": "x,y,z"}
@@ -76,6 +86,99 @@ def _datasets(ulog) -> dict:
     return {(d.name, d.multi_id): d.data for d in ulog.data_list if len(d.data.get("timestamp", [])) > 0}
 
 
+#: PX4 calibration parameter stems: sensor_mag -> CAL_MAGn_*, sensor_accel -> CAL_ACCn_*, ...
+CAL_KIND = {"sensor_mag": "MAG", "sensor_accel": "ACC", "sensor_gyro": "GYRO"}
+
+
+def _device_id(d: dict) -> tuple[int | None, str]:
+    """The one ``device_id`` of a raw sensor topic, or None with the reason."""
+    if "device_id" not in d:
+        return None, "the topic has no device_id field"
+    ids = np.unique(np.asarray(d["device_id"], np.int64))
+    ids = ids[ids != 0]
+    if len(ids) != 1:
+        return None, (f"it logs {len(ids)} different device ids" if len(ids) else "its device_id is 0")
+    return int(ids[0]), ""
+
+
+def _sensor_to_body(topic: str, mid: int, d: dict, params: dict, changed: set) -> tuple[np.ndarray | None, str]:
+    """How PX4 rotates a raw ``sensor_mag`` / ``sensor_accel`` / ``sensor_gyro`` reading into body FRD.
+
+    Parameters
+    ----------
+    topic : str
+        ``sensor_mag``, ``sensor_accel`` or ``sensor_gyro``.
+    mid : int
+        The topic instance (``multi_id``), for the note.
+    d : dict
+        The topic's data (``device_id`` and, for ``sensor_mag``, optionally ``is_external``).
+    params : dict
+        The ULog's initial parameters.
+    changed : set of str
+        Names of parameters changed during the log.
+
+    Returns
+    -------
+    (numpy.ndarray or None, str)
+        ``R`` (dimensionless, ``v_body = R @ v_sensor``) and the note saying
+        what was applied; ``R`` is None when the rotation cannot be determined.
+    """
+    kind = CAL_KIND[topic]
+    what = f"{topic}[{mid}]"
+    dev, why = _device_id(d)
+    if dev is None:
+        return None, f"{what}: rotation unknown ({why})"
+    what = f"{what} device {dev}"
+    # PX4 stores the uint32 device id in an int32 parameter: compare modulo 2^32.
+    slots = sorted(int(k[len(f"CAL_{kind}"):-len("_ID")]) for k, v in params.items()
+                   if k.startswith(f"CAL_{kind}") and k.endswith("_ID")
+                   and k[len(f"CAL_{kind}"):-len("_ID")].isdigit() and (int(v) & 0xFFFFFFFF) == dev)
+    slot = slots[0] if slots else None
+    cal_rot_name = None if slot is None else f"CAL_{kind}{slot}_ROT"
+    cal_rot = None if slot is None else params.get(cal_rot_name)
+    external = None
+    if "is_external" in d and len(d["is_external"]):
+        external = bool(np.asarray(d["is_external"])[0])
+    elif cal_rot is not None:
+        external = int(cal_rot) >= 0        # PX4 keeps CAL_xn_ROT = -1 for internal sensors
+    elif topic != "sensor_mag" or slot is not None:
+        # IMUs are almost always on the board; a matched magnetometer slot without a
+        # ROT parameter is an older PX4's internal one.
+        external = False
+    if external is None:
+        return None, (f"{what}: rotation unknown (no CAL_{kind}n_ID parameter equals the device id, so "
+                      f"neither CAL_{kind}n_ROT nor SENS_BOARD_ROT can be chosen)")
+    if external:
+        if cal_rot is None:
+            return None, (f"{what}: rotation unknown (an external sensor, but no CAL_{kind}n_ROT for it"
+                          f"{'' if slot is None else f': CAL_{kind}{slot}_ID matches and {cal_rot_name} is absent'})")
+        used, value, how = cal_rot_name, int(cal_rot), "external"
+    else:
+        if "SENS_BOARD_ROT" not in params:
+            return None, f"{what}: rotation unknown (an internal sensor, but the log has no SENS_BOARD_ROT)"
+        used, value = "SENS_BOARD_ROT", int(params["SENS_BOARD_ROT"])
+        how = "internal" + (f": {cal_rot_name} = {int(cal_rot)}" if cal_rot is not None else
+                            ": sensor_mag.is_external is false" if "is_external" in d else
+                            f", assumed: no CAL_{kind}n_ROT for it" if slot is not None else
+                            f", assumed: no CAL_{kind}n_ID equals the device id")
+    try:
+        rot = rotation_matrix(value)
+    except KeyError:
+        return None, f"{what}: rotation unknown ({used} = {value} is not a PX4 rotation this reader knows)"
+    note = f"{what}: rotated into body FRD by {used} = {value} ({rotation_name(value)}; {how})"
+    if value >= FIRST_VERSION_DEPENDENT:
+        note += ("; PX4 releases before about v1.12 numbered rotations from 26 on differently: if the axes "
+                 "look wrong, override with --mag-axes / --accel-axes")
+    if used in changed:
+        note += f"; {used} changed during the log, its initial value is used"
+    return rot, note
+
+
+def _rotate(v: np.ndarray | None, rot: np.ndarray | None) -> np.ndarray | None:
+    """``v_body = R @ v_sensor`` for every row; unchanged when either is None."""
+    return v if v is None or rot is None else v @ rot.T
+
+
 def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = None,
               imu_topic: str | None = None, **_ignored):
     """Read a PX4 ULog.
@@ -99,6 +202,9 @@ def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = No
     """
     ulog, printed = _open(path)
     data = _datasets(ulog)
+    params = dict(ulog.initial_parameters)
+    changed = {name for _, name, _ in getattr(ulog, "changed_parameters", [])}
+    mag_rot = acc_rot = None        # sensor-to-body rotations applied to raw topics
     names = sorted({n for n, _ in data})
     notes = []
     if ulog.file_corruption or "corruption" in printed.lower():
@@ -153,17 +259,18 @@ def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = No
     elif src == "vehicle_magnetometer":
         t_mag = _sample_time_us(d) * 1e-6
         mag = _array3(d, "magnetometer_ga")
-        notes.append(f"magnetometer: vehicle_magnetometer instance {mid} (body frame, PX4's calibration applied)")
+        notes.append(f"magnetometer: vehicle_magnetometer instance {mid} (body frame, already calibrated by "
+                     "PX4: CAL_MAG* offsets, scales and rotation applied onboard; --mag-topic sensor_mag reads "
+                     "the raw field)")
     else:
         t_mag = _sample_time_us(d) * 1e-6
         mag = _vec(d, ["x", "y", "z"])
-        rot = {k: v for k, v in ulog.initial_parameters.items()
-               if k in (f"CAL_MAG{mid}_ROT", "SENS_BOARD_ROT") and v not in (0, -1)}
-        notes.append(f"magnetometer: sensor_mag instance {mid} (the driver's uncalibrated output, sensor frame)")
-        if rot:
-            notes.append("PX4 rotates this magnetometer into the body frame later ("
-                         + ", ".join(f"{k}={v}" for k, v in rot.items())
-                         + "); pass --mag-axes (and --accel-axes) for that rotation")
+        notes.append(f"magnetometer: sensor_mag instance {mid} (PX4's raw reading, before its CAL_MAG* "
+                     "calibration, in the sensor frame; the offsets and scales are not applied)")
+        mag_rot, note = _sensor_to_body("sensor_mag", mid, d, params, changed)
+        mag = _rotate(mag, mag_rot)
+        notes.append(note if mag_rot is not None else
+                     note + "; the magnetometer stays in its sensor axes: give --mag-axes to map them onto the body")
 
     # IMU
     imu_src = imu_topic
@@ -188,16 +295,30 @@ def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = No
             raise UserError(f"{path}: no accelerometer in the ULog (topics with data: {', '.join(names)}); "
                             "log sensor_combined or sensor_accel")
         t_imu = _sample_time_us(ds) * 1e-6
+        notes.append(f"accelerometer: sensor_accel instance {aid} (PX4's raw reading, in the sensor frame)")
+        acc_rot, note = _sensor_to_body("sensor_accel", aid, ds, params, changed)
+        acc = _rotate(acc, acc_rot)
+        notes.append(note if acc_rot is not None else
+                     note + "; the accelerometer stays in its sensor axes: give --accel-axes to map them onto the body")
         gyro = None
         gs = data.get(("sensor_gyro", aid))
         if gs is not None and _vec(gs, ["x", "y", "z"]) is not None:
             # Put the gyro on the accelerometer times first; align then interpolates both.
             tg = _sample_time_us(gs) * 1e-6
             g = _vec(gs, ["x", "y", "z"])
+            gyro_rot, note = _sensor_to_body("sensor_gyro", aid, gs, params, changed)
+            g = _rotate(g, gyro_rot)
             o = np.argsort(tg, kind="stable")
             gyro = np.column_stack([np.interp(t_imu, tg[o], g[o, j], left=np.nan, right=np.nan) for j in range(3)])
-        notes.append(f"accelerometer: sensor_accel instance {aid} (sensor frame)"
-                     + ("; gyro: sensor_gyro" if gyro is not None else ""))
+            notes.append("gyro: sensor_gyro; " + note
+                         + ("" if gyro_rot is not None else "; the gyro stays in its sensor axes"))
+    # Both streams must be on the same axes for tilt compensation.
+    mag_body = src != "sensor_mag" or mag_rot is not None
+    acc_body = imu_src == "sensor_combined" or acc_rot is not None
+    if mag_body != acc_body:
+        notes.append(f"the {'magnetometer' if mag_body else 'accelerometer'} is in body axes but the "
+                     f"{'accelerometer' if mag_body else 'magnetometer'} is not: give "
+                     f"{'--accel-axes' if mag_body else '--mag-axes'} to put it on the body axes")
 
     al = align(t_mag, mag, t_imu, acc, gyro)
     info = {"format_detail": "PX4 ULog", "topics": {"mag": f"{src}[{mid}]", "accel": imu_src},
