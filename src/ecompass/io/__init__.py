@@ -13,7 +13,6 @@ import re
 
 from ..errors import UserError
 from ..recording import Recording
-from . import table
 
 # extension -> (module, function); modules are imported only when used so the
 # heavy field libraries stay optional.
