@@ -69,3 +69,16 @@ def test_detection_errors_name_the_file(tmp_path, capsys):
     p.write_text("ax,ay,az,mx,my,mz\nnan,nan,nan,nan,nan,nan\nnan,0,1,0.2,0,0.4\n")
     assert main(["calibrate", str(p)]) == 2
     assert f"{p}: accelerometer: no finite samples" in capsys.readouterr().err
+
+
+def test_data_that_are_not_a_steady_field_are_refused(tmp_path, capsys):
+    import numpy as np
+
+    p = tmp_path / "noise.csv"
+    rows = np.random.default_rng(0).normal(size=(200, 6))
+    np.savetxt(p, rows, delimiter=",", header="ax,ay,az,mx,my,mz", comments="")
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(p), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "residual: the field magnitude still varies by" in err and "no calibration written" in err
+    assert not out.exists()

@@ -32,6 +32,9 @@ MIN_AZIMUTH_DEG = 90.0
 #: Above this expected heading error (degrees, at level) an explicitly asked-for
 #: model is refused rather than written.
 REFUSE_DEG = 5.0
+#: Residual (RMS of |m_cal| - mean, % of the mean) beyond which the data are refused.
+#: Real calibrated logs leave 1-5 %; ArduPilot and MotionCal reject above about 3.5-5 %.
+MAX_RESIDUAL_PCT = 15.0
 
 
 def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
@@ -202,6 +205,13 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     res = FitResult(fit.spec.model, np.asarray(b, float), np.asarray(mout, float),
                     float(norms.mean()), _norm_residual_pct(norms), before, n,
                     int(n - np.count_nonzero(inl)), fit.spec.align, details, {}, fit)
+    if res.residual_pct > MAX_RESIDUAL_PCT:
+        # No calibration of a magnetometer in a steady field leaves this much: the data are something else.
+        raise _refuse(down, mag, qs, "cannot calibrate these data", [
+            f"residual: the field magnitude still varies by {res.residual_pct:.0f} % after the best fit "
+            f"({res.model}); a magnetometer in a steady field varies by a few percent at most: check that "
+            "the columns are the magnetometer's (and --mag-axes, --mag-units), and that nothing magnetic "
+            "moved near the sensor during the recording"], planar, fit, tilt95)
     if assess:
         from ..quality import assess as _assess
         res.quality = _assess(down, mag, res, gyro=gyro, priors=priors, static=qs)
