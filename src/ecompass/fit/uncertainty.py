@@ -33,6 +33,20 @@ def _wrap(d):
     return (d + 180.0) % 360.0 - 180.0
 
 
+def _test_readings(p: np.ndarray, spec: Spec, tilt_deg: float):
+    """Raw readings that the fitted calibration turns into a unit field at the fitted dip.
+
+    Returns ``(b, M, down, raw)`` over :func:`test_attitudes` at ``tilt_deg``.
+    """
+    b, m, mu = unpack(p, spec)
+    dip = np.arcsin(np.clip(mu, -1.0, 1.0))
+    f = np.array([np.cos(dip), 0.0, np.sin(dip)])
+    inv = test_attitudes(tilt_deg).inv()
+    down = inv.apply([0.0, 0.0, 1.0])
+    raw = inv.apply(f) @ np.linalg.inv(m).T + b
+    return b, m, down, raw
+
+
 def heading_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float) -> np.ndarray:
     """Derivative of the heading (degrees) with respect to each parameter.
 
@@ -44,16 +58,9 @@ def heading_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float) -> np.ndarra
     -------
     numpy.ndarray, shape (n_attitudes, n_params)
     """
-    b, m, mu = unpack(p, spec)
-    dip = np.arcsin(np.clip(mu, -1.0, 1.0))
-    f = np.array([np.cos(dip), 0.0, np.sin(dip)])
-    rot = test_attitudes(tilt_deg)
-    inv = rot.inv()
-    down = inv.apply([0.0, 0.0, 1.0])
-    h = inv.apply(f)
-    raw = h @ np.linalg.inv(m).T + b
+    b, m, down, raw = _test_readings(p, spec, tilt_deg)
     k = len(p)
-    out = np.zeros((len(rot), k))
+    out = np.zeros((len(down), k))
     for j in range(k - 1):          # mu does not enter the calibration
         step = 1e-6 * max(1.0, abs(p[j]))
         pp = np.array(p, float)
@@ -98,13 +105,7 @@ def noise_heading_error(sigma_rel: float, mu: float) -> float:
 
 def z_offset_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float = 30.0, dz_g: float = 0.01) -> float:
     """RMS heading change (degrees) at ``tilt_deg`` for a level-frame z offset error of ``dz_g`` Gauss."""
-    b, m, mu = unpack(p, spec)
-    dip = np.arcsin(np.clip(mu, -1.0, 1.0))
-    f = np.array([np.cos(dip), 0.0, np.sin(dip)])
-    rot = test_attitudes(tilt_deg)
-    inv = rot.inv()
-    down = inv.apply([0.0, 0.0, 1.0])
-    raw = inv.apply(f) @ np.linalg.inv(m).T + b
+    b, m, down, raw = _test_readings(p, spec, tilt_deg)
     up = spec.level if spec.level is not None else np.eye(3)
     shift = up.T @ np.array([0.0, 0.0, dz_g])
     h0 = heading_deg(down, (raw - b) @ m.T)
