@@ -135,6 +135,15 @@ def axes_note(cal: Calibration, target: str, axes: str, where: str) -> list:
             f"{where}; use --axes sensor for the magnetometer's own axes"]
 
 
+def field_ut(cal: Calibration, target: str, warnings: list) -> float:
+    """The calibration's field strength in uT for targets that store it (0, with a warning, if unknown)."""
+    b = cal.field_strength * 100.0  # Gauss -> uT
+    if not np.isfinite(b):
+        warnings.append(f"{target}: the calibration has no field strength; B is written as 0")
+        return 0.0
+    return float(b)
+
+
 def is_symmetric(m: np.ndarray) -> bool:
     m = np.asarray(m, float)
     return float(np.linalg.norm(m - m.T)) <= SYMMETRIC_RTOL * max(float(np.linalg.norm(m)), 1e-300)

@@ -20,7 +20,8 @@ import numpy as np
 
 from ..calfile import Calibration
 from ..errors import UserError
-from .common import Export, axes_note, check_axes, check_units, header_lines, in_target_frame, symmetric_matrix
+from .common import (Export, axes_note, check_axes, check_units, field_ut, header_lines, in_target_frame,
+                     symmetric_matrix)
 
 NAME = "motioncal"
 SUMMARY = "MotionCal's 68-byte calibration packet (CRC-16) and the Cal1:/Cal2: lines (uT, invW (raw - V))"
@@ -93,10 +94,7 @@ def numbers(cal: Calibration, units=None, axes=None, **_):
     axes = check_axes(axes, DEFAULT_AXES)
     v, m, p = in_target_frame(cal, units, axes)
     invw, warnings = symmetric_matrix(NAME, m, "the packet carries only six soft-iron values")
-    b = cal.field_strength * 100.0  # Gauss -> uT
-    if not np.isfinite(b):
-        warnings.append(f"{NAME}: the calibration has no field strength; B is sent as 0")
-        b = 0.0
+    b = field_ut(cal, NAME, warnings)
     notes = [f"{NAME}: the packet's accelerometer and gyroscope offsets are sent as 0 "
              "(ecompass calibrates the magnetometer only); a device that stores them overwrites its own"]
     notes += axes_note(cal, NAME, axes, "MotionCal works on the raw values the device prints")

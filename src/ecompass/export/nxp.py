@@ -17,7 +17,7 @@ import numpy as np
 from ..calfile import Calibration
 from ..errors import UserError
 from .common import (NUMBER_RE, Export, axes_note, c_float, check_axes, check_units, floats_in, header_lines,
-                     in_target_frame)
+                     field_ut, in_target_frame)
 
 NAME = "nxp"
 SUMMARY = "NXP sensor fusion V, invW, B (uT, invW (Bp - V)) as C initialisers"
@@ -32,10 +32,7 @@ def numbers(cal: Calibration, units=None, axes=None, **_):
     axes = check_axes(axes, DEFAULT_AXES)
     v, m, p = in_target_frame(cal, units, axes)
     warnings = []
-    b = cal.field_strength * 100.0
-    if not np.isfinite(b):
-        warnings.append(f"{NAME}: the calibration has no field strength; B is written as 0")
-        b = 0.0
+    b = field_ut(cal, NAME, warnings)
     notes = [f"{NAME}: NXP's library keeps calibrating in the background and can replace these values "
              "with its own; load them after its initialisation"]
     notes += axes_note(cal, NAME, axes, "NXP applies V and invW after its driver maps the chip axes")
