@@ -327,28 +327,26 @@ def handedness(t: np.ndarray, down: np.ndarray, mag: np.ndarray, gyro: np.ndarra
     return {"checked": True, "ok": good, "agreement": agree, "samples": n, "reason": why}
 
 
+def _units(given: str | None, fmt_units: str | None, fmt: str, enum, detect, data, how: str):
+    """Units in the order given -> the format's -> detected, with the reason."""
+    if given and given != "auto":
+        return enum(given).value, "given"
+    if fmt_units and given != "auto":
+        return fmt_units, f"the {fmt} format's"
+    det = detect(data)
+    return det.value, how + det.reason
+
+
 def _as_g(rec: Recording, accel_units: str | None):
-    fmt_units = rec.conventions.get("accel_units")
-    if accel_units and accel_units != "auto":
-        units, why = AccelUnits(accel_units).value, "given"
-    elif fmt_units and accel_units != "auto":
-        units, why = fmt_units, f"the {rec.format} format's"
-    else:
-        det = detect_accel_units(rec.accel)
-        units, why = det.value, "detected: " + det.reason
+    units, why = _units(accel_units, rec.conventions.get("accel_units"), rec.format, AccelUnits,
+                        detect_accel_units, rec.accel, "detected: ")
     a = rec.accel / STANDARD_GRAVITY if units == AccelUnits.MPS2.value else rec.accel
     return a, units, why
 
 
 def _as_gauss(rec: Recording, mag_units: str | None):
-    fmt_units = rec.conventions.get("mag_units")
-    if mag_units and mag_units != "auto":
-        units, why = MagUnits(mag_units).value, "given"
-    elif fmt_units and mag_units != "auto":
-        units, why = fmt_units, f"the {rec.format} format's"
-    else:
-        det = detect_mag_units(rec.mag)
-        units, why = det.value, "detected from the field magnitude: " + det.reason
+    units, why = _units(mag_units, rec.conventions.get("mag_units"), rec.format, MagUnits,
+                        detect_mag_units, rec.mag, "detected from the field magnitude: ")
     return rec.mag * TO_GAUSS[MagUnits(units)], units, why
 
 
