@@ -129,7 +129,7 @@ def motion_hints(rot: dict, three_d: bool = True) -> list:
 def _parameter_sigma(res, field_g):
     """1-sigma of the output offset (Gauss) and matrix entries from the fit covariance."""
     from .fit.result import _final_matrix
-    from .fit.geometric import unpack
+    from .fit.geometric import central_difference, unpack
 
     f = res.fit
     if f is None:
@@ -140,14 +140,7 @@ def _parameter_sigma(res, field_g):
         b, m, _ = unpack(q, f.spec)
         return np.concatenate([b, _final_matrix(m, f.spec.model, field_g).ravel()])
 
-    j = np.zeros((12, len(p)))
-    for k in range(len(p) - 1):
-        h = 1e-7 * max(1.0, abs(p[k]))
-        a = p.copy()
-        c = p.copy()
-        a[k] += h
-        c[k] -= h
-        j[:, k] = (out(a) - out(c)) / (2 * h)
+    j = central_difference(out, p, 1e-7)
     infl = float(res.details.get("inflation_all", res.details.get("inflation", 1.0)))
     cov = j @ (f.cov * infl) @ j.T
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))

@@ -257,22 +257,36 @@ def _param_derivatives(p, spec: Spec):
     These are tiny functions of the parameters only, so differencing them is
     cheap and exact enough; the per-sample part of the Jacobian is analytic.
     """
-    k = len(p)
-    jb = np.zeros((3, k))
-    jm = np.zeros((9, k))
-    jmu = np.zeros(k)
+    def bm(q):
+        b, m, _ = unpack(q, spec)
+        return np.concatenate([b, m.ravel()])
+
+    j = central_difference(bm, p, 1e-7)
+    jmu = np.zeros(len(p))
     jmu[-1] = 1.0
-    for j in range(k - 1):
-        h = 1e-7 * max(1.0, abs(p[j]))
-        pp = np.array(p, float)
-        pm = np.array(p, float)
+    return j[:3], j[3:], jmu
+
+
+def central_difference(f, p, rel_step: float, diff=None) -> np.ndarray:
+    """``d f / d p_j`` by central differences, one column per parameter.
+
+    The last parameter (the dip cosine ``mu``) does not enter the
+    calibration, so its column is left at 0. Steps are ``rel_step`` times
+    ``max(1, |p_j|)``; ``diff(a, b)`` replaces ``a - b`` (for angles that wrap).
+    """
+    p = np.asarray(p, float)
+    out = None
+    for j in range(len(p) - 1):
+        h = rel_step * max(1.0, abs(p[j]))
+        pp = p.copy()
+        pm = p.copy()
         pp[j] += h
         pm[j] -= h
-        b1, m1, _ = unpack(pp, spec)
-        b0, m0, _ = unpack(pm, spec)
-        jb[:, j] = (b1 - b0) / (2 * h)
-        jm[:, j] = (m1 - m0).ravel() / (2 * h)
-    return jb, jm, jmu
+        d = f(pp) - f(pm) if diff is None else diff(f(pp), f(pm))
+        if out is None:
+            out = np.zeros(np.shape(d) + (len(p),))
+        out[..., j] = d / (2 * h)
+    return out
 
 
 def jacobian_parts(p, spec: Spec, prob: Problem):

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..heading import heading_deg
-from .geometric import Spec, unpack
+from .geometric import Spec, central_difference, unpack
 
 
 def test_attitudes(tilt_deg: float, headings: int = 24, directions: int = 8) -> Rotation:
@@ -58,21 +58,13 @@ def heading_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float) -> np.ndarra
     -------
     numpy.ndarray, shape (n_attitudes, n_params)
     """
-    b, m, down, raw = _test_readings(p, spec, tilt_deg)
-    k = len(p)
-    out = np.zeros((len(down), k))
-    for j in range(k - 1):          # mu does not enter the calibration
-        step = 1e-6 * max(1.0, abs(p[j]))
-        pp = np.array(p, float)
-        pm = np.array(p, float)
-        pp[j] += step
-        pm[j] -= step
-        b1, m1, _ = unpack(pp, spec)
-        b0, m0, _ = unpack(pm, spec)
-        h1 = heading_deg(down, (raw - b1) @ m1.T)
-        h0 = heading_deg(down, (raw - b0) @ m0.T)
-        out[:, j] = _wrap(h1 - h0) / (2 * step)
-    return out
+    _, _, down, raw = _test_readings(p, spec, tilt_deg)
+
+    def heading(q):
+        b, m, _ = unpack(q, spec)
+        return heading_deg(down, (raw - b) @ m.T)
+
+    return central_difference(heading, p, 1e-6, diff=lambda a, b: _wrap(a - b))
 
 
 def expected_heading_error(p: np.ndarray, spec: Spec, cov: np.ndarray, tilt_deg: float) -> float:
