@@ -84,7 +84,8 @@ def test_reader_gives_the_same_samples_as_the_ulog(px4_like):
     ul = io.read(shared("px4/sample.ulg"))
     assert df.format == "dataflash"
     assert df.conventions == {"accel_convention": "specific-force", "accel_units": "m/s2", "mag_units": "mgauss",
-                              "frame": "z-down", "accel_axes": "x,y,z", "mag_axes": "x,y,z"}
+                              "frame": "z-down", "accel_axes": "x,y,z", "mag_axes": "x,y,z",
+                              "gyro_units": "rad/s"}
     assert df.info["dropped"] == ul.info["dropped"]
     np.testing.assert_allclose(df.t, ul.t, atol=1e-9)
     # The log stores the corrected field: raw + offsets, whole milligauss.
@@ -199,3 +200,13 @@ def test_broken_logs_give_one_line_errors(px4_like, tmp_path, capsys, how):
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1 and str(p) in err and "Traceback" not in err
+
+
+def test_imu_stream_is_the_imu_messages_at_their_own_rate(px4_like):
+    df = io.read(px4_like["bin"])
+    ul = io.read(shared("px4/sample.ulg"))
+    assert df.conventions["gyro_units"] == "rad/s"
+    assert len(df.imu) == len(ul.imu) > 2 * len(df)
+    np.testing.assert_allclose(df.imu.t, ul.imu.t, atol=1e-9)
+    np.testing.assert_allclose(df.imu.gyro, ul.imu.gyro, rtol=1e-6, atol=1e-6)     # float32 in the log
+    np.testing.assert_allclose(df.imu.accel, ul.imu.accel, rtol=1e-6, atol=1e-5)

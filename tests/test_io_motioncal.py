@@ -41,7 +41,7 @@ def test_units_and_terminal_time_stamps(tmp_path):
     p.write_text("\n".join(rows) + "\n")
     rec = io.read(str(p))
     assert rec.format == "motioncal" and rec.has_time
-    assert rec.conventions == {"accel_units": "g", "mag_units": "ut"}
+    assert rec.conventions == {"accel_units": "g", "mag_units": "ut", "gyro_units": "rad/s"}
     np.testing.assert_allclose(np.diff(rec.t), 0.02, atol=1e-9)
     np.testing.assert_allclose(rec.accel[0], [0, 0, 1.0])
     np.testing.assert_allclose(rec.gyro[0], np.radians([10.0, 0, -1.0]))

@@ -26,7 +26,8 @@ def ros1():
 def test_ros1_bag_conventions_and_counts(ros1):
     assert ros1.format == "rosbag" and ros1.info["format_detail"] == "ROS1 bag"
     assert ros1.conventions == {"accel_convention": "specific-force", "accel_units": "m/s2", "mag_units": "tesla",
-                                "frame": "z-up", "accel_axes": "x,y,z", "mag_axes": "x,y,z"}
+                                "frame": "z-up", "accel_axes": "x,y,z", "mag_axes": "x,y,z",
+                                "gyro_units": "rad/s"}
     assert ros1.info["topics"] == {"accel": "/imu/data_raw", "mag": "/imu/mag"}
     assert ros1.info["messages"] == {"imu": 13964, "mag": 13964}
     # Every other magnetometer message is NaN (6974 valid, as in the CSV export); a quarter

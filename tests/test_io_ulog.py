@@ -30,7 +30,8 @@ def _pyulog_sensor_combined(path):
 def test_conventions_and_counts_of_the_real_log(px4):
     assert px4.format == "ulog"
     assert px4.conventions == {"accel_convention": "specific-force", "accel_units": "m/s2", "mag_units": "gauss",
-                               "frame": "z-down", "accel_axes": "x,y,z", "mag_axes": "x,y,z"}
+                               "frame": "z-down", "accel_axes": "x,y,z", "mag_axes": "x,y,z",
+                               "gyro_units": "rad/s"}
     info = px4.info
     # 6759 new magnetometer samples; 762 repeat the previous value under a new time stamp,
     # 7 fall before the first IMU sample or in IMU gaps.

@@ -7,6 +7,50 @@ import numpy as np
 
 
 @dataclass
+class ImuStream:
+    """The accelerometer (and gyro) at their own, full rate, before alignment.
+
+    Log formats carry the IMU faster than the magnetometer (a PX4 log: about
+    250 Hz against 100 Hz). ``Recording.accel``/``gyro`` are interpolated
+    onto the magnetometer times; this keeps the original samples, so a
+    fusion filter can run at the IMU rate.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (K,)
+        Time, seconds, on the same origin as the owning ``Recording.t``
+        (so it may start below 0 when the IMU starts before the first kept
+        magnetometer sample). Strictly increasing, finite.
+    accel : numpy.ndarray, shape (K, 3)
+        Accelerometer in the file's axes and units (``conventions['accel_units']``).
+    gyro : numpy.ndarray, shape (K, 3) or None
+        Gyroscope in the file's axes, ``conventions['gyro_units']`` (rad/s
+        for every log format).
+    """
+
+    t: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.t = np.asarray(self.t, float).reshape(-1)
+        self.accel = np.asarray(self.accel, float).reshape(-1, 3)
+        if self.gyro is not None:
+            self.gyro = np.asarray(self.gyro, float).reshape(-1, 3)
+        n = len(self.t)
+        assert self.accel.shape[0] == n and (self.gyro is None or self.gyro.shape[0] == n), \
+            "reader returned a ragged IMU stream"
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def between(self, t0: float, t1: float) -> "ImuStream":
+        """Samples with ``t0 <= t <= t1`` (seconds, the stream's origin)."""
+        k = (self.t >= t0) & (self.t <= t1)
+        return ImuStream(self.t[k], self.accel[k], None if self.gyro is None else self.gyro[k])
+
+
+@dataclass
 class Recording:
     """Raw samples from one file, in the file's own axes and units.
 
@@ -19,20 +63,26 @@ class Recording:
     mag : numpy.ndarray, shape (N, 3)
         Magnetometer in ``conventions['mag_units']``.
     gyro : numpy.ndarray, shape (N, 3) or None
-        Gyroscope, rad/s.
+        Gyroscope in ``conventions['gyro_units']`` when the format defines
+        them (rad/s for the log formats and MotionCal), else in the file's
+        units (tables: not known, to be detected).
     source : str
         Path the data came from (used in messages).
     format : str
         ``csv``, ``npy``, ``parquet``, ``ulog``, ``dataflash``, ``rosbag``, ``motioncal`` ...
     conventions : dict
         Conventions the *format* defines (for example a ULog is specific force
-        and Gauss). Keys as in :class:`ecompass.conventions.Conventions`;
-        missing keys are unknown and get detected or taken from options.
+        and Gauss). Keys as in :class:`ecompass.conventions.Conventions`,
+        plus ``gyro_units`` (``"rad/s"``); missing keys are unknown and get
+        detected or taken from options.
     info : dict
         Reader notes for ``inspect``: topics or messages used, rates, counts of
         dropped samples, and free-text ``notes``.
     has_time : bool
         Whether ``t`` came from the file.
+    imu : ImuStream or None
+        The IMU at its own rate, before alignment onto ``t`` (log readers);
+        None for tables, where every row holds all sensors.
     """
 
     t: np.ndarray
@@ -44,6 +94,7 @@ class Recording:
     conventions: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
     has_time: bool = True
+    imu: ImuStream | None = None
 
     def __post_init__(self):
         self.t = np.asarray(self.t, float).reshape(-1)
@@ -53,13 +104,18 @@ class Recording:
             self.gyro = np.asarray(self.gyro, float).reshape(-1, 3)
         n = len(self.t)
         assert self.accel.shape[0] == n and self.mag.shape[0] == n, "reader returned ragged arrays"
+        assert self.gyro is None or self.gyro.shape[0] == n, "reader returned ragged arrays"
 
     def __len__(self) -> int:
         return len(self.t)
 
     def subset(self, idx) -> "Recording":
-        """Rows ``idx`` (a slice, boolean mask or index array) as a new Recording."""
+        """Rows ``idx`` (a slice, boolean mask or index array) as a new Recording.
+
+        ``imu`` is kept whole: it is on its own time base, and the kept rows
+        need not be contiguous (use :meth:`ImuStream.between` to crop it).
+        """
         return Recording(self.t[idx], self.accel[idx], self.mag[idx],
                          None if self.gyro is None else self.gyro[idx],
                          self.source, self.format, dict(self.conventions), dict(self.info),
-                         self.has_time)
+                         self.has_time, self.imu)

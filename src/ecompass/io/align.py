@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
-from ..recording import Recording
+from ..recording import ImuStream, Recording
 
 #: An IMU interval longer than this many median intervals is a gap.
 GAP_FACTOR = 5.0
@@ -55,6 +55,13 @@ class Aligned:
     rates_hz : dict
         ``accel``: IMU samples per second; ``mag``: magnetometer samples per
         second as logged; ``mag_kept``: after dropping.
+    imu_t : numpy.ndarray, shape (K,)
+        The IMU's own timestamps, seconds, same clock as ``t``: finite rows
+        only, in time order, one per timestamp (what was interpolated from).
+    imu_accel : numpy.ndarray, shape (K, 3)
+        Accelerometer at ``imu_t``, the file's units.
+    imu_gyro : numpy.ndarray, shape (K, 3) or None
+        Gyro at ``imu_t``, rad/s.
     """
 
     t: np.ndarray
@@ -63,6 +70,9 @@ class Aligned:
     gyro: np.ndarray | None
     dropped: dict = field(default_factory=dict)
     rates_hz: dict = field(default_factory=dict)
+    imu_t: np.ndarray | None = None
+    imu_accel: np.ndarray | None = None
+    imu_gyro: np.ndarray | None = None
 
 
 def _rate(t: np.ndarray) -> float:
@@ -166,7 +176,7 @@ def align(t_mag, mag, t_imu, accel, gyro=None, *, max_gap_s: float | None = None
     if gi is not None:
         gyr = np.column_stack([np.interp(tm, ti, gi[:, j]) for j in range(3)]) if tm.size else np.empty((0, 3))
     rates["mag_kept"] = _rate(tm)
-    return Aligned(tm, acc, mm, gyr, dropped, rates)
+    return Aligned(tm, acc, mm, gyr, dropped, rates, ti, ai, gi)
 
 
 def to_recording(path: str, fmt: str, al: Aligned, conventions: dict, info: dict,
@@ -213,5 +223,11 @@ def to_recording(path: str, fmt: str, al: Aligned, conventions: dict, info: dict
         # Sample numbers, not seconds: no duration or rate to state.
         info["duration_s"] = None
         info["rates_hz"] = {k: None for k in info["rates_hz"]}
+    imu = None
+    if al.imu_t is not None and al.imu_t.size:
+        imu = ImuStream(al.imu_t - t0, al.imu_accel, al.imu_gyro)
+    conventions = dict(conventions)
+    if al.gyro is not None:
+        conventions.setdefault("gyro_units", "rad/s")
     return Recording(al.t - t0, al.accel, al.mag, al.gyro, source=path, format=fmt,
-                     conventions=dict(conventions), info=info, has_time=has_time)
+                     conventions=conventions, info=info, has_time=has_time, imu=imu)
