@@ -36,6 +36,56 @@ def load_normalised(path: str, inclination_deg: float | None = None, **options) 
     return norm, rec
 
 
+def load_for_heading(path: str, cal: Calibration, cal_path: str = "the calibration",
+                     inclination_deg: float | None = None, **options):
+    """Read ``path`` to apply ``cal`` to it, with conventions that agree (see :mod:`ecompass.consistency`).
+
+    Parameters
+    ----------
+    path : str
+        Data file.
+    cal : Calibration
+        The calibration to apply.
+    cal_path : str
+        Its file name, for messages.
+    inclination_deg : float, optional
+        Expected inclination, degrees, positive down.
+    **options
+        Convention and reader options the user gave (``None`` = not given).
+
+    Returns
+    -------
+    norm : Normalised
+    rec : Recording
+    cal : Calibration
+        ``cal`` in the axes ``norm`` is in (transformed exactly where the maps differ).
+    notes : list of str
+        Where the file's conventions and the calibration's differ, and what was done.
+    """
+    from . import consistency
+
+    conv, rd = split_options(options)
+    rec = io.read(path, **rd)
+    opts, notes = consistency.heading_conventions(rec, cal, conv, cal_path)
+    norm = normalise(rec, inclination_deg=inclination_deg, **opts)
+    cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
+                                                cal_path)
+    return norm, rec, cal, notes + ([note] if note else [])
+
+
+def check_calibration(norm: Normalised, cal: Calibration, source: str, cal_path: str = "the calibration") -> list:
+    """Apply ``cal`` to ``norm`` and check that it fits (field strength, dip).
+
+    Returns the warnings; raises :class:`ecompass.errors.UserError` where the
+    two cannot be the same sensor's (see :func:`ecompass.consistency.check_applied`).
+    """
+    from .consistency import check_applied
+
+    mag = apply_calibration(norm.mag, cal.offset, cal.matrix)
+    return check_applied(norm.down, mag, cal, norm.conventions.mag_units, source, cal_path,
+                         mag_raw=norm.mag)
+
+
 @dataclass
 class CalibrationRun:
     """A calibration with the numbers and notes of the run that made it.

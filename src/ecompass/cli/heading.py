@@ -23,18 +23,21 @@ def register(sub) -> None:
 def run(args) -> int:
     cal = calfile.load(args.cal) if args.cal else None
     opts = input_options(args)
-    if cal is not None:
-        # Conventions default to the ones the calibration was made with.
-        for k, v in cal.conventions.to_dict().items():
-            if opts.get(k) is None:
-                opts[k] = v
     site = site_from_args(args)
     if site is not None:
         say(f"declination {site.declination_deg:+.2f} deg, inclination {site.inclination_deg:+.2f} deg "
             f"at {args.location} on {site.date.isoformat()}, from {site.model}")
-    norm, _ = pipeline.load_normalised(args.file, inclination_deg=site.inclination_deg if site else None, **opts)
-    for m in norm.messages:
+    incl = site.inclination_deg if site else None
+    if cal is None:
+        norm, _ = pipeline.load_normalised(args.file, inclination_deg=incl, **opts)
+        notes, warnings = [], []
+    else:
+        norm, _, cal, notes = pipeline.load_for_heading(args.file, cal, args.cal, inclination_deg=incl, **opts)
+        warnings = pipeline.check_calibration(norm, cal, args.file, args.cal)
+    for m in norm.messages + notes:
         say("note: " + m)
+    for w in warnings:
+        say("warning: " + w)
     res = pipeline.compute_heading(norm, cal)
     columns = res.columns()
     if site is not None:

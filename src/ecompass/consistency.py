@@ -1,0 +1,273 @@
+"""A calibration and the data it is applied to must agree, or ecompass says so.
+
+``ecompass heading FILE --cal CAL`` combines two of the user's inputs. Each
+carries conventions: the calibration those of the file it was fitted on
+(recorded in it), the data file its format's documented ones or what its
+data show. This module decides which conventions the heading file is read
+with, attaches the calibration to the axes the file is read in, and checks
+the result after applying it:
+
+* **Units.** A format's documented units (a ULog's Gauss, a ROS bag's Tesla)
+  win over the calibration's. A text file's units are detected as for
+  ``calibrate`` and compared with the calibration's; they may differ (a
+  calibration is stored in Gauss, so only the file's own units matter), and
+  the note says so. Milligauss cannot be told from microtesla by magnitude,
+  so there the calibration's milligauss is kept.
+* **Axes.** The calibration is fitted in the body axes of its own axis maps.
+  Maps given at heading time that differ from them transform it exactly:
+  with ``Q = P_new P_calᵀ`` (the same for both sensors) ``b' = Q b`` and
+  ``M' = Q M Qᵀ``. Maps that change how the magnetometer sits relative to
+  the accelerometer cannot be the same sensor's and are refused.
+* **After applying,** the median ``|m_cal|`` must match the calibration's
+  ``field_strength`` (:data:`FIELD_REFUSE_RATIO`, :data:`FIELD_WARN_RATIO`),
+  the field must dip the same way as in the calibration, and a dip spread far
+  beyond the calibration's is flagged.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .calfile import Calibration
+from .conventions import TO_GAUSS, MagUnits, detect_accel_units, detect_mag_units, format_axes, parse_axes
+from .errors import UserError
+from .quality import dip_angles_deg
+from .recording import Recording
+
+#: Refuse when median |m_cal| / field_strength is beyond this factor (either way). Unit mistakes
+#: are factors of 10 or more; a field 1.5 times off is more than a sensor's drift or a local
+#: disturbance leaves, and a calibration made at the site of use is then the remedy.
+FIELD_REFUSE_RATIO = 1.5
+#: Warn beyond this factor: more than a site change or the sensor's own drift explains.
+FIELD_WARN_RATIO = 1.15
+#: |dip| (degrees) from which the sign of the dip angle is trusted.
+DIP_SIGN_MIN_DEG = 10.0
+#: Warn when the quasi-static dip spread exceeds the calibration's by this factor and this margin.
+DIP_SPREAD_FACTOR = 2.0
+DIP_SPREAD_MARGIN_DEG = 3.0
+#: Quasi-static: |a| within this fraction of 1 g.
+STATIC_TOL = 0.05
+
+UNIT_KEYS = ("accel_units", "mag_units")
+OTHER_KEYS = ("accel_convention", "frame")
+AXIS_KEYS = ("accel_axes", "mag_axes")
+
+
+def heading_conventions(rec: Recording, cal: Calibration, given: dict, cal_path: str = "the calibration"
+                        ) -> tuple[dict, list]:
+    """Conventions to read a heading file with, given its calibration.
+
+    Parameters
+    ----------
+    rec : Recording
+        The heading file as read (file axes and units).
+    cal : Calibration
+        The calibration to apply; its ``conventions`` are those it was fitted with.
+    given : dict
+        Convention options the user gave (``None`` or missing = not given).
+    cal_path : str
+        Name of the calibration file for the notes.
+
+    Returns
+    -------
+    options : dict
+        Convention options for :func:`ecompass.normalise.normalise`.
+    notes : list of str
+        One line for each place where the file's conventions and the calibration's differ.
+    """
+    cc = cal.conventions
+    fmt = rec.conventions or {}
+    opts = {k: v for k, v in given.items() if v is not None}
+    notes = []
+    name = rec.format or "file"
+    for key in UNIT_KEYS:
+        if key in opts and opts[key] != "auto":
+            continue
+        theirs = getattr(cc, key)
+        if key in fmt and opts.get(key) != "auto":
+            if fmt[key] != theirs:
+                notes.append(f"{key.replace('_', '-')}: the {name} format's {fmt[key]} are used; {cal_path} was "
+                             f"fitted on {theirs} data (it is stored in Gauss and g, so only this file's own "
+                             "units matter)")
+            opts[key] = fmt[key]
+            continue
+        data = rec.mag if key == "mag_units" else rec.accel
+        det = (detect_mag_units if key == "mag_units" else detect_accel_units)(data)
+        mine = det.value
+        if key == "mag_units" and theirs == MagUnits.MG.value and mine == MagUnits.UT.value:
+            # Their magnitudes are the same for the Earth's field: the calibration says which.
+            mine = theirs
+            notes.append(f"mag-units: mgauss, as in {cal_path} (a field of {det.reason.split('= ')[-1]} "
+                         "is microtesla or milligauss; magnitude cannot tell them apart); override with --mag-units")
+        elif mine != theirs:
+            notes.append(f"{key.replace('_', '-')}: this file reads as {mine} ({det.reason}) but {cal_path} was "
+                         f"fitted on {theirs} data; this file's {mine} are used (the calibration is stored in "
+                         f"Gauss and g); override with {det.override}")
+        else:
+            notes.append(f"{key.replace('_', '-')}: detected {mine} ({det.reason}), as in {cal_path}")
+        opts[key] = mine
+    for key in OTHER_KEYS + AXIS_KEYS:
+        if key in opts and opts[key] != "auto":
+            continue
+        if key in fmt and opts.get(key) != "auto":
+            opts[key] = fmt[key]
+        elif key in opts:           # "auto": detect anew
+            continue
+        else:
+            opts[key] = getattr(cc, key)
+    if "accel_convention" in fmt and fmt["accel_convention"] != cc.accel_convention \
+            and given.get("accel_convention") is None:
+        notes.append(f"accel-convention: the {name} format's {fmt['accel_convention']} is used; {cal_path} was "
+                     f"fitted on {cc.accel_convention} data")
+    return opts, notes
+
+
+def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_path: str = "the calibration"
+                        ) -> tuple[Calibration, str | None]:
+    """Express a calibration in the body axes of other axis maps, exactly, or refuse.
+
+    A calibration ``m_cal = M (m - b)`` fitted with maps ``A`` (``body = P_A
+    file``) holds in maps ``B`` as ``b' = Q b`` and ``M' = Q M Qᵀ`` with ``Q =
+    P_B P_Aᵀ``, provided that ``Q`` is the same for the accelerometer and the
+    magnetometer: otherwise the new maps put the two sensors in a different
+    relation from the one the calibration measured, which no transformation
+    makes true.
+
+    Parameters
+    ----------
+    cal : Calibration
+        Offset in Gauss, matrix dimensionless, in the axes of ``cal.conventions``.
+    accel_axes, mag_axes : str
+        Axis maps the data are read with (see :func:`ecompass.conventions.parse_axes`).
+    cal_path : str
+        Name of the calibration file for messages.
+
+    Returns
+    -------
+    calibration : Calibration
+        ``cal`` itself when the maps are the calibration's, else a transformed copy whose
+        conventions record the new maps.
+    note : str or None
+        What was transformed.
+
+    Raises
+    ------
+    UserError
+        When the maps change the magnetometer-to-accelerometer relation.
+    """
+    cc = cal.conventions
+    pa_cal, pm_cal = parse_axes(cc.accel_axes, f"{cal_path}: accel_axes"), parse_axes(cc.mag_axes, f"{cal_path}: mag_axes")
+    pa, pm = parse_axes(accel_axes, "--accel-axes"), parse_axes(mag_axes, "--mag-axes")
+    if np.array_equal(pa, pa_cal) and np.array_equal(pm, pm_cal):
+        return cal, None
+    qa, qm = pa @ pa_cal.T, pm @ pm_cal.T
+    if not np.array_equal(qa, qm):
+        raise UserError(
+            f"--accel-axes {accel_axes} --mag-axes {mag_axes}: these maps put the magnetometer in a different "
+            f"relation to the accelerometer than {cal_path} (fitted with --accel-axes {cc.accel_axes} --mag-axes "
+            f"{cc.mag_axes}); a calibration holds only for the sensors as they were fitted: give maps that turn "
+            "both sensors alike, or calibrate again with these maps")
+    q = qa
+    conv = dataclasses.replace(cc, accel_axes=format_axes(pa), mag_axes=format_axes(pm), detected={})
+    new = dataclasses.replace(cal, offset=q @ np.asarray(cal.offset, float),
+                              matrix=q @ np.asarray(cal.matrix, float) @ q.T, conventions=conv)
+    note = (f"{cal_path} was fitted with --accel-axes {cc.accel_axes} --mag-axes {cc.mag_axes}; it is turned "
+            f"exactly into --accel-axes {format_axes(pa)} --mag-axes {format_axes(pm)} "
+            f"(b' = Q b, M' = Q M Q^T with Q = {format_axes(q)})")
+    return new, note
+
+
+def _ratio_cause(ratio: float, mag_units: str) -> str:
+    """The likeliest cause of a field ratio: a units factor if one fits, else the wrong file or sensor.
+
+    ``ratio`` is the raw field's median magnitude over the calibration's field
+    strength: a units mistake scales it, while the offset would not.
+    """
+    here = TO_GAUSS[MagUnits(mag_units)]
+    for u in MagUnits:
+        if u.value == mag_units:
+            continue
+        r = ratio * TO_GAUSS[u] / here
+        if 1 / FIELD_REFUSE_RATIO <= r <= FIELD_REFUSE_RATIO:
+            return (f"the file is probably in {u.value}, not {mag_units}: give --mag-units {u.value}")
+    return ("the calibration is probably for another sensor or board, or the distortion has changed: "
+            "use that sensor's calibration file, or calibrate again with this one")
+
+
+def check_applied(down: np.ndarray, mag_cal: np.ndarray, cal: Calibration, mag_units: str,
+                  source: str, cal_path: str = "the calibration", mag_raw: np.ndarray | None = None) -> list:
+    """Compare calibrated data with what the calibration promises; refuse or warn.
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, g, body axes.
+    mag_cal : numpy.ndarray, shape (N, 3)
+        Calibrated field, Gauss, body axes.
+    cal : Calibration
+        Its ``field_strength`` (Gauss) and ``quality`` (``dip_deg``, ``dip_spread_deg``, degrees) are compared.
+    mag_units : str
+        Units the file was read in (named in the message).
+    source, cal_path : str
+        The data file and the calibration file, for messages.
+    mag_raw : numpy.ndarray, shape (N, 3), optional
+        The field before the calibration, Gauss, to name a units mistake.
+
+    Returns
+    -------
+    list of str
+        Warnings (without the ``warning:`` prefix).
+
+    Raises
+    ------
+    UserError
+        Field strength beyond :data:`FIELD_REFUSE_RATIO`, or the field dipping the other way.
+    """
+    down = np.asarray(down, float)
+    mag_cal = np.asarray(mag_cal, float)
+    warnings = []
+    ok = np.all(np.isfinite(down), axis=1) & np.all(np.isfinite(mag_cal), axis=1)
+    norm = np.linalg.norm(mag_cal[ok], axis=1)
+    ok_n = norm > 0
+    fs = float(cal.field_strength)
+    if not ok_n.any():
+        return warnings
+    med = float(np.median(norm[ok_n]))
+    if np.isfinite(fs) and fs > 0:
+        ratio = med / fs
+        what = (f"{source}: after {cal_path} the field is {med:.4g} G (median), {ratio:.3g} times the "
+                f"{fs:.4g} G the calibration was fitted to")
+        if not (1 / FIELD_REFUSE_RATIO <= ratio <= FIELD_REFUSE_RATIO):
+            raw = ratio
+            if mag_raw is not None:
+                rn = np.linalg.norm(np.asarray(mag_raw, float)[ok], axis=1)
+                rn = rn[np.isfinite(rn) & (rn > 0)]
+                raw = float(np.median(rn)) / fs if rn.size else ratio
+            raise UserError(f"{what}; {_ratio_cause(raw, mag_units)}")
+        if not (1 / FIELD_WARN_RATIO <= ratio <= FIELD_WARN_RATIO):
+            warnings.append(f"{what}: more than a change of site explains; check that the calibration is this "
+                            "sensor's and that the distortion has not changed")
+    else:
+        warnings.append(f"{cal_path} records no field strength, so the field after applying it is not checked")
+    q = cal.quality or {}
+    an = np.linalg.norm(down, axis=1)
+    static = ok & (np.abs(an - 1.0) < STATIC_TOL) & (np.linalg.norm(mag_cal, axis=1) > 0)
+    if static.sum() >= 10:
+        dips = dip_angles_deg(down[static], mag_cal[static])
+        dip = float(np.median(dips))
+        ref = q.get("dip_deg")
+        if isinstance(ref, (int, float)) and np.isfinite(ref) and abs(ref) >= DIP_SIGN_MIN_DEG \
+                and abs(dip) >= DIP_SIGN_MIN_DEG and np.sign(ref) != np.sign(dip):
+            raise UserError(
+                f"{source}: the field dips {dip:+.1f} deg here but {ref:+.1f} deg in {cal_path}: the "
+                "accelerometer sign or the axis maps disagree with the calibration's; check --accel-convention "
+                "and --accel-axes/--mag-axes (ecompass inspect shows what the data say)")
+        ref_s = q.get("dip_spread_deg")
+        spread = float(np.std(dips))
+        if isinstance(ref_s, (int, float)) and np.isfinite(ref_s) and \
+                spread > max(DIP_SPREAD_FACTOR * ref_s, ref_s + DIP_SPREAD_MARGIN_DEG):
+            warnings.append(f"{source}: the dip angle varies by {spread:.1f} deg (std, {int(static.sum())} "
+                            f"quasi-static samples) against {ref_s:.1f} deg in {cal_path}: a disturbance, another "
+                            "sensor, or wrong axis maps; headings may be off")
+    return warnings

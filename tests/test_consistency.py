@@ -1,0 +1,186 @@
+"""heading --cal: the calibration and the data agree, or the tool refuses (issue 8, section 1)."""
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import shared
+from ecompass import io
+from ecompass.calfile import Calibration
+from ecompass.cli import main
+from ecompass.consistency import FIELD_REFUSE_RATIO, calibration_in_axes, check_applied
+from ecompass.conventions import Conventions, format_axes, parse_axes, signed_permutations
+from ecompass.errors import UserError
+from ecompass.heading import heading_deg
+
+BROAD01 = "broad/01_undisturbed_slow_rotation_A.csv"
+ROS_CSV = "ros1/phidgets_upside_down.csv"
+ROS_BAG = "ros1/phidgets_imu_upside_down.bag"
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "ecompass", *args], capture_output=True, text=True)
+
+
+def headings(path):
+    return np.genfromtxt(path, delimiter=",", names=True)["heading_deg"]
+
+
+def circ_rms(a, b):
+    d = (np.asarray(a) - np.asarray(b) + 180.0) % 360.0 - 180.0
+    d = d[np.isfinite(d)]
+    return float(np.sqrt(np.mean(d ** 2)))
+
+
+def write_copy(src, dst, mag_factor=1.0, step=4):
+    """A thinned CSV copy of a recording with the magnetometer scaled (another unit)."""
+    rec = io.read(src)
+    rows = slice(None, None, step)
+    cols = np.column_stack([rec.t[rows], rec.accel[rows], rec.mag[rows] * mag_factor])
+    np.savetxt(dst, cols, delimiter=",", header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.9g")
+    return str(dst)
+
+
+@pytest.fixture(scope="module")
+def broad(tmp_path_factory):
+    d = tmp_path_factory.mktemp("broad")
+    gauss = write_copy(shared(BROAD01), d / "g.csv")
+    ut = write_copy(shared(BROAD01), d / "ut.csv", 100.0)
+    cal_g, cal_ut = str(d / "g.json"), str(d / "ut.json")
+    assert main(["calibrate", gauss, "-o", cal_g]) == 0
+    assert main(["calibrate", ut, "-o", cal_ut]) == 0
+    return d, gauss, ut, cal_g, cal_ut
+
+
+def test_ut_calibration_on_gauss_original_matches_direct(broad, capsys):
+    d, gauss, ut, cal_g, cal_ut = broad
+    capsys.readouterr()
+    assert main(["heading", gauss, "--cal", cal_g, "-o", str(d / "direct.csv")]) == 0
+    assert main(["heading", gauss, "--cal", cal_ut, "-o", str(d / "cross.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "this file reads as gauss" in err and "fitted on ut data" in err
+    assert circ_rms(headings(d / "direct.csv"), headings(d / "cross.csv")) < 1.0
+
+
+def test_wrong_mag_units_at_heading_time_refused_naming_the_right_ones(broad, tmp_path):
+    d, gauss, ut, cal_g, cal_ut = broad
+    out = tmp_path / "h.csv"
+    r = run_cli("heading", gauss, "--cal", cal_g, "--mag-units", "ut", "-o", str(out))
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "probably in gauss, not ut: give --mag-units gauss" in r.stderr
+    assert not out.exists()
+
+
+def test_wrong_accel_sign_at_heading_time_refused(broad, tmp_path):
+    d, gauss, ut, cal_g, cal_ut = broad
+    r = run_cli("heading", gauss, "--cal", cal_g, "--accel-convention", "gravity", "-o", str(tmp_path / "h.csv"))
+    assert r.returncode == 2 and "the field dips" in r.stderr and "--accel-convention" in r.stderr
+
+
+def test_mag_map_alone_differs_from_calibration_refused(broad, tmp_path):
+    d, gauss, ut, cal_g, cal_ut = broad
+    r = run_cli("heading", gauss, "--cal", cal_g, "--mag-axes", "y,x,-z", "-o", str(tmp_path / "h.csv"))
+    assert r.returncode == 2 and "different relation" in r.stderr
+
+
+def test_both_maps_turned_alike_transform_the_calibration(broad, capsys):
+    d, gauss, ut, cal_g, cal_ut = broad
+    out = d / "turned.csv"
+    assert main(["heading", gauss, "--cal", cal_g, "-o", str(d / "direct2.csv")]) == 0
+    assert main(["heading", gauss, "--cal", cal_g, "--accel-axes=-y,x,z", "--mag-axes=-y,x,z",
+                 "-o", str(out)]) == 0
+    assert "turned exactly" in capsys.readouterr().err
+    # Recompute directly: the same data with the same maps, calibrated by turning b and M by hand.
+    from ecompass import calfile, pipeline
+
+    cal = calfile.load(cal_g)
+    norm, _ = pipeline.load_normalised(gauss, accel_axes="-y,x,z", mag_axes="-y,x,z",
+                                       **{k: v for k, v in cal.conventions.to_dict().items()
+                                          if k not in ("accel_axes", "mag_axes")})
+    q = parse_axes("-y,x,z")
+    by_hand = heading_deg(norm.down, (norm.mag - q @ cal.offset) @ (q @ cal.matrix @ q.T).T)
+    assert np.nanmax(np.abs(((headings(out) - by_hand) + 180) % 360 - 180)) < 2e-4
+
+
+def _cal(offset, matrix, accel_axes="x,y,z", mag_axes="x,y,z", fs=0.45):
+    return Calibration(offset=np.asarray(offset, float), matrix=np.asarray(matrix, float), model="full",
+                       conventions=Conventions(accel_axes=accel_axes, mag_axes=mag_axes), field_strength=fs,
+                       residual_pct=1.0, samples=100, quality={"dip_deg": 60.0, "dip_spread_deg": 1.0})
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 47), st.integers(0, 47), st.integers(0, 2 ** 31 - 1))
+def test_transform_is_exact_for_every_pair_of_maps(ia, ib, seed):
+    """For any maps A and B turned alike, M_B (m_B - b_B) = Q M_A (m_A - b_A) for every sample."""
+    perms = signed_permutations()
+    rng = np.random.default_rng(seed)
+    pa, pb = perms[ia], perms[ib]
+    a = rng.normal(size=(3, 3)) * 0.1 + np.eye(3)
+    cal = _cal(rng.normal(size=3) * 0.1, a, format_axes(pa), format_axes(pa))
+    new, note = calibration_in_axes(cal, format_axes(pb), format_axes(pb))
+    raw_file = rng.normal(size=(50, 3))
+    m_a, m_b = raw_file @ pa.T, raw_file @ pb.T
+    q = pb @ pa.T
+    cal_a = (m_a - cal.offset) @ cal.matrix.T
+    cal_b = (m_b - new.offset) @ new.matrix.T
+    assert np.allclose(cal_b, cal_a @ q.T, atol=1e-12)
+    assert (note is None) == (ia == ib)
+    assert new.conventions.mag_axes == format_axes(pb)
+
+
+def test_field_ratio_refuses_and_warns():
+    rng = np.random.default_rng(1)
+    down = np.tile([0.0, 0.0, 1.0], (200, 1))
+    az = rng.uniform(0, 2 * np.pi, 200)
+    m = np.column_stack([0.2 * np.cos(az), 0.2 * np.sin(az), np.full(200, 0.2 * np.tan(np.radians(60)))])
+    fs = float(np.linalg.norm(m[0]))
+    assert check_applied(down, m, _cal(np.zeros(3), np.eye(3), fs=fs), "gauss", "f.csv") == []
+    w = check_applied(down, m * 1.3, _cal(np.zeros(3), np.eye(3), fs=fs), "gauss", "f.csv")
+    assert len(w) == 1 and "1.3 times" in w[0]
+    with pytest.raises(UserError, match="another sensor"):
+        check_applied(down, m * (FIELD_REFUSE_RATIO + 0.1), _cal(np.zeros(3), np.eye(3), fs=fs), "gauss", "f.csv")
+    with pytest.raises(UserError, match="give --mag-units tesla"):
+        check_applied(down, m * 1e-4, _cal(np.zeros(3), np.eye(3), fs=fs), "gauss", "f.csv", mag_raw=m * 1e-4)
+    with pytest.raises(UserError, match="dips"):
+        check_applied(-down, m, _cal(np.zeros(3), np.eye(3), fs=fs), "gauss", "f.csv")
+
+
+def test_ros_csv_calibration_on_the_bag_matches_the_bags_own(tmp_path, capsys):
+    csv, bag = shared(ROS_CSV), shared(ROS_BAG)
+    c_csv, c_bag = str(tmp_path / "csv.json"), str(tmp_path / "bag.json")
+    assert main(["calibrate", csv, "-o", c_csv]) == 0
+    assert main(["calibrate", bag, "-o", c_bag]) == 0
+    capsys.readouterr()
+    assert main(["heading", bag, "--cal", c_csv, "-o", str(tmp_path / "a.csv")]) == 0
+    assert "the rosbag format's tesla are used" in capsys.readouterr().err
+    assert main(["heading", bag, "--cal", c_bag, "-o", str(tmp_path / "b.csv")]) == 0
+    a, b = headings(tmp_path / "a.csv"), headings(tmp_path / "b.csv")
+    assert np.ptp(a) > 200                       # the heading turns, as the vehicle did
+    assert circ_rms(a, b) < 2.0
+    # And the other way round: the bag's calibration on the CSV export.
+    assert main(["heading", csv, "--cal", c_bag, "-o", str(tmp_path / "c.csv")]) == 0
+    assert main(["heading", csv, "--cal", c_csv, "-o", str(tmp_path / "d.csv")]) == 0
+    assert circ_rms(headings(tmp_path / "c.csv"), headings(tmp_path / "d.csv")) < 2.0
+
+
+def test_milligauss_calibration_kept_where_magnitude_cannot_tell(tmp_path, capsys):
+    rng = np.random.default_rng(3)
+    n = 400
+    az = rng.uniform(0, 2 * np.pi, n)
+    m = np.column_stack([200 * np.cos(az), 200 * np.sin(az), np.full(n, 350.0)])    # milligauss
+    acc = np.tile([0.0, 0.0, -1.0], (n, 1))
+    p = tmp_path / "mg.csv"
+    np.savetxt(p, np.column_stack([np.arange(n) * 0.01, acc, m]), delimiter=",",
+               header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.6g")
+    cal = dataclasses.replace(_cal(np.zeros(3), np.eye(3), fs=float(np.linalg.norm(m[0])) * 1e-3),
+                              conventions=Conventions(mag_units="mgauss", accel_convention="specific-force"))
+    from ecompass import calfile
+
+    calfile.save(cal, str(tmp_path / "c.json"))
+    assert main(["heading", str(p), "--cal", str(tmp_path / "c.json"), "-o", str(tmp_path / "h.csv")]) == 0
+    assert "mag-units: mgauss, as in" in capsys.readouterr().err
