@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 
 from .. import calfile, pipeline
+from ..atomic import check_output
 from ..fit import ALIGN, MODELS, CalibrationRefused
 from ..report import calibration_report
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
@@ -41,6 +42,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    check_output(args.output, inputs=(args.file,))
     site = site_from_args(args)
     if site is not None:
         field, incl = site.intensity_gauss, site.inclination_deg

@@ -4,7 +4,8 @@ from __future__ import annotations
 import os
 
 from .. import calfile, pipeline
-from ..atomic import write_text
+from ..atomic import check_output, write_text
+from ..errors import UserError
 from ..demo import run_demo
 from ..fit import MODELS
 
@@ -19,12 +20,25 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    if args.out:
+        _make_out_dir(args.out)
     res = run_demo(model=args.model)
     print(res.text(), end="")
     if args.out:
-        os.makedirs(args.out, exist_ok=True)
         cal_path = os.path.join(args.out, "calibration.json")
         calfile.save(res.run.calibration, cal_path)
         write_text(os.path.join(args.out, "heading.csv"), pipeline.format_csv(res.heading.columns()))
         print(f"wrote {cal_path} and {os.path.join(args.out, 'heading.csv')}")
     return 0
+
+
+def _make_out_dir(out: str) -> None:
+    """Create ``--out`` (before the demo runs) or refuse it in one line."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise UserError(f"--out {out}: is a file, not a folder; give a folder name (it is created if missing)")
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"--out {out}: cannot create the folder ({e.strerror}); choose another --out") from None
+    for name in ("calibration.json", "heading.csv"):
+        check_output(os.path.join(out, name))

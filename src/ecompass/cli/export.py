@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from .. import calfile
-from ..atomic import write_bytes, write_text
+from ..atomic import check_output, write_bytes, write_text
 from ..errors import UserError
 from ..export import TARGETS, export, target
 from .options import say
@@ -35,6 +35,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    check_output(args.output, inputs=(args.cal,))
+    if args.packet:
+        check_output(args.packet, inputs=(args.cal, args.output))
     cal = calfile.load(args.cal)
     out = export(cal, args.to, units=args.units, axes=args.axes, instance=args.instance, lang=args.lang)
     if args.packet and args.to != "motioncal":

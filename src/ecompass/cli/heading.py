@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from .. import calfile, pipeline, wmm
-from ..atomic import write_text
+from ..atomic import check_output, write_text
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
 
@@ -21,6 +21,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    check_output(args.output, inputs=(args.file, args.cal))
     cal = calfile.load(args.cal) if args.cal else None
     opts = input_options(args)
     site = site_from_args(args)
