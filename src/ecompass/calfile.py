@@ -114,30 +114,102 @@ def save(cal: Calibration, path: str, inputs: tuple = ()) -> None:
     write_text(path, dumps(cal), inputs)
 
 
+#: Largest condition number of ``M`` accepted: real soft iron and alignment stretch one axis against
+#: another by tens of percent, a failed fit or an edited file by orders of magnitude. A matrix past this
+#: turns sensor noise on its weakest axis into degrees of heading.
+MAX_CONDITION = 100.0
+#: Range of the singular values of ``M`` (it maps Gauss to Gauss, so about 1). Only the shape is judged
+#: by the condition number; these bounds keep every export finite in float32.
+MATRIX_GAIN = (1e-6, 1e6)
+#: Largest |offset| accepted, Gauss: Earth's field is below 0.7 G and a sensor that saturates at
+#: ±16-50 G cannot have a larger hard iron; far past this, exports do not even compile (1e308 -> inf).
+MAX_OFFSET_GAUSS = 100.0
+#: Nesting and size beyond which a calibration file is refused before it is parsed further.
+MAX_DEPTH = 32
+MAX_BYTES = 16 * 1024 * 1024
+MAX_INT_DIGITS = 30
+
+
+def _is_number(x) -> bool:
+    # bool is an int subclass in Python: true/false are not numbers in a calibration.
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _numbers(v, shape, path, key, what):
+    def flat(x, depth):
+        if depth == len(shape):
+            return [x]
+        if not isinstance(x, list) or len(x) != shape[depth]:
+            raise UserError(f"{path}: field '{key}' must be {what}")
+        return [y for item in x for y in flat(item, depth + 1)]
+
+    vals = flat(v, 0)
+    for x in vals:
+        if not _is_number(x):
+            raise UserError(f"{path}: field '{key}' must be {what}; found {json.dumps(x)[:40]}")
+    arr = np.array([float(x) for x in vals], float).reshape(shape)
+    if not np.all(np.isfinite(arr)):
+        raise UserError(f"{path}: field '{key}' must be {what}")
+    return arr
+
+
 def _need(d, key, path, kind):
     if key not in d:
         raise UserError(f"{path}: field '{key}' is missing; re-create the file with ecompass calibrate")
     v = d[key]
     if kind == "vec3":
-        arr = np.asarray(v, dtype=object)
-        try:
-            arr = np.asarray(v, float)
-        except (TypeError, ValueError):
-            arr = None
-        if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-            raise UserError(f"{path}: field '{key}' must be a list of 3 finite numbers")
+        arr = _numbers(v, (3,), path, key, "a list of 3 finite numbers")
+        if np.max(np.abs(arr)) > MAX_OFFSET_GAUSS:
+            raise UserError(f"{path}: field '{key}' = {np.max(np.abs(arr)):.3g} G is beyond any magnetometer's "
+                            f"range (limit {MAX_OFFSET_GAUSS:g} G); the file is damaged or not in Gauss; "
+                            "re-run ecompass calibrate")
         return arr
     if kind == "mat3":
+        arr = _numbers(v, (3, 3), path, key, "a 3x3 list of finite numbers")
         try:
-            arr = np.asarray(v, float)
-        except (TypeError, ValueError):
-            arr = None
-        if arr is None or arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
-            raise UserError(f"{path}: field '{key}' must be a 3x3 list of finite numbers")
-        if abs(np.linalg.det(arr)) < 1e-12:
-            raise UserError(f"{path}: field '{key}' is a singular matrix; re-run ecompass calibrate")
+            sv = np.linalg.svd(arr, compute_uv=False)
+        except np.linalg.LinAlgError:
+            sv = np.array([1.0, 0.0])
+        cond = sv[0] / sv[-1] if sv[-1] > 0 else math.inf
+        if not cond <= MAX_CONDITION:
+            raise UserError(f"{path}: field '{key}' is (nearly) singular: condition number {cond:.3g} "
+                            f"(limit {MAX_CONDITION:g}); re-run ecompass calibrate")
+        if not (MATRIX_GAIN[0] <= sv[-1] and sv[0] <= MATRIX_GAIN[1]):
+            raise UserError(f"{path}: field '{key}' scales the field by {sv[-1]:.3g}..{sv[0]:.3g} "
+                            f"(limits {MATRIX_GAIN[0]:g}..{MATRIX_GAIN[1]:g}); the file is damaged; "
+                            "re-run ecompass calibrate")
+        if np.linalg.det(arr) < 0:
+            raise UserError(f"{path}: field '{key}' has a negative determinant: it mirrors the field and "
+                            "would give headings of 360 - h; re-run ecompass calibrate (and check the axis "
+                            "maps with ecompass inspect)")
         return arr
     return v
+
+
+def _check_shape(obj, path: str) -> None:
+    """Refuse nesting deeper than :data:`MAX_DEPTH` (iteratively: no recursion to overflow)."""
+    stack = [(obj, 0)]
+    while stack:
+        x, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise UserError(f"{path}: nested more than {MAX_DEPTH} levels deep; this is not a calibration "
+                            "file from ecompass calibrate")
+        if isinstance(x, dict):
+            stack.extend((v, depth + 1) for v in x.values())
+        elif isinstance(x, list):
+            stack.extend((v, depth + 1) for v in x)
+
+
+def _optional_number(d, key, path, default, integer=False):
+    v = d.get(key)
+    if v is None:
+        return default
+    ok = _is_number(v) and math.isfinite(v) and v >= 0 and (not integer or float(v).is_integer())
+    if not ok:
+        kind = "a non-negative integer" if integer else "a finite, non-negative number (or null)"
+        raise UserError(f"{path}: field '{key}' = {json.dumps(v)[:40]} must be {kind}; "
+                        "re-create the file with ecompass calibrate")
+    return int(v) if integer else float(v)
 
 
 def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
@@ -151,6 +223,8 @@ def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
     offset = _need(d, "offset", path, "vec3")
     matrix = _need(d, "matrix", path, "mat3")
     model = _need(d, "model", path, None)
+    if not isinstance(model, str):
+        raise UserError(f"{path}: field 'model' must be a string such as \"full\"")
     conv_d = d.get("conventions", {})
     if not isinstance(conv_d, dict):
         raise UserError(f"{path}: field 'conventions' must be an object")
@@ -165,37 +239,75 @@ def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
                 checks[k](v)
             except ValueError:
                 allowed = "|".join(e.value for e in checks[k])
-                raise UserError(f"{path}: conventions.{k} = {v!r}; use one of {allowed}") from None
+                raise UserError(f"{path}: conventions.{k} = {json.dumps(v)[:40]}; use one of {allowed}") from None
         if k in ("accel_axes", "mag_axes"):
             try:
                 parse_axes(v)
             except UserError:
-                raise UserError(f"{path}: conventions.{k} = {v!r} is not an axis map like x,y,z") from None
+                raise UserError(f"{path}: conventions.{k} = {json.dumps(v)[:40]} is not an axis map "
+                                "like x,y,z") from None
+        elif not isinstance(v, str):
+            raise UserError(f"{path}: conventions.{k} = {json.dumps(v)[:40]} must be a string")
         setattr(conv, k, v)
-    try:
-        fs = float(d.get("field_strength", float("nan")))
-        rp = float(d.get("residual_pct", float("nan")) if d.get("residual_pct") is not None else float("nan"))
-        n = int(d.get("samples", 0))
-    except (TypeError, ValueError):
-        raise UserError(f"{path}: field_strength, residual_pct and samples must be numbers") from None
+    fs = _optional_number(d, "field_strength", path, float("nan"))
+    rp = _optional_number(d, "residual_pct", path, float("nan"))
+    n = _optional_number(d, "samples", path, 0, integer=True)
+    for key in ("quality", "details"):
+        if d.get(key) is not None and not isinstance(d[key], dict):
+            raise UserError(f"{path}: field '{key}' must be an object")
     return Calibration(offset=offset, matrix=matrix, model=str(model), conventions=conv,
                        field_strength=fs, residual_pct=rp, samples=n,
                        quality=d.get("quality") or {}, extra=d.get("details") or {},
                        created=str(d.get("created", "")), tool=str(d.get("tool", "")))
 
 
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise ValueError(f"an integer of {len(text.lstrip('-'))} digits")
+    return int(text)
+
+
+def loads(text: str, path: str = "<calibration>") -> Calibration:
+    """Parse and validate calibration JSON text; any problem is a one-line :class:`UserError`.
+
+    Parameters
+    ----------
+    text : str
+        The file's content.
+    path : str
+        Name used in messages.
+    """
+    try:
+        d = json.loads(text, parse_constant=_refuse_constant, parse_int=_bounded_int)
+    except json.JSONDecodeError as e:
+        raise UserError(f"{path}: line {e.lineno}: not valid JSON ({e.msg}); "
+                        "re-create it with ecompass calibrate") from None
+    except ValueError as e:
+        raise UserError(f"{path}: not a calibration ({e}); re-create it with ecompass calibrate") from None
+    except RecursionError:
+        raise UserError(f"{path}: nested too deeply to be a calibration file; "
+                        "re-create it with ecompass calibrate") from None
+    _check_shape(d, path)
+    return from_dict(d, path)
+
+
 def load(path: str) -> Calibration:
     """Read and validate a calibration file; any problem is a one-line :class:`UserError`."""
     try:
         with open(path, encoding="utf-8") as f:
-            text = f.read()
+            text = f.read(MAX_BYTES + 1)
     except FileNotFoundError:
         raise UserError(f"{path}: calibration file not found") from None
+    except IsADirectoryError:
+        raise UserError(f"{path}: is a folder; give the calibration file (CAL.json)") from None
     except (OSError, UnicodeDecodeError) as e:
-        raise UserError(f"{path}: cannot read calibration file ({e})") from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise UserError(f"{path}: line {e.lineno}: not valid JSON ({e.msg}); "
-                        "re-create it with ecompass calibrate") from None
-    return from_dict(d, path)
+        raise UserError(f"{path}: cannot read calibration file ({e.__class__.__name__}: "
+                        f"{str(e)[:80]})") from None
+    if len(text) > MAX_BYTES:
+        raise UserError(f"{path}: larger than {MAX_BYTES // (1024 * 1024)} MB; this is not a calibration file "
+                        "from ecompass calibrate")
+    return loads(text, path)

@@ -89,14 +89,19 @@ def parse_axes(spec: str, what: str = "--axes") -> np.ndarray:
     numpy.ndarray, shape (3, 3)
         Matrix ``P`` with ``body = P @ file``.
     """
-    parts = [p.strip().lower() for p in str(spec).split(",")]
+    if not isinstance(spec, str):
+        raise UserError(f"{what} {spec!r}: give the axis map as a string, for example \"y,x,-z\"")
+    parts = [p.strip().lower() for p in spec.split(",")]
     if len(parts) != 3:
         raise UserError(f"{what} {spec!r}: give three comma-separated axes, for example y,x,-z")
     p = np.zeros((3, 3))
     used = set()
     for i, part in enumerate(parts):
+        if not part:
+            raise UserError(f"{what} {spec!r}: entry {i + 1} of 3 is empty; give three axes, for example y,x,-z")
         sign = 1.0
-        if part[:1] in "+-":
+        # ("" in "+-" is True in Python: test the first character only when there is one.)
+        if part[0] in "+-":
             sign = -1.0 if part[0] == "-" else 1.0
             part = part[1:]
         if part not in ("x", "y", "z") or part in used:

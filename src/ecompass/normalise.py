@@ -14,6 +14,7 @@ from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnit
                           MagUnits, detect_accel_convention, detect_accel_units, detect_mag_units,
                           parse_axes)
 from .errors import UserError
+from .plausible import screen
 from .recording import Recording
 
 
@@ -151,4 +152,6 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
         msgs.append(f"frame: detected {fr} (body z points {'down' if zdown else 'up'} on average); "
                     "override with --frame z-down|z-up")
     conv.frame = _choice("frame", fr, Frame)
+    down, mag, gyro, screened = screen(down, mag, gyro)
+    msgs.extend(screened)
     return Normalised(rec.t, down, mag, gyro, conv, msgs)

@@ -13,7 +13,7 @@ from . import io
 from .apply import apply_calibration
 from .calfile import Calibration
 from .errors import UserError
-from .fit import fit_calibration, valid_rows
+from .fit import CalibrationRefused, fit_calibration, valid_rows
 from .heading import heading_deg, roll_pitch_deg
 from .normalise import Normalised, normalise
 
@@ -152,12 +152,19 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
 
     ok = valid_rows(norm.down, norm.mag)
     idx = np.flatnonzero(ok)
-    segs = detect_segments(norm.mag[idx], norm.t[idx])
-    chosen, k = choose(segs, segment)
-    rows = idx[np.concatenate([np.arange(sg.start, sg.stop) for sg in chosen])]
-    gyro = None if norm.gyro is None else norm.gyro[rows]
-    res = fit_calibration(norm.down[rows], norm.mag[rows], model=model, field_strength=field_strength,
-                          inclination_deg=inclination_deg, align=align, gyro=gyro)
+    try:
+        segs = detect_segments(norm.mag[idx], norm.t[idx])
+        chosen, k = choose(segs, segment)
+        rows = idx[np.concatenate([np.arange(sg.start, sg.stop) for sg in chosen])]
+        gyro = None if norm.gyro is None else norm.gyro[rows]
+        res = fit_calibration(norm.down[rows], norm.mag[rows], model=model, field_strength=field_strength,
+                              inclination_deg=inclination_deg, align=align, gyro=gyro)
+    except np.linalg.LinAlgError as e:
+        # Degenerate samples (all alike, or collinear) leave the fit's linear algebra without a solution.
+        raise CalibrationRefused("the samples are numerically degenerate",
+                                 [f"the fit's linear algebra failed ({e}): the samples are too alike or "
+                                  "too few to determine a calibration; record the motion again, turning "
+                                  "the sensor through a full circle and tilting it"]) from None
     q = res.quality
     q["segments"] = [{"segment": i + 1, "t_start": sg.t_start, "t_end": sg.t_end, "samples": sg.samples,
                       "state": "ABCDEFGH"[sg.state],
@@ -179,7 +186,27 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                       residual_pct=res.residual_pct, samples=res.samples,
                       quality=dict(q, residual_before_pct=res.residual_before_pct, rejected=res.rejected),
                       extra=res.details)
+    usable_or_refused(cal)
     return CalibrationRun(cal, res.residual_before_pct, list(messages or norm.messages), norm, segs, rows, res)
+
+
+def usable_or_refused(cal: Calibration) -> None:
+    """Refuse a fitted calibration that the calibration loader would refuse (never write one).
+
+    Raises
+    ------
+    ecompass.fit.CalibrationRefused
+        With the loader's reason (for example a near-singular matrix).
+    """
+    from . import calfile
+
+    try:
+        calfile.from_dict(calfile.json.loads(calfile.dumps(cal)), "the fitted calibration")
+    except UserError as e:
+        reason = str(e).replace("; re-run ecompass calibrate", "")
+        raise CalibrationRefused("the fit does not give a usable calibration",
+                                 [reason + "; the samples do not determine this model: record more "
+                                  "varied motion, or choose a simpler --model"]) from None
 
 
 @dataclass

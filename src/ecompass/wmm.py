@@ -18,6 +18,7 @@ guaranteed, and the warning says so.
 """
 from __future__ import annotations
 
+import calendar
 import math
 import re
 import warnings as _warnings
@@ -36,6 +37,8 @@ BLACKOUT_NT = 2000.0
 CAUTION_NT = 6000.0
 #: Altitudes (km) over which the WMM meets its specification.
 ALT_RANGE_KM = (-1.0, 1900.0)
+#: Years beyond the validity dates that secular variation may still be extrapolated (refused past that).
+MAX_EXTRAPOLATION_YEARS = 10.0
 
 _EXAMPLE = "for example 52.2,0.12 or -33.86,151.21,0.05"
 
@@ -162,18 +165,24 @@ def parse_date(text: str | None, what: str = "--date") -> _date:
         raise UserError(f"{what} {text!r}: not a valid date ({e})") from None
 
 
+def _days_in_year(year: int) -> int:
+    # Not date(year + 1, 1, 1) - date(year, 1, 1): that fails for the last year datetime knows, 9999.
+    return 366 if calendar.isleap(year) else 365
+
+
 def decimal_year(d: _date) -> float:
     """Calendar date as a decimal year (day start), the way the WMM counts it."""
     start = _date(d.year, 1, 1)
-    days = (_date(d.year + 1, 1, 1) - start).days
-    return d.year + (d - start).days / days
+    return d.year + (d - start).days / _days_in_year(d.year)
 
 
-def _date_from_decimal(y: float) -> _date:
+def _date_from_decimal(y: float, what: str = "date") -> _date:
+    if not (math.isfinite(y) and _date.min.year <= y < _date.max.year + 1):
+        raise UserError(f"{what} {y!r}: give a year between {_date.min.year} and {_date.max.year}")
     year = int(math.floor(y))
     start = _date(year, 1, 1)
-    days = (_date(year + 1, 1, 1) - start).days
-    return _date.fromordinal(start.toordinal() + int(round((y - year) * days)))
+    days = min(int(round((y - year) * _days_in_year(year))), _days_in_year(year) - 1)
+    return _date.fromordinal(start.toordinal() + days)
 
 
 # ---------------------------------------------------------------- the model
@@ -252,6 +261,11 @@ def field_at(lat: float, lon: float, alt_km: float = 0.0, date: _date | float | 
         raise UserError(f"location {lat},{lon},{alt_km}: latitude must be in -90..90, longitude in -180..360")
     name, first, end, first_s, last_s = validity()
     model_desc = f"{name} (valid {first_s} to {last_s})"
+    if not first - MAX_EXTRAPOLATION_YEARS <= dyear <= end + MAX_EXTRAPOLATION_YEARS:
+        raise UserError(
+            f"--date {date.isoformat()}: {name} is valid from {first_s} to {last_s}, and its secular variation "
+            f"cannot be extrapolated more than {MAX_EXTRAPOLATION_YEARS:g} years beyond that (the field drifts "
+            "by degrees per decade); give the date of the recording")
     notes = []
     # Evaluate inside the dates and extrapolate linearly: the WMM's
     # coefficients are linear in time, so this *is* the model's formula.

@@ -7,10 +7,13 @@ and exit status 2.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import re
 import sys
 
 from .. import __version__
+from ..atomic import detach_stdout
 from ..errors import UserError
 
 COMMANDS = ["inspect", "calibrate", "heading", "export", "field", "demo"]
@@ -27,14 +30,53 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# An axis-map value such as "-y,x,z" starts with "-": argparse would take it for an option.
+_AXIS_VALUE = re.compile(r"^-[xyzXYZ](,|$)")
+#: Errors of the output device itself (stdout on a full disk and the like), not bugs.
+_OUTPUT_ERRNOS = {errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", errno.ENOSPC)}
+
+
+def axis_values_attached(argv: list[str]) -> list[str]:
+    """``--mag-axes -y,x,z`` as ``--mag-axes=-y,x,z``, for every option ending in ``-axes`` and ``--forward``.
+
+    Parameters
+    ----------
+    argv : list of str
+        Command-line words after the program name.
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        word = argv[i]
+        if (word.startswith("--") and "=" not in word and (word.endswith("-axes") or word == "--forward")
+                and i + 1 < len(argv) and _AXIS_VALUE.match(argv[i + 1])):
+            out.append(f"{word}={argv[i + 1]}")
+            i += 2
+            continue
+        if word == "--":
+            out.extend(argv[i:])
+            break
+        out.append(word)
+        i += 1
+    return out
+
+
 def main(argv=None) -> int:
     parser = build_parser()
+    argv = axis_values_attached(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    import numpy as np
+
     try:
-        return int(args.func(args) or 0)
+        # Floating-point overflow and 0/0 in the data end as inf/NaN, which every stage checks and words
+        # itself; numpy's own RuntimeWarning lines on stderr would only bury those messages.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+            status = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return status
     except UserError as e:
         print(f"ecompass {args.command}: error: {e}", file=sys.stderr)
         return 2
@@ -42,7 +84,16 @@ def main(argv=None) -> int:
         print("ecompass: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
+        detach_stdout()
         return 0
+    except OSError as e:
+        if e.errno not in _OUTPUT_ERRNOS:
+            raise
+        detach_stdout()
+        print(f"ecompass {args.command}: error: standard output: cannot write ({e.strerror}); "
+              "the output is incomplete; write to a file with -o instead", file=sys.stderr)
+        return 2
+
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from .common import (Export, axes_note, check_axes, check_units, field_ut, heade
                      symmetric_matrix)
 
 NAME = "motioncal"
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 SUMMARY = "MotionCal's 68-byte calibration packet (CRC-16) and the Cal1:/Cal2: lines (uT, invW (raw - V))"
 EQUATION = "m = invW (raw - V), uT"
 UNITS = "ut"
@@ -59,6 +60,10 @@ def packet(v, b, invw, accel_zerog=(0.0, 0.0, 0.0), gyro_zerorate=(0.0, 0.0, 0.0
     invw = np.asarray(invw, float)
     vals = list(accel_zerog) + list(gyro_zerorate) + list(np.asarray(v, float)) + [float(b)]
     vals += [invw[i, j] for i, j in _INVW_ORDER]
+    # struct raises OverflowError past float32's range and writes NaN/inf silently: refuse both.
+    if not all(np.isfinite(x) and abs(x) < FLOAT32_MAX for x in vals):
+        raise UserError(f"{NAME}: a packet value is not a finite float32 (V, B or invW beyond "
+                        f"{FLOAT32_MAX:.3g}); the calibration cannot be sent to MotionCal; re-run ecompass calibrate")
     body = SIGNATURE + struct.pack("<16f", *vals)
     crc = crc16(body)
     return body + bytes([crc & 0xFF, crc >> 8])
