@@ -210,3 +210,14 @@ def test_imu_stream_is_the_imu_messages_at_their_own_rate(px4_like):
     np.testing.assert_allclose(df.imu.t, ul.imu.t, atol=1e-9)
     np.testing.assert_allclose(df.imu.gyro, ul.imu.gyro, rtol=1e-6, atol=1e-6)     # float32 in the log
     np.testing.assert_allclose(df.imu.accel, ul.imu.accel, rtol=1e-6, atol=1e-5)
+
+
+def test_singular_soft_iron_in_the_log_parameters_is_a_clean_error(tmp_path):
+    n = 60
+    raw = np.random.default_rng(4).normal(0, 250, size=(n, 3))
+    params = [("COMPASS_DIA_X", 1.0), ("COMPASS_DIA_Y", 1.0), ("COMPASS_DIA_Z", 1.0),
+              ("COMPASS_ODI_X", 1.0), ("COMPASS_ODI_Y", 1.0), ("COMPASS_ODI_Z", 1.0)]
+    p = _synthetic(tmp_path / "sing.bin", n=n, params=params, raw=raw)
+    with pytest.raises(UserError, match=r"sing\.bin: --ardupilot-raw: .*singular soft-iron matrix.*drop --ardupilot-raw"):
+        io.read(p, raw_mag=True)
+    assert len(io.read(p)) == n          # the stored field is still there

@@ -331,3 +331,14 @@ def test_vehicle_magnetometer_note_says_px4_calibrated_it(tmp_path):
     rec = io.read(_newer_log(tmp_path, with_vehicle_mag=True))
     assert any("vehicle_magnetometer instance 0" in n and "already calibrated by PX4" in n
                for n in rec.info["notes"])
+
+
+def test_a_log_cut_short_says_it_ends_early(tmp_path):
+    src = open(shared("px4/sample.ulg"), "rb").read()
+    p = tmp_path / "cut.ulg"
+    p.write_bytes(src[: len(src) // 10])
+    rec = io.read(str(p))
+    assert 0 < len(rec) < 1000
+    assert rec.info["warnings"] and "the log ends early" in rec.info["warnings"][0]
+    assert any("ends early" in n for n in rec.info["notes"])
+    assert io.read(shared("px4/sample.ulg")).info["warnings"] == []

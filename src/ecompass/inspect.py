@@ -690,5 +690,7 @@ def inspect_file(path: str, instance: int | None = None, imu_topic: str | None =
     """
     ropts = {k: v for k, v in (("instance", instance), ("imu_topic", imu_topic), ("mag_topic", mag_topic))
              if v is not None}
+    # Reader options that change what is read (not only which topic).
+    ropts.update({k: options.pop(k) for k in ("raw_mag", "rate", "variables") if options.get(k) is not None})
     rec = io.read(path, **ropts)
     return inspect_recording(rec, reader_options=ropts, **options)

@@ -18,7 +18,7 @@ from .heading import heading_deg, roll_pitch_deg
 from .normalise import Normalised, normalise
 
 CONVENTION_KEYS = ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame")
-READER_KEYS = ("instance", "imu_topic", "mag_topic", "raw_mag")
+READER_KEYS = ("instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables")
 
 
 def split_options(options: dict):
@@ -33,6 +33,8 @@ def load_normalised(path: str, inclination_deg: float | None = None, **options) 
     conv, rd = split_options(options)
     rec = io.read(path, **rd)
     norm = normalise(rec, inclination_deg=inclination_deg, **conv)
+    # The reader's warnings (a log cut short ...) come first among the notes the commands print.
+    norm.messages[:0] = [f"{path}: {w}" for w in rec.info.get("warnings", [])]
     return norm, rec
 
 

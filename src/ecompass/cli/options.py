@@ -23,11 +23,16 @@ def add_input_options(p) -> None:
     r.add_argument("--ardupilot-raw", dest="raw_mag", action="store_true", default=None,
                    help="ArduPilot logs: undo the onboard correction (raw = stored field minus offsets) "
                         "instead of using the corrected field ArduPilot stored")
+    r.add_argument("--rate", type=float, metavar="HZ",
+                   help="sample rate of a table or MATLAB file without a time column (else t is the sample number)")
+    r.add_argument("--mat-vars", dest="variables", metavar="KEY=VAR,...",
+                   help="MATLAB files: the variables to use, keys acc, mag, gyr, t, rate (Hz) or data "
+                        "(one N x 6/7/9/10 matrix), e.g. acc=imu_acc,mag=imu_mag,gyr=imu_gyr,rate=sampling_rate")
 
 
 def input_options(args) -> dict:
     keys = ["accel_convention", "accel_axes", "mag_axes", "mag_units", "accel_units", "frame",
-            "instance", "imu_topic", "mag_topic", "raw_mag"]
+            "instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables"]
     return {k: getattr(args, k, None) for k in keys}
 
 

@@ -228,15 +228,16 @@ def read_dataflash(path: str, instance: int | None = None, raw_mag: bool = False
     inst = 0 if instance is None else int(instance)
     reader, binary, printed = _open(path)
     table = _table_binary if binary else _table_text
-    notes = []
+    notes, warnings = [], []
     if not [n for n in getattr(reader, "name_to_id", {}) if n != "FMT"]:
         raise UserError(f"{path}: no message definitions (FMT) in the log; the file is corrupt or cut at its start")
     if binary:
         offsets = getattr(reader, "offsets", [[]] * 256)
         ends = [offsets[t][-1] + reader.formats[t].len for t in range(256) if offsets[t] and t in reader.formats]
         if ends and max(ends) > reader.data_len:
-            notes.append("the log ends in the middle of a message (truncated); the complete messages before the "
-                         "cut are used")
+            warnings.append("the log ends early: it is cut in the middle of a message (truncated); the complete "
+                            "messages before the cut are used")
+            notes.append(warnings[-1])
     bad = [ln.strip() for ln in printed.splitlines() if "bad header" in ln or "unknown msg type" in ln]
     if bad:
         notes.append(f"the log holds corrupt bytes ({len(bad)} notices from pymavlink, first: {bad[0]}); "
@@ -314,6 +315,14 @@ def read_dataflash(path: str, instance: int | None = None, raw_mag: bool = False
             raise UserError(f"{path}: {mag_name} has no OfsX/OfsY/OfsZ columns, so the raw field cannot be "
                             "recovered; read the stored field instead")
         s, k = _soft_iron(params, inst)
+        # The log's own parameters can be anything; a matrix that cannot be inverted has no raw field.
+        cond = np.linalg.cond(s) if np.all(np.isfinite(s)) else np.inf
+        if not np.isfinite(cond) or cond > 1e8 or not np.isfinite(k):
+            sfx = "" if inst == 0 else str(inst + 1)
+            raise UserError(f"{path}: --ardupilot-raw: the log's COMPASS_DIA{sfx}_*/COMPASS_ODI{sfx}_* parameters "
+                            f"give a singular soft-iron matrix (condition number {cond:.3g}: "
+                            f"{np.round(s, 4).tolist()}), so the raw field cannot be recovered; "
+                            "drop --ardupilot-raw to use the stored field")
         m = stored - (0.0 if mot is None else mot)
         mag = np.linalg.solve(s, m.T).T / k - ofs
         notes.append(f"magnetometer: {mag_name}, raw field recovered as S^-1 (stored - motor offsets) / k - offsets "
@@ -346,5 +355,5 @@ def read_dataflash(path: str, instance: int | None = None, raw_mag: bool = False
     info = {"format_detail": "ArduPilot DataFlash " + ("binary" if binary else "text"),
             "topics": {"mag": mag_name, "accel": imu_name},
             "mag_values": "raw" if raw_mag else "stored (corrected)",
-            "compass_instances": have, "notes": notes}
+            "compass_instances": have, "notes": notes, "warnings": warnings}
     return to_recording(path, "dataflash", al, CONVENTIONS, info)

@@ -71,14 +71,44 @@ def _open(path: str):
         raise UserError(f"{path}: reading PX4 ULog needs pyulog; pip install 'ecompass[px4]'") from None
     sink = _io.StringIO()
     try:
+        fh = _CutDetector(open(path, "rb"))
+    except OSError as e:
+        raise UserError(f"{path}: cannot read ({e.strerror})") from None
+    try:
         # pyulog prints corruption notices to stdout; keep them for the notes.
         with contextlib.redirect_stdout(sink):
-            ulog = ULog(path, message_name_filter_list=list(MAG_TOPICS) + ["sensor_accel", "sensor_gyro"],
+            ulog = ULog(fh, message_name_filter_list=list(MAG_TOPICS) + ["sensor_accel", "sensor_gyro"],
                         disable_str_exceptions=True)
     except Exception as e:  # pyulog raises plain Exceptions and struct errors for bad files
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise UserError(f"{path}: not a readable PX4 ULog file ({msg})") from None
+    finally:
+        fh.close()
+    ulog.ecompass_cut_at = fh.cut_at
     return ulog, sink.getvalue()
+
+
+class _CutDetector:
+    """A file wrapper that notices a log cut in the middle of a message.
+
+    pyulog stops silently at a message the file ends inside. A clean end is
+    a 3-byte message-header read that finds no byte at all; any other read
+    that gets fewer bytes than asked for is a cut.
+    """
+
+    def __init__(self, f):
+        self._f = f
+        self.cut_at = None          # file offset of the cut, bytes
+
+    def read(self, n=-1):
+        pos = self._f.tell()
+        data = self._f.read(n)
+        if n is not None and n >= 0 and len(data) < n and not (n == 3 and not data) and self.cut_at is None:
+            self.cut_at = pos
+        return data
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
 
 
 def _datasets(ulog) -> dict:
@@ -209,6 +239,11 @@ def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = No
     notes = []
     if ulog.file_corruption or "corruption" in printed.lower():
         notes.append("pyulog reported corrupt data in the file; the samples it could decode are used")
+    warnings = []
+    if ulog.ecompass_cut_at is not None:
+        warnings.append(f"the log ends early: it is cut in the middle of a message at byte {ulog.ecompass_cut_at} "
+                        "(truncated file); only the samples before the cut are used")
+        notes.append(warnings[-1])
 
     for opt, val, allowed in (("--mag-topic", mag_topic, MAG_TOPICS), ("--imu-topic", imu_topic, IMU_TOPICS)):
         if val is not None and val.lstrip("/") not in allowed:
@@ -322,5 +357,5 @@ def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = No
 
     al = align(t_mag, mag, t_imu, acc, gyro)
     info = {"format_detail": "PX4 ULog", "topics": {"mag": f"{src}[{mid}]", "accel": imu_src},
-            "notes": notes}
+            "notes": notes, "warnings": warnings}
     return to_recording(path, "ulog", al, CONVENTIONS, info)

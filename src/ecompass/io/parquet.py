@@ -1,0 +1,94 @@
+"""Parquet tables via pyarrow, read by row groups in bounded memory; only the columns used are read."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import UserError
+from ..recording import Recording
+from . import columns as C
+
+
+def _open(path: str):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        pf = pq.ParquetFile(path)
+    except OSError as e:
+        if getattr(e, "strerror", None):
+            raise UserError(f"{path}: cannot read ({e.strerror})") from None
+        raise UserError(f"{path}: not a readable Parquet file ({str(e).splitlines()[0][:100]})") from None
+    except Exception as e:  # pyarrow raises ArrowInvalid and others for corrupt files
+        raise UserError(f"{path}: not a readable Parquet file ({type(e).__name__}: "
+                        f"{str(e).splitlines()[0][:100]})") from None
+    schema = pf.schema_arrow
+    names = list(schema.names)
+    cols = C.from_names(path, names, "columns")
+    for k, j in cols.index.items():
+        typ = schema.field(j).type
+        if not (pa.types.is_integer(typ) or pa.types.is_floating(typ)):
+            raise UserError(f"{path}: column {names[j][:40]!r} is of type {typ}, not real numbers; "
+                            "store it as integers or floats")
+    if pf.metadata.num_rows == 0:
+        raise UserError(f"{path}: the table has 0 rows; there is nothing to read")
+    return pf, cols
+
+
+def _arrays(path: str, batch, cols: C.Columns) -> dict:
+    out = {}
+    for k, j in cols.index.items():
+        col = batch.column(j)
+        out[k] = col.to_numpy(zero_copy_only=False).astype(float, copy=False) if col.null_count == 0 else \
+            col.to_numpy(zero_copy_only=False).astype(float)
+    if "t" in out:
+        out["t"] = out["t"] * cols.t_scale
+    return out
+
+
+def iter_parquet(path: str, rows: int | None = None, rate: float | None = None, **_ignored):
+    """Parquet as :class:`Recording` chunks of at most ``rows`` rows (see :func:`ecompass.io.iter_chunks`)."""
+    pf, cols = _open(path)
+    used = sorted(set(cols.index.values()))
+    names = pf.schema_arrow.names
+    # Columns by position (a Parquet file may repeat a name); re-index onto the batch's columns.
+    sub = C.Columns({k: used.index(j) for k, j in cols.index.items()}, cols.t_scale, cols.names,
+                    cols.gyro_units, cols.sample_column)
+    t0 = None
+    try:
+        if "t" in cols.index:
+            for batch in pf.iter_batches(batch_size=1 << 20, columns=[names[cols.index["t"]]]):
+                t0 = C.first_finite(batch.column(0).to_numpy(zero_copy_only=False).astype(float) * cols.t_scale)
+                if t0 is not None:
+                    break
+            if t0 is None:
+                C.time_origin(path, np.array([np.nan]))
+        offset = 0
+        if rows is None:
+            batches = [pf.read(columns=[names[j] for j in used], use_threads=True)]
+        else:
+            batches = pf.iter_batches(batch_size=int(rows), columns=[names[j] for j in used])
+        for batch in batches:
+            if batch.num_rows == 0:
+                continue
+            yield C.build(path, "parquet", sub, _arrays(path, batch, sub), t0, rate, offset)
+            offset += batch.num_rows
+    except UserError:
+        raise
+    except Exception as e:  # corrupt pages show up only while reading
+        raise UserError(f"{path}: cannot read the Parquet data ({type(e).__name__}: "
+                        f"{str(e).splitlines()[0][:100]}); the file is corrupt") from None
+
+
+def read_parquet(path: str, rate: float | None = None, **_ignored) -> Recording:
+    """Read a Parquet table.
+
+    Parameters
+    ----------
+    path : str
+        ``.parquet`` file.
+    rate : float, optional
+        Sample rate, Hz, for a table without a time column.
+    """
+    from .chunks import concat
+
+    return concat(iter_parquet(path, None, rate))
