@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-python test-c bench bench-c bench-memory clean
+.PHONY: demo test test-python test-c bench bench-c bench-memory clean chromium
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -15,7 +15,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/ecompass demo --out build/demo
 
-test: $(STAMP)
+# Debian's chromium for the browser tests (driven by playwright; no browser download).
+# Installed as root only when missing; otherwise those tests skip and say why.
+chromium:
+	@test -x /usr/bin/chromium || { test "$$(id -u)" = 0 && apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium > /dev/null; } || \
+	  echo "note: /usr/bin/chromium is missing and cannot be installed (not root): the browser tests will skip"
+
+test: $(STAMP) chromium
 	$(PY) -m pytest
 	$(MAKE) test-c
 

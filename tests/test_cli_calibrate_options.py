@@ -1,4 +1,4 @@
-"""`calibrate --location` (World Magnetic Model priors) and `--plot DIR` (the note's figures)."""
+"""`calibrate --location` (World Magnetic Model priors) and `--note-plot DIR` (the note's figures)."""
 import json
 
 import pytest
@@ -29,7 +29,7 @@ def test_date_without_location_is_a_user_error(capsys):
     assert "--date is used with --location" in capsys.readouterr().err
 
 
-def test_plot_writes_the_notes_figures(tmp_path):
+def test_note_plot_writes_the_notes_figures(tmp_path):
     pytest.importorskip("matplotlib")
     csv = tmp_path / "level.csv"
     # A level turn with hard iron, in the note's own frame (z down, gravity sign).
@@ -41,7 +41,7 @@ def test_plot_writes_the_notes_figures(tmp_path):
     csv.write_text("\n".join(rows) + "\n")
     plots = tmp_path / "plots"
     assert main(["calibrate", str(csv), "--accel-convention", "gravity", "--model", "note-2d",
-                 "--plot", str(plots)]) == 0
+                 "--note-plot", str(plots)]) == 0
     files = sorted(p.name for p in plots.glob("*.png"))
     assert len(files) >= 11
     assert all((plots / f).stat().st_size > 1000 for f in files)

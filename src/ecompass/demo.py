@@ -56,3 +56,23 @@ def run_demo(model: str = "auto") -> DemoResult:
     qs = quasi_static(norm.down, norm.gyro) & (np.abs(ref["ref_x_elevation_deg"]) < MAX_X_ELEVATION_DEG)
     return DemoResult(run, head, heading_error(raw.heading_deg, ref["ref_heading_x_deg"], qs),
                       heading_error(head.heading_deg, ref["ref_heading_x_deg"], qs), int(qs.sum()))
+
+
+def demo_report(res: DemoResult, out_dir: str) -> list:
+    """Write the demo's HTML report to ``out_dir/report.html``; returns the lines to print.
+
+    Without plotly (extra ``report``) it says so instead.
+    """
+    import os
+
+    from . import report_pages
+    from .errors import UserError
+
+    path = os.path.join(out_dir, "report.html")
+    try:
+        view = report_pages.run_view(res.run, demo_path())
+        lines = report_pages.calibration_outputs(view, calibration_report(
+            res.run.calibration, res.run.residual_before_pct, res.run.messages), path)
+    except UserError as e:
+        return [f"note: no HTML report: {e}"]
+    return lines + [f"report: {os.path.abspath(path)}"]

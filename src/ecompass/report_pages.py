@@ -1,11 +1,13 @@
 """The calibration and heading reports as HTML pages and as PNG files.
 
-``calibrate --report``, ``ecompass report`` and ``heading --report`` call
-these; the figures come from :mod:`ecompass.figures`, the page from
-:mod:`ecompass.html_report`.
+``calibrate --report/--plot``, ``ecompass report`` and ``heading
+--report/--plot`` call these; the figures come from
+:mod:`ecompass.figures`, the page from :mod:`ecompass.html_report`. Each
+function returns the lines to print (what was written, its size).
 """
 from __future__ import annotations
 
+import os
 from datetime import datetime, timezone
 
 from .atomic import write_text
@@ -16,27 +18,8 @@ def _now() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
 
 
-def calibration_page(view, text: str, title: str | None = None) -> str:
-    """The calibration report page.
-
-    Parameters
-    ----------
-    view : ecompass.figures.calibration.CalibrationView
-    text : str
-        The text report, as ``ecompass calibrate`` prints it (warnings and
-        failure reasons included).
-    title : str, optional
-    """
-    from .figures.calibration import calibration_figures
-
-    lines = [ln for ln in text.splitlines() if ln.startswith(("warning:", "info:"))]
-    figs = calibration_figures(view)
-    sections = [Section("Warnings and notes", lines=lines or ["no warnings"]),
-                Section("Report", text=text),
-                Section("Figures", figures=figs)]
-    cal = view.calibration
-    sub = f"{view.source} · model {cal.model} · {cal.samples} samples · {_now()}"
-    return render(title or f"ecompass calibration report: {view.source}", sections, sub)
+def _warning_lines(text: str) -> list:
+    return [ln for ln in text.splitlines() if ln.startswith(("warning:", "info:", "note:"))]
 
 
 def write_page(path: str, page: str, inputs=()) -> int:
@@ -45,8 +28,81 @@ def write_page(path: str, page: str, inputs=()) -> int:
     return len(page.encode("utf-8"))
 
 
-def write_pngs(figures, out_dir: str) -> list:
-    """Each figure as ``DIR/NN-name.png`` (matplotlib); returns the paths."""
-    from .figures.png import save_all
+def _outputs(figures, sections, title, subtitle, html_path, png_dir, inputs) -> list:
+    out = []
+    if html_path:
+        size = write_page(html_path, render(title, sections, subtitle), inputs)
+        out.append(f"wrote the report {html_path} ({size / 1e6:.1f} MB, self-contained)")
+    if png_dir:
+        from .figures.png import save_all
 
-    return save_all(figures, out_dir)
+        files = save_all(figures, png_dir)
+        out.append(f"wrote {len(files)} figures to {png_dir}")
+    return out
+
+
+def calibration_outputs(view, text: str, html_path=None, png_dir=None, inputs=()) -> list:
+    """The calibration report page and/or its PNG figures.
+
+    Parameters
+    ----------
+    view : ecompass.figures.calibration.CalibrationView
+    text : str
+        The text report as ``ecompass calibrate`` prints it (its warnings are listed first).
+    html_path : str, optional
+        Page to write.
+    png_dir : str, optional
+        Directory for the PNG files.
+    inputs : tuple of str
+        Input files (never overwritten).
+    """
+    from .figures.calibration import calibration_figures
+
+    figs = calibration_figures(view)
+    sections = [Section("Warnings and notes", lines=_warning_lines(text) or ["no warnings"]),
+                Section("Report", text=text), Section("Figures", figures=figs)]
+    cal = view.calibration
+    sub = f"{view.source} · model {cal.model} · {cal.samples} samples · {_now()}"
+    return _outputs(figs, sections, f"ecompass calibration report: {os.path.basename(view.source)}", sub,
+                    html_path, png_dir, inputs)
+
+
+def refusal_outputs(norm, source: str, summary: str, reasons: list, messages: list, html_path=None,
+                    png_dir=None, inputs=()) -> list:
+    """The report of a refused calibration: the failure reasons as printed, and the raw data's figures."""
+    from .figures.calibration import refusal_figures
+
+    figs = refusal_figures(norm.t, norm.down, norm.mag)
+    text = "\n".join([f"note: {m}" for m in messages] + [f"error: {source}: {summary}; no calibration written"]
+                     + [f"  - {r}" for r in reasons])
+    sections = [Section("Why there is no calibration", lines=[f"warning: {r}" for r in reasons]),
+                Section("Report", text=text), Section("Figures", figures=figs)]
+    return _outputs(figs, sections, f"ecompass calibration refused: {os.path.basename(source)}",
+                    f"{source} · {_now()}", html_path, png_dir, inputs)
+
+
+def run_view(run, source: str, inclination_deg=None):
+    """The figures' view of a calibration made in this run."""
+    from .figures.calibration import from_run
+
+    return from_run(run, inclination_deg, source)
+
+
+def file_view(cal, norm, source: str, inclination_deg=None):
+    """The figures' view of an existing calibration on a data file (``ecompass report CAL.json FILE``)."""
+    from .figures.calibration import from_calibration
+
+    return from_calibration(cal, norm, inclination_deg, source)
+
+
+def calibration_file_outputs(cal, cal_path: str, text: str, html_path=None, png_dir=None) -> list:
+    """The report of a calibration file without its data: text, warnings, tables and the stored numbers."""
+    from .figures.calibration import selection_figure, tilt_error_figure
+
+    figs = [tilt_error_figure(cal), selection_figure(cal)]
+    sections = [Section("Warnings and notes", lines=_warning_lines(text) or ["no warnings"]),
+                Section("Report", text=text),
+                Section("Figures", lines=["info: give the data file (ecompass report CAL.json FILE) for the "
+                                          "point, coverage, |m|, dip and residual figures"], figures=figs)]
+    return _outputs(figs, sections, f"ecompass calibration report: {os.path.basename(cal_path)}",
+                    f"{cal_path} · model {cal.model} · {_now()}", html_path, png_dir, (cal_path,))

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from .. import calfile, pipeline
+from .. import calfile, pipeline, report_pages
 from ..atomic import check_output
 from ..fit import ALIGN, MODELS, CalibrationRefused
 from ..report import calibration_report
@@ -31,7 +31,12 @@ def register(sub) -> None:
                         "level data and the accelerometer sign)")
     add_location_options(p, "site: the World Magnetic Model gives the expected field and inclination "
                             "(as --field and --inclination, which take precedence)")
-    p.add_argument("--plot", metavar="DIR", help="also write the application note's figures for these data into DIR")
+    p.add_argument("--report", metavar="REPORT.html",
+                   help="also write one self-contained HTML report (figures, warnings; needs no network); "
+                        "written for a refused calibration too, with the reasons")
+    p.add_argument("--plot", metavar="DIR", help="also write the report's figures as PNG files into DIR")
+    p.add_argument("--note-plot", metavar="DIR",
+                   help="also write the application note's figures (its own method) for these data into DIR")
     p.add_argument("--segment", default="auto", metavar="N|auto",
                    help="when the distortion changes within the log, calibrate on segment N "
                         "(default: the longest)")
@@ -43,6 +48,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     check_output(args.output, inputs=(args.file,))
+    check_output(args.report, inputs=(args.file, args.output))
     site = site_from_args(args)
     if site is not None:
         field, incl = site.intensity_gauss, site.inclination_deg
@@ -51,9 +57,10 @@ def run(args) -> int:
         args.field = field if args.field is None else args.field
         args.inclination = incl if args.inclination is None else args.inclination
     norm, _ = pipeline.load_normalised(args.file, inclination_deg=args.inclination, **input_options(args))
-    if args.plot:
-        files = pipeline.note_figures(norm, args.plot)
-        print(f"note: wrote {len(files)} figures of the application note's method to {args.plot}", file=sys.stderr)
+    if args.note_plot:
+        files = pipeline.note_figures(norm, args.note_plot)
+        print(f"note: wrote {len(files)} figures of the application note's method to {args.note_plot}",
+              file=sys.stderr)
     try:
         result = pipeline.calibrate(norm, model=args.model, field_strength=args.field,
                                     inclination_deg=args.inclination, align=args.align,
@@ -64,6 +71,10 @@ def run(args) -> int:
         print(f"ecompass calibrate: error: {args.file}: {e.summary}; no calibration written", file=sys.stderr)
         for r in e.reasons:
             print("  - " + r, file=sys.stderr)
+        if args.report or args.plot:
+            for line in report_pages.refusal_outputs(norm, args.file, e.summary, e.reasons, norm.messages,
+                                                     args.report, args.plot, inputs=(args.file,)):
+                say(line)
         return 2
     text = calibration_report(result.calibration, result.residual_before_pct, result.messages,
                               verbose=args.verbose)
@@ -75,4 +86,9 @@ def run(args) -> int:
         if args.output:
             calfile.save(result.calibration, args.output, inputs=(args.file,))
             print(f"wrote {args.output}")
+    if args.report or args.plot:
+        view = report_pages.run_view(result, args.file, args.inclination)
+        for line in report_pages.calibration_outputs(view, text, args.report, args.plot,
+                                                     inputs=(args.file, args.output)):
+            say(line)
     return 0

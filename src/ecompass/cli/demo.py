@@ -6,7 +6,7 @@ import os
 from .. import calfile, pipeline
 from ..atomic import check_output, write_text
 from ..errors import UserError
-from ..demo import run_demo
+from ..demo import demo_report, run_demo
 from ..fit import MODELS
 
 
@@ -15,7 +15,8 @@ def register(sub) -> None:
                        description="Calibrate the bundled BROAD trial 01 (CC BY 4.0, Laidig et al. 2021), print "
                                    "the report, compute heading and print its error against the optical reference.")
     p.add_argument("--model", default="auto", choices=list(MODELS))
-    p.add_argument("--out", metavar="DIR", help="also write calibration.json and heading.csv into DIR")
+    p.add_argument("--out", metavar="DIR", help="also write calibration.json, heading.csv and the HTML report "
+                                                "report.html (when plotly is installed) into DIR")
     p.set_defaults(func=run)
 
 
@@ -29,6 +30,8 @@ def run(args) -> int:
         calfile.save(res.run.calibration, cal_path)
         write_text(os.path.join(args.out, "heading.csv"), pipeline.format_csv(res.heading.columns()))
         print(f"wrote {cal_path} and {os.path.join(args.out, 'heading.csv')}")
+        for line in demo_report(res, args.out):
+            print(line)
     return 0
 
 
@@ -40,5 +43,5 @@ def _make_out_dir(out: str) -> None:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
         raise UserError(f"--out {out}: cannot create the folder ({e.strerror}); choose another --out") from None
-    for name in ("calibration.json", "heading.csv"):
+    for name in ("calibration.json", "heading.csv", "report.html"):
         check_output(os.path.join(out, name))

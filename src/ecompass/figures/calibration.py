@@ -185,7 +185,9 @@ def sphere_figure(v: CalibrationView) -> Figure:
                   + ("; each segment has its own colour." if len(v.segments) > 1 else "."),
                   [Panel("3d", "before (raw)", traces=before, **lab), Panel("3d", "after (calibrated)",
                                                                             traces=after, **lab)],
-                  notes=[f"{g.label}: {g.index.size} samples" for g in groups] + [f"rejected: {v.rejection}"])
+                  notes=[f"{g.label}: {g.index.size} samples" for g in groups] + [f"rejected: {v.rejection}"]
+                  + ([f"drawn: {before_n} of {total} samples, evenly spaced in time"]
+                     if (before_n := sum(t.count() for t in before)) < total else []))
 
 
 def coverage_figure(v: CalibrationView) -> Figure:
@@ -306,12 +308,19 @@ def ellipse_figure(v: CalibrationView) -> Figure:
                          traces=[Trace("points", "calibrated", "#1f77b4", ax_, ay, size=2)])])
 
 
-def tilt_error_figure(v: CalibrationView) -> Figure:
-    """Expected heading error against tilt, from the parameter uncertainty."""
-    e = (v.calibration.quality or {}).get("expected_heading_error_deg", {})
-    if v.fit is not None:
-        infl = float((v.calibration.extra or {}).get("inflation", 1.0))
-        t, err = fd.heading_error_vs_tilt(v.fit, infl)
+def tilt_error_figure(cal, fit=None) -> Figure:
+    """Expected heading error against tilt, from the parameter uncertainty.
+
+    Parameters
+    ----------
+    cal : ecompass.calfile.Calibration
+    fit : ecompass.fit.geometric.GeometricFit, optional
+        The fit behind ``cal``; without it only the level and 30-degree numbers stored in the file are drawn.
+    """
+    e = (cal.quality or {}).get("expected_heading_error_deg", {})
+    if fit is not None:
+        infl = float((cal.extra or {}).get("inflation", 1.0))
+        t, err = fd.heading_error_vs_tilt(fit, infl)
         tr = Trace("line", "parameter uncertainty", "#1f77b4", t, err, size=2)
         note = []
     else:
@@ -321,22 +330,25 @@ def tilt_error_figure(v: CalibrationView) -> Figure:
         note = ["from the calibration file: level and 30 deg only (the fit is not repeated)"]
     p = Panel("2d", "", xlabel="tilt (deg)", ylabel="expected heading error (deg RMS)", traces=[tr])
     noise = e.get("per_sample_noise")
+    top = float(np.nanmax(err)) if np.isfinite(err).any() else 1.0
     if noise is not None and np.isfinite(noise):
         p.hlines.append((float(noise), "#7f7f7f", f"per-sample field noise {noise:.1f} deg"))
+        top = max(top, float(noise))
+    p.yrange = (0.0, 1.15 * top if top > 0 else 1.0)
     return Figure("tilt-error", "Expected heading error against tilt",
                   "What the calibration's parameter uncertainty alone does to the heading at each tilt; the "
                   "grey line is the per-sample scatter on top of it.", [p], notes=note)
 
 
-def selection_figure(v: CalibrationView) -> Figure:
-    """The model-selection table."""
-    ex = v.calibration.extra or {}
+def selection_figure(cal) -> Figure:
+    """The model-selection table of a calibration (:class:`ecompass.calfile.Calibration`)."""
+    ex = cal.extra or {}
     cand = ex.get("candidates", {})
     rows = [[name, f"{c['heading_error_level_deg']:.2f}", f"{c['heading_error_30deg_deg']:.2f}",
-             "yes" if c["determined"] else "no", "chosen" if name == v.calibration.model else ""]
+             "yes" if c["determined"] else "no", "chosen" if name == cal.model else ""]
             for name, c in cand.items()]
     if not rows:
-        rows = [[v.calibration.model, "", "", "", "chosen"]]
+        rows = [[cal.model, "", "", "", "chosen"]]
     return Figure("selection", "Model selection",
                   "Each candidate's expected heading error from its parameter uncertainty; the simplest "
                   "determined model that held-out samples do not reject is chosen.",
@@ -350,5 +362,36 @@ def calibration_figures(v: CalibrationView) -> list:
     figs = [sphere_figure(v), coverage_figure(v), magnitude_figure(v), dip_figure(v), residual_figure(v)]
     if v.calibration.model in ("2d", "note-2d"):
         figs.append(ellipse_figure(v))
-    figs += [tilt_error_figure(v), selection_figure(v)]
+    figs += [tilt_error_figure(v.calibration, v.fit), selection_figure(v.calibration)]
     return figs
+
+
+def refusal_figures(t: np.ndarray, down: np.ndarray, mag: np.ndarray) -> list:
+    """Figures of data that could not be calibrated: the raw points and |m| over time.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, g.
+    mag : numpy.ndarray, shape (N, 3)
+        Raw field, Gauss.
+    """
+    from ..fit import valid_rows
+
+    ok = np.flatnonzero(valid_rows(down, mag))
+    sel = fd.thin(ok, MAX_SPHERE_POINTS)
+    m = mag[sel]
+    pts = Figure("sphere", "Raw field points",
+                 "A calibration needs these points to cover an ellipsoid; a patch, a ring or a line cannot "
+                 "determine one (see the reasons above for the motion to add).",
+                 [Panel("3d", "raw", xlabel="x (G)", ylabel="y (G)", zlabel="z (G)", equal=True,
+                        traces=[Trace("points", "raw samples", "#7f7f7f", m[:, 0], m[:, 1], m[:, 2], size=2)])],
+                 notes=[f"{ok.size} usable samples"])
+    sel = fd.thin(ok, MAX_SERIES_POINTS)
+    mg = Figure("magnitude", "Field magnitude over time",
+                "Raw |m|: jumps or drifts here are disturbances or changes of the distortion.",
+                [Panel("2d", "", xlabel="t (s)", ylabel="|m| (G)",
+                       traces=[Trace("line", "raw", "#7f7f7f", t[sel], fd.magnitude(mag[sel]), size=1)])])
+    return [pts, mg]

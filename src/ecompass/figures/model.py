@@ -93,6 +93,8 @@ class Panel:
         Equal axis scales (spheres, ellipses).
     columns, rows : list
         Table header and rows (``kind == "table"``).
+    yrange : (float, float) or None
+        Fixed y range (default: fitted to the data).
     """
 
     kind: str = "2d"
@@ -107,6 +109,7 @@ class Panel:
     equal: bool = False
     columns: list = field(default_factory=list)
     rows: list = field(default_factory=list)
+    yrange: tuple | None = None
 
     def __post_init__(self):
         if self.kind not in PANEL_KINDS:

@@ -143,6 +143,8 @@ def to_plotly(fig: Figure, height: int = 420) -> dict:
                         "zeroline": False}
         if p.equal:
             layout[ykey]["scaleanchor"] = xa
+        if p.yrange is not None:
+            layout[ykey]["range"] = [float(p.yrange[0]), float(p.yrange[1])]
         if p.kind == "map":
             layout[xkey].update(range=[0, 360], dtick=45)
             layout[ykey].update(range=[-1, 1])

@@ -1,0 +1,78 @@
+"""`calibrate --report/--plot`, `ecompass report CAL.json [FILE]`: the files and what is in them."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ecompass.cli import main
+from ecompass.demo import demo_path
+from ecompass.figures.calibration import MAX_SPHERE_POINTS
+
+pytest.importorskip("plotly")
+pytest.importorskip("matplotlib")
+#: The bundled BROAD trial 01 excerpt and its conventions (3559 rows: fast).
+DEMO = ["--accel-convention", "specific-force", "--mag-units", "gauss", "--accel-units", "g", "--frame", "z-up"]
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _figures(html: str) -> dict:
+    start = html.index('id="ecompass-figures">') + len('id="ecompass-figures">')
+    return json.loads(html[start:html.index("</script>", start)])
+
+
+def test_calibrate_report_and_plot(tmp_path, capsys):
+    cal, page, plots = tmp_path / "cal.json", tmp_path / "cal.html", tmp_path / "png"
+    assert main(["calibrate", demo_path(), *DEMO, "-o", str(cal), "--report", str(page), "--plot", str(plots)]) == 0
+    err = capsys.readouterr().err
+    assert f"wrote the report {page}" in err and f"wrote 7 figures to {plots}" in err
+    names = sorted(p.name for p in plots.glob("*.png"))
+    assert names == ["01-sphere.png", "02-coverage.png", "03-magnitude.png", "04-dip.png", "05-residual.png",
+                     "06-tilt-error.png", "07-selection.png"]
+    assert all((plots / n).read_bytes()[:8] == PNG and (plots / n).stat().st_size > 10000 for n in names)
+    html = page.read_text()
+    figs = _figures(html)
+    assert list(figs) == ["sphere", "coverage", "magnitude", "dip", "residual", "tilt-error"]
+    q = json.loads(cal.read_text())["quality"]
+    # the warnings are on the page as the text report writes them
+    for r in q["reasons"]:
+        assert r["text"].replace("'", "&#x27;") in html
+    # every sample, before and after (3559 < MAX_SPHERE_POINTS: none thinned out)
+    n3d = sum(len(t["x"]) for t in figs["sphere"]["data"] if t["type"] == "scatter3d")
+    assert json.loads(cal.read_text())["samples"] == 3559 < MAX_SPHERE_POINTS
+    assert n3d == 2 * 3559
+
+
+def test_report_of_an_existing_calibration(tmp_path, capsys):
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", demo_path(), *DEMO, "-o", str(cal)]) == 0
+    assert main(["report", str(cal)]) == 0
+    page = tmp_path / "cal.html"
+    assert list(_figures(page.read_text())) == ["tilt-error"]
+    out = tmp_path / "with-data.html"
+    assert main(["report", str(cal), demo_path(), "-o", str(out), "--inclination", "68"]) == 0
+    figs = _figures(out.read_text())
+    assert list(figs) == ["sphere", "coverage", "magnitude", "dip", "residual", "tilt-error"]
+    # the expected inclination is drawn on the dip histogram
+    assert any(s.get("x0") == 68.0 for s in figs["dip"]["layout"]["shapes"])
+    capsys.readouterr()
+    assert main(["report", str(cal), "-o", str(cal)]) == 2
+    assert "cal.json" in capsys.readouterr().err
+    assert json.loads(cal.read_text())["format"] == "ecompass-calibration"
+
+
+def test_refused_calibration_report_has_the_reasons(tmp_path, capsys):
+    # a ring: one level turn cannot determine a 3-D model
+    a = np.radians(np.arange(0, 60, 0.5))
+    rows = ["ax,ay,az,mx,my,mz"] + [f"0,0,1,{0.25 * np.cos(x):.5f},{0.25 * np.sin(x):.5f},0.4" for x in a]
+    csv = tmp_path / "arc.csv"
+    csv.write_text("\n".join(rows) + "\n")
+    page = tmp_path / "r.html"
+    assert main(["calibrate", str(csv), "--accel-convention", "gravity", "--report", str(page)]) == 2
+    err = capsys.readouterr().err
+    html = page.read_text()
+    reasons = [ln[4:] for ln in err.splitlines() if ln.startswith("  - ")]
+    assert reasons and all(r.replace("'", "&#x27;") in html for r in reasons)
+    assert "calibration refused" in html
+    assert list(_figures(html)) == ["sphere", "magnitude"]
