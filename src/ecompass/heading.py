@@ -8,6 +8,17 @@ without trigonometric tilt angles::
 
 It is the compass heading of the body +x axis, clockwise from magnetic north
 seen from above, in [0, 360) degrees.
+
+The kernels evaluate it in closed form on columns, without normalising:
+with ``s = dy² + dz²``,
+
+    E'x = dy mz - dz my                      (E' = d x m)
+    N'x = mx s - dx (dy my + dz mz)           (N' = E' x d)
+    heading = atan2(|d| E'x, N'x)
+
+(the common positive factor ``|E'| |d|`` drops out of the atan2), which is
+a few multiply-adds, one square root and one atan2 per sample. They work on
+blocks of :data:`CHUNK` samples so the intermediates stay in cache.
 """
 from __future__ import annotations
 
@@ -17,6 +28,10 @@ from .conventions import Frame
 
 #: Shortest horizontal projection of unit +x that still has a heading.
 MIN_HORIZONTAL = 1e-4
+#: Samples per block: a dozen float64 work rows of this length fit in L2 cache.
+CHUNK = 16384
+_DEG = 180.0 / np.pi
+_H2 = MIN_HORIZONTAL ** 2
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -46,6 +61,93 @@ def level_frame(down: np.ndarray, mag: np.ndarray):
     return n, e, d
 
 
+class _Work:
+    """Reusable column buffers for one call (rows of ``CHUNK`` float64)."""
+
+    def __init__(self, n: int, rows: int):
+        self.buf = np.empty((rows, min(n, CHUNK)))
+
+    def rows(self, k: int) -> np.ndarray:
+        return self.buf[:, :k]
+
+
+def _heading_block(d: np.ndarray, m: np.ndarray, out: np.ndarray, w: np.ndarray,
+                   roll: np.ndarray | None = None, pitch: np.ndarray | None = None,
+                   z_sign: float = 1.0) -> None:
+    """Heading (and optionally roll and pitch) of one block, written into ``out``.
+
+    ``w`` is a (12, k) work array; ``d`` and ``m`` are (k, 3) blocks.
+    """
+    np.copyto(w[0:3], d.T)          # columns: one strided read, then contiguous passes
+    np.copyto(w[3:6], m.T)
+    dx, dy, dz, mx, my, mz, s, d2, ey, p, t, r = w
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        np.multiply(dy, dy, out=s)
+        np.multiply(dz, dz, out=t)
+        s += t
+        np.multiply(dx, dx, out=d2)
+        d2 += s
+        np.sqrt(d2, out=r)
+        # ey = -|d| E'x and p = -N'x: atan2(-y, -x) + 180 deg lands in [0, 360].
+        np.multiply(dz, my, out=ey)
+        np.multiply(dy, mz, out=t)
+        ey -= t
+        ey *= r
+        np.multiply(dy, my, out=p)
+        np.multiply(dz, mz, out=t)
+        p += t
+        p *= dx
+        np.multiply(mx, s, out=t)
+        p -= t
+        np.arctan2(ey, p, out=out)
+        out *= _DEG
+        out += 180.0
+        if pitch is not None:
+            np.divide(dx, r, out=t)
+            np.negative(t, out=t)
+            np.clip(t, -1.0, 1.0, out=t)
+            np.arcsin(t, out=pitch)
+            pitch *= _DEG
+            if z_sign < 0:
+                np.negative(dy, out=dy)   # dy, dz are not needed after this
+                np.negative(dz, out=dz)
+            np.arctan2(dy, dz, out=roll)
+            roll *= _DEG
+        # No heading: +x within MIN_HORIZONTAL of vertical (also zero or non-finite
+        # gravity), field parallel to gravity or zero (E' = 0), non-finite field.
+        d2 *= _H2
+        ok = s > d2
+        if not (ok.all() and np.count_nonzero(ey) == len(ey) and np.isfinite(m).all()
+                and not (out >= 360.0).any()):
+            np.multiply(ey, ey, out=t)
+            np.multiply(p, p, out=d2)
+            t += d2
+            ok &= (t > 0) & (t < np.inf)
+            out[out >= 360.0] = 0.0       # atan2 gave +pi: a heading a hair below 360
+            out[~ok] = np.nan
+            if roll is not None:
+                roll[~(np.isfinite(r) & (r > 0))] = np.nan
+
+
+def _blocks(down, mag, with_attitude: bool, frame: str = Frame.Z_DOWN.value):
+    d = np.atleast_2d(np.asarray(down, float))
+    m = np.atleast_2d(np.asarray(mag, float))
+    d, m = np.broadcast_arrays(d, m)
+    if d.shape[-1] != 3:
+        raise ValueError(f"down and mag need 3 components per row, got shape {d.shape}")
+    n = len(d)
+    out = np.empty(n)
+    roll = np.empty(n) if with_attitude else None
+    pitch = np.empty(n) if with_attitude else None
+    z_sign = 1.0 if Frame(frame) == Frame.Z_DOWN else -1.0
+    w = _Work(n, 12)
+    for i in range(0, n, CHUNK):
+        j = min(n, i + CHUNK)
+        _heading_block(d[i:j], m[i:j], out[i:j], w.rows(j - i),
+                       None if roll is None else roll[i:j], None if pitch is None else pitch[i:j], z_sign)
+    return out, roll, pitch
+
+
 def heading_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
     """Magnetic heading of body +x, degrees clockwise from north, in [0, 360).
 
@@ -62,16 +164,30 @@ def heading_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
         NaN where the heading is undefined (zero or non-finite input, field
         parallel to gravity, body +x within about 0.006 deg of vertical).
     """
-    down = np.asarray(down, float)
-    scalar = down.ndim == 1
-    n, e, _ = level_frame(np.atleast_2d(down), np.atleast_2d(mag))
-    h = np.degrees(np.arctan2(e[:, 0], n[:, 0]))
-    # +x within ~0.006 deg of vertical has no heading (same rule as the C library).
-    with np.errstate(invalid="ignore"):
-        h = np.where(np.hypot(e[:, 0], n[:, 0]) > MIN_HORIZONTAL, h, np.nan)
-    h = np.where(h < 0, h + 360.0, h)
-    h = np.where(h >= 360.0, h - 360.0, h)  # -0.0 + 360 rounds to 360.0
+    scalar = np.ndim(down) == 1
+    h, _, _ = _blocks(down, mag, False)
     return h[0] if scalar else h
+
+
+def attitude_deg(down: np.ndarray, mag: np.ndarray, frame: str = Frame.Z_DOWN.value):
+    """Heading, roll and pitch in one pass (see :func:`heading_deg`, :func:`roll_pitch_deg`).
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction in body axes (g).
+    mag : numpy.ndarray, shape (N, 3)
+        Calibrated field in body axes (Gauss).
+    frame : {"z-down", "z-up"}
+        Which way body z points when level.
+
+    Returns
+    -------
+    heading, roll, pitch : numpy.ndarray, shape (N,)
+        Degrees; heading in [0, 360), roll and pitch in [-180, 180]. Roll is
+        NaN where gravity is not finite, pitch where it is zero or not finite.
+    """
+    return _blocks(down, mag, True, frame)
 
 
 def roll_pitch_deg(down: np.ndarray, frame: str = Frame.Z_DOWN.value):

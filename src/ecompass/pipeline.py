@@ -14,7 +14,7 @@ from .apply import apply_calibration
 from .calfile import Calibration
 from .errors import UserError
 from .fit import CalibrationRefused, fit_calibration, valid_rows
-from .heading import heading_deg, roll_pitch_deg
+from .heading import attitude_deg
 from .normalise import Normalised, normalise
 
 CONVENTION_KEYS = ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame")
@@ -227,12 +227,10 @@ class HeadingResult:
 def compute_heading(norm: Normalised, cal: Calibration | None = None) -> HeadingResult:
     """Roll, pitch and magnetic heading for every row (NaN where unusable)."""
     mag = norm.mag if cal is None else apply_calibration(norm.mag, cal.offset, cal.matrix)
-    h = heading_deg(norm.down, mag)
-    roll, pitch = roll_pitch_deg(norm.down, norm.conventions.frame)
-    bad = ~valid_rows(norm.down, mag) | ~np.isfinite(h)
-    h = np.where(bad, np.nan, h)
-    roll = np.where(np.all(np.isfinite(norm.down), axis=1), roll, np.nan)
-    return HeadingResult(norm.t, roll, pitch, h, int(bad.sum()))
+    # The kernel already gives NaN for every row valid_rows rejects (zero or
+    # non-finite gravity or field) and a NaN roll where gravity is not finite.
+    h, roll, pitch = attitude_deg(norm.down, mag, norm.conventions.frame)
+    return HeadingResult(norm.t, roll, pitch, h, int(np.count_nonzero(np.isnan(h))))
 
 
 def format_csv(columns: dict, precision: dict | None = None) -> str:

@@ -1,0 +1,29 @@
+"""apply_calibration: the known answer, and the blocked path against the plain expression."""
+import numpy as np
+import pytest
+
+from ecompass.apply import CHUNK, apply_calibration
+
+
+def test_known_answer():
+    m = np.array([[1.0, 2.0, 3.0], [0.5, -0.5, 0.0]])
+    b = np.array([0.5, 1.0, 1.5])
+    M = np.array([[2.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.5]])
+    np.testing.assert_array_equal(apply_calibration(m, b, M), [[1.0, 2.5, 0.75], [0.0, -3.0, -0.75]])
+    np.testing.assert_array_equal(apply_calibration(m[0], b, M), [1.0, 2.5, 0.75])
+
+
+@pytest.mark.parametrize("n", [1, 100, CHUNK, CHUNK + 1, 3 * CHUNK + 7])
+def test_blocks_equal_the_plain_expression(n):
+    rng = np.random.default_rng(n)
+    m = rng.normal(size=(n, 3))
+    b = rng.normal(size=3)
+    M = np.eye(3) + 0.1 * rng.normal(size=(3, 3))
+    want = (m - b) @ M.T
+    np.testing.assert_array_equal(apply_calibration(m, b, M), want)
+    inplace = m.copy()
+    assert apply_calibration(inplace, b, M, out=inplace) is inplace
+    np.testing.assert_array_equal(inplace, want)
+    m[::7] = np.nan                                # NaN stays in its own row
+    got = apply_calibration(m, b, M)
+    assert np.isnan(got[::7]).all() and np.isfinite(np.delete(got, np.s_[::7], axis=0)).all()
