@@ -234,18 +234,13 @@ def compute_heading(norm: Normalised, cal: Calibration | None = None) -> Heading
 
 
 def format_csv(columns: dict, precision: dict | None = None) -> str:
-    """Columns (name -> 1-D array) as CSV text; NaN is written as ``nan``."""
-    names = list(columns)
-    precision = precision or {}
-    arrs = [np.asarray(columns[n], float) for n in names]
-    fmts = ["%." + str(precision.get(n, 4 if n != "t" else 6)) + "f" for n in names]
-    import io as _io
+    """Columns (name -> 1-D array) as CSV text; NaN is written as ``nan``.
 
-    buf = _io.StringIO()
-    buf.write(",".join(names) + "\n")
-    if arrs and len(arrs[0]):
-        np.savetxt(buf, np.column_stack(arrs), delimiter=",", fmt=fmts)
-    return buf.getvalue()
+    See :func:`ecompass.write_columns.format_csv` (``t`` 6 decimals, others 4).
+    """
+    from .write_columns import format_csv as _format_csv
+
+    return _format_csv(columns, precision)
 
 
 def note_figures(norm: Normalised, out_dir: str, rows=None) -> list:

@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 from .. import calfile, pipeline, wmm
-from ..atomic import check_output, write_text
+from ..atomic import check_output
+from ..write_columns import write_table
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
 
@@ -12,7 +13,8 @@ def register(sub) -> None:
                                    "degrees clockwise from magnetic north, [0, 360)) for every row.")
     p.add_argument("file", help="data file")
     p.add_argument("--cal", metavar="CAL.json", help="calibration file (without it the field is used as it is)")
-    p.add_argument("-o", "--output", default="-", metavar="OUT.csv", help="output CSV (default: - for stdout)")
+    p.add_argument("-o", "--output", default="-", metavar="OUT.csv",
+                   help="output CSV (default: - for stdout); OUT.parquet writes typed float64 columns instead")
     add_location_options(p, "where the data were recorded (degrees, km above the WGS-84 ellipsoid): adds "
                             "true_heading_deg = heading_deg + declination from the World Magnetic Model, and "
                             "resolves --accel-convention auto in the southern hemisphere")
@@ -43,7 +45,7 @@ def run(args) -> int:
     columns = res.columns()
     if site is not None:
         columns["true_heading_deg"] = wmm.true_heading_deg(res.heading_deg, site.declination_deg)
-    write_text(args.output, pipeline.format_csv(columns), inputs=(args.file, args.cal))
+    write_table(args.output, columns, inputs=(args.file, args.cal))
     say(f"{len(res.t)} rows, {res.unusable} unusable (NaN)" +
         ("" if args.output == "-" else f"; wrote {args.output}"))
     return 0

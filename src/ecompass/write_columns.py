@@ -1,0 +1,196 @@
+"""Write named numeric columns: fixed-decimal CSV text, or typed Parquet.
+
+The CSV text is exactly what ``printf("%.<p>f")`` (and so ``np.savetxt``)
+writes, built with whole-column numpy arithmetic instead of one Python
+format call per value: each value is scaled to an integer of ``p`` decimals,
+its digits are laid into a byte matrix (right-aligned, padded), and the
+padding is squeezed out. Values whose scaled product lies within rounding of
+a half-way point are formatted by Python's ``%`` instead, so the last digit
+is the correctly rounded one. ``nan`` and ``inf`` are written as
+``nan``, ``inf`` and ``-inf``.
+
+Rows are formatted in blocks of :data:`BLOCK_ROWS`, so a writer can stream a
+table of any length in bounded memory (:func:`csv_blocks`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: Rows formatted at a time (about 3 MB of text for the heading table).
+BLOCK_ROWS = 65536
+#: Default decimals: seconds to the microsecond, angles to 1e-4 deg.
+DEFAULT_DECIMALS = 4
+TIME_DECIMALS = 6
+_PAD = 0
+# Beyond this the scaled value is no longer an exact float64 integer.
+_EXACT = 2.0 ** 52
+
+
+def decimals_for(names, precision: dict | None = None) -> list:
+    """Decimals for each column name (``t``: 6, others 4, unless ``precision`` says)."""
+    precision = precision or {}
+    return [int(precision.get(n, TIME_DECIMALS if n == "t" else DEFAULT_DECIMALS)) for n in names]
+
+
+def _slow_field(x: np.ndarray, p: int) -> list:
+    return [("%." + str(p) + "f") % v for v in x.tolist()]
+
+
+def _fixed_field(x: np.ndarray, p: int) -> np.ndarray | None:
+    """``'%.{p}f'`` of every value as a right-aligned (n, W) uint8 matrix (0 = padding).
+
+    Returns None when some value is too large for the exact integer path.
+    """
+    n = len(x)
+    finite = np.isfinite(x)
+    a = np.where(finite, np.abs(x), 0.0)
+    y = a * (10.0 ** p)
+    if n and y.max() >= _EXACT:
+        return None
+    q = np.rint(y)
+    # Near a half-way point the rounded product may round the other way from
+    # the exact decimal value: let printf decide those few.
+    near = np.abs(y - np.floor(y) - 0.5) <= y * 4.5e-16 + 1e-300
+    if near.any():
+        idx = np.flatnonzero(near & finite)
+        q[idx] = [float(s.replace(".", "")) for s in _slow_field(a[idx], p)]
+    # Digits from the right: at least p + 1 of them ("0.0050").
+    nd_max = p + 1
+    top = q.max() if n else 0.0
+    while top >= 10.0 ** nd_max:
+        nd_max += 1
+    width = nd_max + (2 if p else 1)          # sign + digits (+ point)
+    width = max(width, 4)                     # room for "-inf"
+    out = np.zeros((n, width), np.uint8)
+    r = q
+    nd = np.full(n, p + 1, np.int16)
+    col = width - 1
+    for k in range(nd_max):
+        if k == p and p:
+            out[:, col] = ord(".")
+            col -= 1
+        r1 = np.floor(r / 10.0)
+        digit = (r - 10.0 * r1).astype(np.uint8)
+        digit += ord("0")
+        if k > p:
+            # A leading zero beyond the units digit is padding.
+            lead = r == 0.0
+            digit[lead] = _PAD
+            nd += ~lead
+        out[:, col] = digit
+        col -= 1
+        r = r1
+    neg = np.signbit(x) & finite
+    if neg.any():
+        rows = np.flatnonzero(neg)
+        out[rows, width - 1 - nd[rows] - (1 if p else 0)] = ord("-")
+    if not finite.all():
+        for word, sel in ((b"nan", np.isnan(x)), (b"inf", x == np.inf), (b"-inf", x == -np.inf)):
+            if sel.any():
+                out[sel] = _PAD
+                out[np.ix_(np.flatnonzero(sel), np.arange(width - len(word), width))] = \
+                    np.frombuffer(word, np.uint8)
+    return out
+
+
+def format_csv_block(arrs: list, decimals: list) -> bytes:
+    """CSV rows (no header) for equal-length 1-D float columns, as bytes."""
+    n = len(arrs[0]) if arrs else 0
+    if n == 0:
+        return b""
+    fields = []
+    for x, p in zip(arrs, decimals):
+        f = _fixed_field(np.asarray(x, float), p)
+        if f is None:                                     # huge values: printf row by row
+            return "".join(",".join(r) + "\n" for r in zip(*[_slow_field(np.asarray(c, float), q)
+                                                               for c, q in zip(arrs, decimals)])).encode()
+        fields.append(f)
+    width = sum(f.shape[1] for f in fields) + len(fields)
+    mat = np.empty((n, width), np.uint8)
+    c = 0
+    for i, f in enumerate(fields):
+        mat[:, c:c + f.shape[1]] = f
+        c += f.shape[1]
+        mat[:, c] = ord(",") if i < len(fields) - 1 else ord("\n")
+        c += 1
+    return mat[mat != _PAD].tobytes()
+
+
+def csv_blocks(columns: dict, precision: dict | None = None, header: bool = True):
+    """Yield the CSV text of ``columns`` (name -> 1-D array) in blocks of bytes.
+
+    Parameters
+    ----------
+    columns : dict of str to numpy.ndarray
+        Equal-length columns, in output order; units are the caller's
+        (seconds and degrees for the heading table).
+    precision : dict of str to int, optional
+        Decimals per column (default: ``t`` 6, others 4).
+    header : bool
+        Start with the line of column names.
+    """
+    names = list(columns)
+    dec = decimals_for(names, precision)
+    arrs = [np.asarray(columns[k], float) for k in names]
+    if header:
+        yield (",".join(names) + "\n").encode()
+    n = len(arrs[0]) if arrs else 0
+    for i in range(0, n, BLOCK_ROWS):
+        yield format_csv_block([a[i:i + BLOCK_ROWS] for a in arrs], dec)
+
+
+def format_csv(columns: dict, precision: dict | None = None) -> str:
+    """Columns (name -> 1-D array) as CSV text, ``%.{p}f`` per value; NaN is written as ``nan``.
+
+    Parameters
+    ----------
+    columns : dict of str to numpy.ndarray
+        Equal-length columns in output order.
+    precision : dict of str to int, optional
+        Decimals per column (default: ``t`` 6, others 4).
+    """
+    return b"".join(csv_blocks(columns, precision)).decode()
+
+
+def parquet_table(columns: dict):
+    """A pyarrow Table of float64 columns (no formatting, NaN kept as NaN)."""
+    try:
+        import pyarrow as pa
+    except ImportError:
+        from .errors import UserError
+        raise UserError("writing Parquet needs pyarrow; pip install 'ecompass[parquet]'") from None
+    return pa.table({k: pa.array(np.asarray(v, np.float64)) for k, v in columns.items()})
+
+
+def is_parquet(path: str) -> bool:
+    """Does ``path`` ask for Parquet (``.parquet`` or ``.pq``)?"""
+    return path.lower().endswith((".parquet", ".pq"))
+
+
+def write_table(path: str, columns: dict, precision: dict | None = None, inputs: tuple = ()) -> None:
+    """Write columns to ``path`` atomically: Parquet by extension, else CSV text (``-``: stdout).
+
+    Parameters
+    ----------
+    path : str
+        Output file; ``.parquet``/``.pq`` gives typed float64 columns, anything
+        else CSV with ``precision`` decimals.
+    columns : dict of str to numpy.ndarray
+        Equal-length columns in output order.
+    precision : dict of str to int, optional
+        CSV decimals per column (default: ``t`` 6, others 4).
+    inputs : tuple of str
+        Input paths; writing over any of them is refused.
+    """
+    from .atomic import open_output
+
+    if is_parquet(path):
+        table = parquet_table(columns)
+        import pyarrow.parquet as pq
+
+        with open_output(path, binary=True, inputs=inputs) as f:
+            pq.write_table(table, f)
+        return
+    with open_output(path, binary=True, inputs=inputs) as f:
+        for block in csv_blocks(columns, precision):
+            f.write(block)

@@ -1,0 +1,76 @@
+"""The fixed-decimal CSV writer gives exactly printf's text; Parquet keeps types."""
+import io
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from ecompass import write_columns as wc
+
+
+def savetxt_text(columns, precision=None):
+    names = list(columns)
+    dec = wc.decimals_for(names, precision)
+    buf = io.StringIO()
+    buf.write(",".join(names) + "\n")
+    np.savetxt(buf, np.column_stack([np.asarray(columns[k], float) for k in names]), delimiter=",",
+               fmt=["%." + str(p) + "f" for p in dec])
+    return buf.getvalue()
+
+
+EDGE = np.array([0.0, -0.0, 1e-5, -1e-5, 0.00005, 0.00015, 0.25, 0.35, 2.5, 359.99995, 359.99994999,
+                 -179.99995, 1.0, 9.99995, 99.99995, 123456.7890125, 1e6, -1e6 - 0.5, np.nan, -np.nan,
+                 np.inf, -np.inf, 5e-324, 0.1 + 0.2, 1e11, 12345678901.23455])
+
+
+@pytest.mark.parametrize("p", [0, 1, 4, 6])
+def test_edge_values_match_printf(p):
+    cols = {"a": EDGE, "b": EDGE[::-1]}
+    prec = {"a": p, "b": p}
+    assert wc.format_csv(cols, prec) == savetxt_text(cols, prec)
+
+
+def test_huge_values_take_the_printf_path():
+    cols = {"t": np.array([1e300, -2e20, 3.0]), "x": np.array([1.0, 2.0, np.nan])}
+    assert wc.format_csv(cols) == savetxt_text(cols)
+
+
+def test_heading_table_and_blocks():
+    rng = np.random.default_rng(5)
+    n = 2 * wc.BLOCK_ROWS + 123
+    cols = {"t": np.cumsum(rng.uniform(0, 0.02, n)), "roll_deg": rng.uniform(-180, 180, n),
+            "pitch_deg": rng.uniform(-90, 90, n), "heading_deg": rng.uniform(0, 360, n)}
+    cols["heading_deg"][::97] = np.nan
+    assert wc.format_csv(cols) == savetxt_text(cols)
+    assert wc.format_csv({"t": np.zeros(0)}) == "t\n"
+
+
+@settings(max_examples=150, deadline=None)
+@given(arrays(float, 30, elements=st.floats(-1e9, 1e9) | st.sampled_from([np.nan, np.inf, -np.inf, -0.0])),
+       st.integers(0, 7))
+def test_random_values_match_printf(x, p):
+    # Rounded near half-way points are where a naive scale-and-round would differ.
+    x = np.concatenate([x, np.round(x * 2.0 ** 10) / 2.0 ** 10])
+    assert wc.format_csv({"v": x}, {"v": p}) == savetxt_text({"v": x}, {"v": p})
+
+
+def test_parquet_table_types():
+    t = wc.parquet_table({"t": np.array([0.0, 1.0]), "heading_deg": np.array([np.nan, 2.5])})
+    assert [str(f.type) for f in t.schema] == ["double", "double"]
+    assert np.isnan(t.column("heading_deg").to_numpy()[0])
+
+
+def test_streamed_write_is_atomic(tmp_path):
+    from ecompass.atomic import open_output
+
+    target = tmp_path / "out.csv"
+    target.write_text("old\n")
+    with pytest.raises(RuntimeError):
+        with open_output(str(target), binary=True) as f:
+            f.write(b"half")
+            raise RuntimeError("stop")
+    assert target.read_text() == "old\n" and not list(tmp_path.glob(".*.tmp"))
+    wc.write_table(str(target), {"t": np.array([1.0]), "h": np.array([np.nan])})
+    assert target.read_text() == "t,h\n1.000000,nan\n"
