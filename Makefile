@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-python test-c bench bench-c bench-memory clean chromium
+.PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed clean chromium
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -39,6 +39,11 @@ bench: $(STAMP)
 # Peak memory of the fit against the sample count (tracemalloc).
 bench-memory: $(STAMP)
 	$(PY) bench/memory.py
+
+# Speed: each figure beside its reference from the same run, as ratios, at 1e4..1e7 samples.
+bench-speed: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[bench]'
+	$(PY) bench/speed.py
 
 # Instructions per heading update of the C library, under valgrind --tool=callgrind.
 bench-c:

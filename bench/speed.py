@@ -1,0 +1,356 @@
+"""Speed benchmark: every figure beside its reference, measured in the same run, as a ratio.
+
+A script, not a test (``make bench-speed`` or ``python bench/speed.py``).
+Times are the best of ``--repeat`` runs. The machine is shared, so only the
+ratios mean much: each reference runs right beside the figure it is
+compared with, on the same data.
+
+Rows (N = samples or rows):
+
+* ``heading_deg`` and heading + roll + pitch (``attitude_deg``) against one
+  ``np.arctan2`` pass over N values (target: >= 0.3 and >= 0.15 of its rate);
+* ``apply_calibration`` against one ``(N, 3) @ (3, 3)`` product (>= 0.5);
+* the heading CSV writer against polars ``write_csv`` at the same 4 decimals
+  (time ratio <= 1.2), and the Parquet writer;
+* ``ecompass heading`` end to end (a fresh process, 10^6 rows) against the
+  fastest read (pandas, polars, pyarrow) plus the fastest write (<= 2);
+* start-up: ``ecompass --help`` and ``ecompass inspect`` on a small file
+  (<= 0.15 s) beside ``python -c "import numpy"``;
+* the default ``auto`` fit at each N, its growth as a log-log slope, and
+  magcc's LM at 10^6 in the same run (<= 0.5);
+* ``--scale N``: ``ecompass heading`` and ``calibrate`` on a generated
+  N-sample CSV and ``.npy`` (10^8 is about 8 GB of CSV), with peak RSS and
+  the rate per sample beside the same at 10^6.
+
+Output: Markdown on stdout and in ``build/bench/speed.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from ecompass.apply import apply_calibration  # noqa: E402
+from ecompass.heading import attitude_deg, heading_deg  # noqa: E402
+
+FIELD = 0.5
+INCLINATION = 60.0
+
+
+def best(fn, repeat: int) -> float:
+    """Best wall time of ``repeat`` calls, seconds."""
+    t = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        t = min(t, time.perf_counter() - t0)
+    return t
+
+
+def rate(n, t):
+    return f"{n / t / 1e6:.1f} M/s"
+
+
+def sizes_arg(s: str) -> list:
+    return [int(float(x)) for x in s.split(",")]
+
+
+def synthetic(n: int, seed: int = 1):
+    """Body-frame down (g) and raw field (Gauss) on random attitudes, with a distortion."""
+    from ecompass.fit import simulate as sim
+
+    rng = np.random.default_rng(seed)
+    truth = sim.Truth(np.array([0.08, -0.05, 0.12]), sim.soft_iron(0.05, seed), np.eye(3), FIELD, INCLINATION)
+    down, raw, _ = sim.samples(sim.attitudes_sphere(n, rng), truth, rng, 0.002, 0.003, 0.05, (0.05, 1.0))
+    return down, raw, truth
+
+
+# ------------------------------------------------------------------ kernels
+
+def bench_kernels(sizes, repeat):
+    rows = []
+    for n in sizes:
+        down, raw, truth = synthetic(n)
+        mag = apply_calibration(raw, truth.offset, truth.matrix)
+        y, x = np.ascontiguousarray(mag[:, 1]), np.ascontiguousarray(mag[:, 0])
+        r = max(1, min(repeat, int(3e7 // n) or 1))
+        t_ref = best(lambda: np.arctan2(y, x), r)
+        t_h = best(lambda: heading_deg(down, mag), r)
+        t_a = best(lambda: attitude_deg(down, mag, "z-down"), r)
+        mt = truth.matrix.T
+        t_mm = best(lambda: raw @ mt, r)
+        t_ap = best(lambda: apply_calibration(raw, truth.offset, truth.matrix), r)
+        rows += [
+            (f"`heading_deg`, N={n:.0e}", rate(n, t_h), f"one np.arctan2 pass {rate(n, t_ref)}",
+             f"{t_ref / t_h:.2f}× its rate (target ≥ 0.3)"),
+            (f"heading+roll+pitch (`attitude_deg`), N={n:.0e}", rate(n, t_a), f"np.arctan2 {rate(n, t_ref)}",
+             f"{t_ref / t_a:.2f}× (target ≥ 0.15)"),
+            (f"`apply_calibration`, N={n:.0e}", rate(n, t_ap), f"one 3×3 matmul pass {rate(n, t_mm)}",
+             f"{t_mm / t_ap:.2f}× (target ≥ 0.5)"),
+        ]
+    return rows
+
+
+# ------------------------------------------------------------------ writer
+
+def heading_columns(n: int, seed: int = 2) -> dict:
+    rng = np.random.default_rng(seed)
+    return {"t": np.arange(n) * 0.01, "roll_deg": rng.uniform(-180, 180, n),
+            "pitch_deg": rng.uniform(-90, 90, n), "heading_deg": rng.uniform(0, 360, n)}
+
+
+def bench_writer(sizes, repeat, tmp):
+    from ecompass.write_columns import write_table
+    rows = []
+    try:
+        import polars as pl
+    except ImportError:
+        pl = None
+    for n in sizes:
+        if n > 10_000_000:
+            continue
+        cols = heading_columns(n)
+        out = os.path.join(tmp, "h.csv")
+        r = max(1, min(repeat, int(1e7 // n) or 1))
+        t_ours = best(lambda: write_table(out, cols), r)
+        t_pq = best(lambda: write_table(os.path.join(tmp, "h.parquet"), cols), r)
+        if pl is not None:
+            df = pl.DataFrame(cols)
+            t_pl = best(lambda: df.write_csv(os.path.join(tmp, "p.csv"), float_precision=4), r)
+            ref, ratio = f"polars write_csv {t_pl:.3f} s", f"{t_ours / t_pl:.2f}× its time (target ≤ 1.2)"
+        else:
+            ref, ratio = "polars not installed", "—"
+        rows.append((f"heading CSV writer, {n:.0e} rows", f"{t_ours:.3f} s", ref, ratio))
+        rows.append((f"heading Parquet writer, {n:.0e} rows", f"{t_pq:.3f} s", "(typed float64, no formatting)",
+                     f"{t_pq / t_ours:.2f}× the CSV writer's time"))
+    return rows
+
+
+# ------------------------------------------------------------------ end to end, start-up
+
+def write_input_csv(path: str, n: int, seed: int = 3) -> None:
+    """A t,ax,ay,az,mx,my,mz CSV (specific force in g, field in Gauss), streamed in blocks."""
+    from ecompass.write_columns import csv_blocks
+
+    block = 1_000_000
+    with open(path, "wb") as f:
+        for i in range(0, n, block):
+            k = min(block, n - i)
+            down, raw, _ = synthetic(k, seed + i)
+            cols = {"t": (i + np.arange(k)) * 0.01, "ax": -down[:, 0], "ay": -down[:, 1], "az": -down[:, 2],
+                    "mx": raw[:, 0], "my": raw[:, 1], "mz": raw[:, 2]}
+            for b in csv_blocks(cols, {k_: 6 for k_ in cols}, header=(i == 0)):
+                f.write(b)
+
+
+def run(args, env=None) -> tuple[float, float, str]:
+    """Wall time (s), peak RSS of the child (MB) and stderr of one command."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    t0 = time.perf_counter()
+    p = subprocess.run(args, capture_output=True, text=True, env=env)
+    t = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(args)} failed: {p.stderr.strip()[-500:]}")
+    return t, max(r0, r1) / 1024.0, p.stderr
+
+
+def peak_rss_mb(args) -> float:
+    """Peak RSS of one command, MB, measured by /usr/bin/time-like wait4."""
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, ru = os.wait4(p.pid, 0)
+    err = p.stderr.read().decode()
+    if status != 0:
+        raise RuntimeError(f"{' '.join(args)} failed: {err.strip()[-500:]}")
+    return ru.ru_maxrss / 1024.0
+
+
+def fastest_read(path: str, repeat: int):
+    times = {}
+    try:
+        import pandas as pd
+        times["pandas"] = best(lambda: pd.read_csv(path, engine="c"), repeat)
+    except ImportError:
+        pass
+    try:
+        import polars as pl
+        times["polars"] = best(lambda: pl.read_csv(path), repeat)
+    except ImportError:
+        pass
+    try:
+        import pyarrow.csv as pc
+        times["pyarrow"] = best(lambda: pc.read_csv(path), repeat)
+    except ImportError:
+        pass
+    return times
+
+
+def bench_end_to_end(repeat, tmp, n=1_000_000):
+    exe = [sys.executable, "-m", "ecompass"]
+    path = os.path.join(tmp, "in.csv")
+    write_input_csv(path, n)
+    reads = fastest_read(path, repeat)
+    cols = heading_columns(n)
+    try:
+        import polars as pl
+        df = pl.DataFrame(cols)
+        t_w = best(lambda: df.write_csv(os.path.join(tmp, "p.csv"), float_precision=4), repeat)
+        wname = "polars write_csv"
+    except ImportError:
+        from ecompass.write_columns import write_table
+        t_w = best(lambda: write_table(os.path.join(tmp, "p.csv"), cols), repeat)
+        wname = "ecompass writer"
+    from ecompass.write_columns import write_table
+    t_w = min(t_w, best(lambda: write_table(os.path.join(tmp, "p.csv"), cols), repeat))
+    rname, t_r = min(reads.items(), key=lambda kv: kv[1]) if reads else ("none", float("nan"))
+    out = os.path.join(tmp, "h.csv")
+    cmd = exe + ["heading", path, "--accel-convention", "specific-force", "--mag-units", "gauss", "-o", out]
+    t_e = best(lambda: run(cmd), repeat)
+    rows = [(f"`ecompass heading`, {n:.0e} rows (process)", f"{t_e:.2f} s",
+             f"fastest read ({rname}) {t_r:.2f} s + fastest write {t_w:.2f} s = {t_r + t_w:.2f} s",
+             f"{t_e / (t_r + t_w):.2f}× (target ≤ 2)")]
+    if reads:
+        from ecompass import io
+        t_io = best(lambda: io.read(path), repeat)
+        rows.append((f"`io.read` CSV, {n:.0e} rows", f"{t_io:.2f} s",
+                     ", ".join(f"{k} {v:.2f} s" for k, v in reads.items()), f"{t_io / t_r:.2f}× the fastest"))
+    small = os.path.join(tmp, "small.csv")
+    write_input_csv(small, 2000)
+    t_np = best(lambda: run([sys.executable, "-c", "import numpy"]), repeat)
+    t_help = best(lambda: run(exe + ["--help"]), repeat)
+    t_insp = best(lambda: run(exe + ["inspect", small]), repeat)
+    rows += [("`ecompass --help`", f"{t_help:.3f} s", f"python -c 'import numpy' {t_np:.3f} s",
+              f"{t_help / t_np:.2f}× (target ≤ 0.15 s)"),
+             ("`ecompass inspect` 2000-row CSV", f"{t_insp:.3f} s", f"python -c 'import numpy' {t_np:.3f} s",
+              f"{t_insp / t_np:.2f}× (target ≤ 0.15 s)")]
+    return rows
+
+
+# ------------------------------------------------------------------ fit
+
+def bench_fit(sizes, repeat):
+    from ecompass.fit import fit_calibration
+    rows, pts = [], []
+    for n in sizes:
+        down, raw, _ = synthetic(n, 7)
+        r = 1 if n >= 1_000_000 else repeat
+        t = best(lambda: fit_calibration(down, raw), r)
+        pts.append((n, t))
+        ref, ratio = "", ""
+        if n == 1_000_000:
+            try:
+                from magcc.magcc import calibrate_lm
+                t_m = best(lambda: calibrate_lm(raw, FIELD), 1)
+                ref, ratio = f"magcc LM {t_m:.2f} s", f"{t / t_m:.2f}× its time (target ≤ 0.5)"
+            except ImportError:
+                ref, ratio = "magcc not installed", "—"
+        elif n == 10_000:
+            ref, ratio = "a live refit needs 0.1 s", f"{t / 0.1:.2f}× (target ≤ 1)"
+        rows.append((f"default `auto` fit, N={n:.0e}", f"{t:.3f} s", ref, ratio))
+    if len(pts) >= 2:
+        x = np.log10([p[0] for p in pts])
+        y = np.log10([p[1] for p in pts])
+        slope = float(np.polyfit(x, y, 1)[0])
+        tail = float((y[-1] - y[-2]) / (x[-1] - x[-2]))
+        rows.append(("fit growth with N (log-log slope)", f"{slope:.2f} overall, {tail:.2f} over the last decade",
+                     "1.00 = linear", "streaming algebraic stage only grows with N"))
+    return rows
+
+
+# ------------------------------------------------------------------ scale
+
+def bench_scale(n, tmp, keep=None):
+    exe = [sys.executable, "-m", "ecompass"]
+    rows = []
+    folder = keep or tmp
+    for size in (1_000_000, n):
+        csv = os.path.join(folder, f"scale_{size}.csv")
+        if not os.path.exists(csv):
+            t0 = time.perf_counter()
+            write_input_csv(csv, size)
+            print(f"generated {csv} ({os.path.getsize(csv) / 1e9:.2f} GB) in {time.perf_counter() - t0:.0f} s",
+                  file=sys.stderr)
+        for what, cmd in (("heading", exe + ["heading", csv, "--accel-convention", "specific-force",
+                                             "--mag-units", "gauss", "-o", os.path.join(tmp, "h.csv")]),
+                          ("calibrate", exe + ["calibrate", csv, "--accel-convention", "specific-force",
+                                               "--mag-units", "gauss", "-o", os.path.join(tmp, "cal.json")])):
+            t0 = time.perf_counter()
+            try:
+                rss = peak_rss_mb(cmd)
+            except RuntimeError as e:
+                rows.append((f"`ecompass {what}`, {size:.0e}-row CSV", "failed", str(e)[:200], "—"))
+                continue
+            t = time.perf_counter() - t0
+            rows.append((f"`ecompass {what}`, {size:.0e}-row CSV", f"{t:.1f} s, peak RSS {rss:.0f} MB",
+                         f"{rate(size, t)}", f"input {os.path.getsize(csv) / 1e9:.2f} GB"))
+    return rows
+
+
+# ------------------------------------------------------------------ table
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, "
+            f"load average {os.getloadavg()[0]:.1f}, {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC")
+
+
+def table(rows) -> str:
+    out = ["| what | ecompass | reference (same run) | ratio |", "|---|---|---|---|"]
+    out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=sizes_arg, default=sizes_arg("1e4,1e5,1e6,1e7"),
+                    help="sample counts for kernels, writer and fit (default 1e4,1e5,1e6,1e7)")
+    ap.add_argument("--repeat", type=int, default=5, help="best of this many runs (default 5)")
+    ap.add_argument("--only", default="kernels,writer,e2e,fit",
+                    help="comma list of parts: kernels, writer, e2e, fit, scale")
+    ap.add_argument("--scale", type=lambda s: int(float(s)), default=100_000_000,
+                    help="samples of the generated log for the scale part (default 1e8)")
+    ap.add_argument("--keep", metavar="DIR", help="keep (and reuse) the generated scale logs in DIR")
+    ap.add_argument("--out", default=str(ROOT / "build" / "bench" / "speed.md"))
+    args = ap.parse_args(argv)
+    parts = args.only.split(",")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        if "kernels" in parts:
+            rows += bench_kernels(args.sizes, args.repeat)
+        if "writer" in parts:
+            rows += bench_writer(args.sizes, args.repeat, tmp)
+        if "e2e" in parts:
+            rows += bench_end_to_end(args.repeat, tmp)
+        if "fit" in parts:
+            rows += bench_fit(args.sizes, args.repeat)
+        if "scale" in parts:
+            rows += bench_scale(args.scale, tmp, args.keep)
+    text = f"Measured on {machine()}; best of {args.repeat}.\n\n" + table(rows) + "\n"
+    print(text)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
