@@ -31,6 +31,7 @@ test-c:
 	cmake -S c -B build/c -DCMAKE_BUILD_TYPE=Release > /dev/null
 	cmake --build build/c > /dev/null
 	build/c/ecompass_tests c/tests/vectors.csv
+	build/c/ecompass_tests_fast c/tests/vectors.csv
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[bench]'

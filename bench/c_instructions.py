@@ -5,7 +5,8 @@ Builds c/ (Release, -O2) into build/c-bench, runs
 the benchmark loop under ``valgrind --tool=callgrind`` with N = 10**6
 updates and with N = 0, and reports (Ir(N) - Ir(0)) / N: the instructions
 of one update, plus the few instructions of the loop around it. Also
-reports apply, heading and roll/pitch alone.
+reports apply, heading and roll/pitch alone, and the heading and update
+built with ``-DECOMPASS_FAST_ATAN2=ON`` (the polynomial atan2).
 
 These are x86-64 instructions from the host compiler; a Cortex-M4F runs
 roughly one instruction a cycle for this code, except sqrtf (14 cycles on the
@@ -28,9 +29,10 @@ ROOT = Path(__file__).resolve().parents[1]
 MODES = ("update", "apply", "heading", "rollpitch")
 
 
-def build(folder: Path) -> Path:
+def build(folder: Path, fast_atan2: bool = False) -> Path:
     subprocess.run(["cmake", "-S", str(ROOT / "c"), "-B", str(folder), "-DCMAKE_BUILD_TYPE=Release",
-                    "-DECOMPASS_BUILD_TESTS=OFF", "-DCMAKE_C_FLAGS_RELEASE=-O2 -DNDEBUG"],
+                    "-DECOMPASS_BUILD_TESTS=OFF", "-DCMAKE_C_FLAGS_RELEASE=-O2 -DNDEBUG",
+                    f"-DECOMPASS_FAST_ATAN2={'ON' if fast_atan2 else 'OFF'}"],
                    check=True, stdout=subprocess.DEVNULL)
     subprocess.run(["cmake", "--build", str(folder), "--target", "ecompass_bench"], check=True,
                    stdout=subprocess.DEVNULL)
@@ -72,6 +74,12 @@ def main(argv=None) -> int:
         per = (instructions(exe, args.n, mode) - instructions(exe, 0, mode)) / args.n
         label = {"update": "ecompass_update (apply + heading)", "apply": "ecompass_apply",
                  "heading": "ecompass_heading_deg", "rollpitch": "ecompass_roll_pitch_deg"}[mode]
+        print(f"{label:<36} {per:7.1f} instructions per call")
+    # The compile-time option ECOMPASS_FAST_ATAN2: the heading without libm's atan2f.
+    fast = build(Path(args.build + "-fast-atan2"), fast_atan2=True)
+    for mode in ("update", "heading"):
+        per = (instructions(fast, args.n, mode) - instructions(fast, 0, mode)) / args.n
+        label = {"update": "ecompass_update, ECOMPASS_FAST_ATAN2", "heading": "ecompass_heading_deg, ECOMPASS_FAST_ATAN2"}[mode]
         print(f"{label:<36} {per:7.1f} instructions per call")
     return 0
 

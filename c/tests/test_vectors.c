@@ -5,6 +5,10 @@
  * angles to 0.01 deg. The calibration comes from the exported header.
  *
  * Usage: ecompass_tests vectors.csv. Prints "N passed, M failed".
+ *
+ * Built with -DECOMPASS_FAST_ATAN2 (ecompass_tests_fast) it checks the
+ * library's atan2 approximation too: a sweep of 10^6 level headings must
+ * agree with the float64 atan2 of the same float inputs to FAST_TOL_DEG.
  */
 #include <math.h>
 #include <stdio.h>
@@ -16,6 +20,9 @@
 
 #define ANGLE_TOL_DEG 0.01
 #define FIELD_RTOL 1e-5
+/* Documented bound of the fast atan2 build (measured: 6.8e-4 deg). */
+#define FAST_TOL_DEG 0.001
+#define PI_D 3.14159265358979323846
 
 static int passed, failed;
 static double max_heading_diff, max_angle_diff;
@@ -93,6 +100,38 @@ static void unit_tests(void)
     check_angle("roll", "infinite accel", ecompass_roll_deg(inf, ECOMPASS_GRAVITY, ECOMPASS_Z_DOWN), NAN);
 }
 
+#ifdef ECOMPASS_FAST_ATAN2
+/* Level sensor, field (cos h, -sin h, 0.4): the heading is h. */
+static void fast_atan2_sweep(void)
+{
+    const float level[3] = {0.0f, 0.0f, 1.0f};
+    const long n = 1000000L;
+    double worst = 0.0, worst_at = 0.0;
+    for (long k = 0; k < n; k++) {
+        const double want_h = 360.0 * (double)k / (double)n;
+        const float m[3] = {(float)(0.3 * cos(want_h * PI_D / 180.0)), (float)(-0.3 * sin(want_h * PI_D / 180.0)),
+                            0.4f};
+        /* Reference: float64 atan2 of the very floats the library sees. */
+        double ref = atan2(-(double)m[1], (double)m[0]) * 180.0 / PI_D;
+        if (ref < 0.0) {
+            ref += 360.0;
+        }
+        const float got = ecompass_heading_deg(level, m, ECOMPASS_GRAVITY);
+        double diff = fmod(fabs((double)got - ref), 360.0);
+        if (diff > 180.0) {
+            diff = 360.0 - diff;
+        }
+        if (!(diff <= worst)) {
+            worst = isnan(diff) ? INFINITY : diff;
+            worst_at = want_h;
+        }
+    }
+    printf("fast atan2: max |heading error| %.2e deg over %ld level headings (at %.4f deg; bound %g)\n", worst, n,
+           worst_at, FAST_TOL_DEG);
+    check(worst <= FAST_TOL_DEG, "fast atan2 sweep", "level headings", worst, FAST_TOL_DEG);
+}
+#endif
+
 /* Split a CSV line in place; returns the number of fields. */
 static int split(char *line, char **fields, int max)
 {
@@ -121,6 +160,9 @@ int main(int argc, char **argv)
         return 2;
     }
     unit_tests();
+#ifdef ECOMPASS_FAST_ATAN2
+    fast_atan2_sweep();
+#endif
     char line[1024];
     char *col[32];
     int rows = 0;

@@ -3,9 +3,9 @@ the 3-D and 2-D paths, the refusals, and the final statistics over all samples."
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..apply import apply_calibration
+from ..blas import one_blas_thread
 from ..errors import UserError
 from ..heading import horizontal_field
 from ..quality import angle_coverage_deg
@@ -37,6 +37,7 @@ REFUSE_DEG = 5.0
 MAX_RESIDUAL_PCT = 15.0
 
 
+@one_blas_thread
 def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
                     field_strength: float | None = None, inclination_deg: float | None = None,
                     align: str = "auto", gyro: np.ndarray | None = None,
@@ -193,6 +194,8 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     })
     details.update({k: v for k, v in fit.extra.items()})
     if fit.spec.align:
+        from scipy.spatial.transform import Rotation
+
         r, s = _polar(mout)
         details["alignment_rotation"] = r
         details["alignment_deg"] = float(np.degrees(np.linalg.norm(Rotation.from_matrix(r).as_rotvec())))

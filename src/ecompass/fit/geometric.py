@@ -40,8 +40,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from .robust import REJECT_SIGMA, mad_sigma
 
@@ -138,6 +136,8 @@ def unpack(p: np.ndarray, spec: Spec):
         m = _sym(p[3:9])
         j = 9
     if spec.align:
+        from scipy.spatial.transform import Rotation   # scipy only when fitting: start-up stays fast
+
         m = Rotation.from_rotvec(p[j:j + 3]).as_matrix() @ m
     return b, m, mu
 
@@ -291,26 +291,35 @@ def central_difference(f, p, rel_step: float, diff=None) -> np.ndarray:
 
 def jacobian_parts(p, spec: Spec, prob: Problem):
     """Jacobians of unscaled ``r1`` and ``r2`` with respect to ``p``."""
+    derivs = _param_derivatives(p, spec)
+    return (_jacobian_rows(p, spec, prob.mag, prob.down, 1, derivs),
+            _jacobian_rows(p, spec, prob.mag, prob.down, 2, derivs))
+
+
+def _jacobian_rows(p, spec: Spec, mag, down, part: int, derivs):
+    """Jacobian of unscaled ``r1`` (``part=1``) or ``r2`` (``part=2``) on the given rows.
+
+    ``derivs`` is :func:`_param_derivatives` at ``p``, computed once per Jacobian.
+    """
     b, m, mu = unpack(p, spec)
-    jb, jm, jmu = _param_derivatives(p, spec)
-    x = prob.mag - b
+    jb, jm, jmu = derivs
+    x = mag - b
     c = x @ m.T
     n = np.sqrt(np.einsum("ij,ij->i", c, c))
     n = np.where(n > 0, n, 1.0)
     u = c / n[:, None]
-    g1 = u
-    dd = np.clip(np.einsum("ij,ij->i", prob.down, u), -_XMAX, _XMAX)
-    g2 = (prob.down - dd[:, None] * u) / (n * np.sqrt(1.0 - dd * dd))[:, None]
 
     def chain(g):
         dm = (g[:, :, None] * x[:, None, :]).reshape(len(x), 9)
         return dm @ jm - (g @ m) @ jb
 
-    g = gain(m)
-    dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)      # d det^(1/3) = g/3 tr(M^-1 dM)
-    j1 = chain(g1) / g - ((n - 1.0) / g ** 2)[:, None] * dg[None, :]
-    j2 = chain(g2) - jmu[None, :]
-    return j1, j2
+    if part == 1:
+        g = gain(m)
+        dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)      # d det^(1/3) = g/3 tr(M^-1 dM)
+        return chain(u) / g - ((n - 1.0) / g ** 2)[:, None] * dg[None, :]
+    dd = np.clip(np.einsum("ij,ij->i", down, u), -_XMAX, _XMAX)
+    g2 = (down - dd[:, None] * u) / (n * np.sqrt(1.0 - dd * dd))[:, None]
+    return chain(g2) - jmu[None, :]
 
 
 def covariance_from_normal(jtj: np.ndarray) -> np.ndarray:
@@ -374,19 +383,50 @@ def dip_scale(m: np.ndarray, s1: float, sa: float) -> float:
 
 def scaled(p, spec: Spec, prob: Problem, s1: float, sa: float, rows1, rows2, want_jac: bool = False):
     """``r1/s1`` on ``rows1``, ``r2/w`` on ``rows2`` (and their Jacobian)."""
-    p1 = Problem(prob.mag[rows1], prob.down[rows1], np.zeros(len(rows1), bool))
-    p2 = Problem(prob.mag[rows2], prob.down[rows2], np.ones(len(rows2), bool))
-    r1, _ = residual_parts(p, spec, p1)
-    _, r2 = residual_parts(p, spec, p2)
+    return _scaled_rows(p, spec, _Rows(prob, rows1, rows2), s1, sa, want_jac)
+
+
+class _Rows:
+    """The rows of the two residuals, gathered once per solve (not at every evaluation)."""
+
+    def __init__(self, prob: Problem, rows1, rows2):
+        self.mag1, self.mag2 = prob.mag[rows1], prob.mag[rows2]
+        self.down1, self.down2 = prob.down[rows1], prob.down[rows2]
+        self.last = None          # (parameters, r1, r2) of the last evaluation
+
+    def residuals(self, p, spec: Spec):
+        """``r1`` and ``r2`` at ``p``; the solver asks for the Jacobian at the point it just evaluated."""
+        key = np.asarray(p, float).tobytes()
+        if self.last is None or self.last[0] != key:
+            self.last = (key, _field_residuals(p, spec, self.mag1),
+                         _field_residuals(p, spec, self.mag2, self.down2))
+        return self.last[1], self.last[2]
+
+
+def _field_residuals(p, spec: Spec, mag, down=None):
+    """``r1`` on ``mag`` and, with ``down``, ``r2`` on the same rows (as :func:`residual_parts`)."""
+    b, m, mu = unpack(p, spec)
+    c = (mag - b) @ m.T
+    n = np.sqrt(np.einsum("ij,ij->i", c, c))
+    if down is None:
+        return (n - 1.0) / gain(m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x = np.clip(np.einsum("ij,ij->i", down, c) / n, -_XMAX, _XMAX)
+        return np.arcsin(x) - p[-1]
+
+
+def _scaled_rows(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool = False):
+    r1, r2 = sub.residuals(p, spec)
     _, m, _ = unpack(p, spec)
     w = dip_scale(m, s1, sa)
     r = np.concatenate([r1 / s1, r2 / w])
     if not want_jac:
         return r
-    j1, _ = jacobian_parts(p, spec, p1)
-    _, j2 = jacobian_parts(p, spec, p2)
+    derivs = _param_derivatives(p, spec)
+    j1 = _jacobian_rows(p, spec, sub.mag1, sub.down1, 1, derivs)
+    j2 = _jacobian_rows(p, spec, sub.mag2, sub.down2, 2, derivs)
     # w depends on the gain: d(r2/w) = dr2/w - r2 dw / w^2
-    _, jm, _ = _param_derivatives(p, spec)
+    _, jm, _ = derivs
     g = gain(m)
     dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)
     dw = (s1 * s1 * g / w) * dg
@@ -397,14 +437,17 @@ def scaled(p, spec: Spec, prob: Problem, s1: float, sa: float, rows1, rows2, wan
 def _solve(p0, spec, prob, s1, sa, w1, w2, priors, loss, f_scale, max_nfev):
     rows1 = np.flatnonzero(w1)
     rows2 = np.flatnonzero(w2 & prob.use_dip)
+    sub = _Rows(prob, rows1, rows2)
 
     def fun(p):
-        return np.concatenate([scaled(p, spec, prob, s1, sa, rows1, rows2), _prior_rows(p, spec, priors)])
+        return np.concatenate([_scaled_rows(p, spec, sub, s1, sa), _prior_rows(p, spec, priors)])
 
     def jac(p):
-        _, j = scaled(p, spec, prob, s1, sa, rows1, rows2, want_jac=True)
+        _, j = _scaled_rows(p, spec, sub, s1, sa, want_jac=True)
         jp = _prior_jac(p, spec, priors)
         return j if jp is None else np.vstack([j, jp])
+
+    from scipy.optimize import least_squares
 
     return least_squares(fun, p0, jac=jac, loss=loss, f_scale=f_scale, method="trf",
                          x_scale="jac", max_nfev=max_nfev)
@@ -435,7 +478,7 @@ def noise_scales(p, spec: Spec, prob: Problem, rows1=None, rows2=None, robust: b
 
 
 def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = None,
-           robust: bool = True, max_nfev: int = 60) -> GeometricFit:
+           robust: bool = True, max_nfev: int = 60, params_only: bool = False) -> GeometricFit:
     """Robust geometric refinement from start values ``p0``.
 
     1. Noise scales of ``r1`` and ``r2`` from the median absolute deviation
@@ -457,10 +500,13 @@ def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = No
         Use the robust loss and rejection (otherwise plain least squares).
     max_nfev : int
         Function evaluations per stage.
+    params_only : bool
+        Return only the parameter vector (skips the covariance; for refits
+        whose parameters alone are used, such as the held-out folds).
 
     Returns
     -------
-    GeometricFit
+    GeometricFit (or numpy.ndarray with ``params_only``)
     """
     n = len(prob.mag)
     use_dip = prob.use_dip
@@ -480,6 +526,8 @@ def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = No
         in2 = use_dip.copy()
     res = _solve(p, spec, prob, s1, sa, in1, in2, priors, "linear", 1.0, max_nfev)
     p = res.x
+    if params_only:
+        return p
     rows1, rows2 = np.flatnonzero(in1), np.flatnonzero(in2)
     s1n, san, s2n = noise_scales(p, spec, prob, rows1, rows2, robust=False)
     _, j = scaled(p, spec, prob, s1n, san, rows1, rows2, want_jac=True)

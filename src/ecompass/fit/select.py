@@ -91,8 +91,7 @@ def held_out(prob: Problem, fit: GeometricFit, scale1: float, scale2: float,
         keep = fit.inlier1[train]
         sub = Problem(sub.mag[keep], sub.down[keep], sub.use_dip[keep])
         try:
-            f = refine(sub, fit.spec, fit.p, priors, robust=False, max_nfev=50)
-            p = f.p
+            p = refine(sub, fit.spec, fit.p, priors, robust=False, max_nfev=50, params_only=True)
         except (ValueError, np.linalg.LinAlgError):
             p = fit.p
         tp = prob.subset(np.flatnonzero(test))

@@ -9,14 +9,15 @@ field the fit found (its dip angle).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..heading import heading_deg
 from .geometric import Spec, central_difference, unpack
 
 
-def test_attitudes(tilt_deg: float, headings: int = 24, directions: int = 8) -> Rotation:
-    """Body-to-NED attitudes: evenly spaced headings at one tilt (degrees)."""
+def test_attitudes(tilt_deg: float, headings: int = 24, directions: int = 8):
+    """Body-to-NED attitudes (a scipy ``Rotation``): evenly spaced headings at one tilt (degrees)."""
+    from scipy.spatial.transform import Rotation
+
     yaw = np.arange(headings) * 360.0 / headings
     if tilt_deg == 0:
         return Rotation.from_euler("Z", yaw[:, None], degrees=True)
