@@ -18,9 +18,10 @@ Rows (N = samples or rows):
   (<= 0.15 s) beside ``python -c "import numpy"``;
 * the default ``auto`` fit at each N, its growth as a log-log slope, and
   magcc's LM at 10^6 in the same run (<= 0.5);
-* ``--scale N``: ``ecompass heading`` and ``calibrate`` on a generated
-  N-sample CSV and ``.npy`` (10^8 is about 8 GB of CSV), with peak RSS and
-  the rate per sample beside the same at 10^6.
+* ``--only scale``: ``ecompass heading`` (chunked, :mod:`ecompass.stream`) on
+  generated 10^6- and ``--scale``-row CSV and ``.npy`` logs (10^8 rows is
+  7 GB of CSV), with peak RSS and the rate per sample; ``calibrate`` only up
+  to ``--calibrate-max`` (it holds whole arrays).
 
 Output: Markdown on stdout and in ``build/bench/speed.md``.
 """
@@ -155,11 +156,30 @@ def write_input_csv(path: str, n: int, seed: int = 3) -> None:
                 f.write(b)
 
 
+def write_input_npy(path: str, n: int, seed: int = 3) -> None:
+    """The same rows as :func:`write_input_csv` as an (n, 7) float64 ``.npy``, written in blocks."""
+    block = 1_000_000
+    arr = np.lib.format.open_memmap(path, mode="w+", dtype=np.float64, shape=(n, 7))
+    for i in range(0, n, block):
+        k = min(block, n - i)
+        down, raw, _ = synthetic(k, seed + i)
+        arr[i:i + k] = np.column_stack([(i + np.arange(k)) * 0.01, -down, raw])
+    arr.flush()
+    del arr
+
+
+def user_env() -> dict:
+    """The environment a user's shell has: bytecode caches allowed (start-up is measured warm)."""
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
 def run(args, env=None) -> tuple[float, float, str]:
     """Wall time (s), peak RSS of the child (MB) and stderr of one command."""
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     t0 = time.perf_counter()
-    p = subprocess.run(args, capture_output=True, text=True, env=env)
+    p = subprocess.run(args, capture_output=True, text=True, env=user_env() if env is None else env)
     t = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     if p.returncode != 0:
@@ -169,7 +189,7 @@ def run(args, env=None) -> tuple[float, float, str]:
 
 def peak_rss_mb(args) -> float:
     """Peak RSS of one command, MB, measured by /usr/bin/time-like wait4."""
-    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=user_env())
     _, status, ru = os.wait4(p.pid, 0)
     err = p.stderr.read().decode()
     if status != 0:
@@ -271,30 +291,40 @@ def bench_fit(sizes, repeat):
 
 # ------------------------------------------------------------------ scale
 
-def bench_scale(n, tmp, keep=None):
+def bench_scale(n, tmp, keep=None, calibrate_max=10_000_000):
+    """``heading`` (chunked) and ``calibrate`` on generated logs of 10^6 and ``n`` rows, CSV and .npy.
+
+    ``calibrate`` holds whole arrays (about 200 bytes a sample with its
+    temporaries), so it is run only up to ``calibrate_max`` samples.
+    """
     exe = [sys.executable, "-m", "ecompass"]
     rows = []
     folder = keep or tmp
-    for size in (1_000_000, n):
-        csv = os.path.join(folder, f"scale_{size}.csv")
-        if not os.path.exists(csv):
-            t0 = time.perf_counter()
-            write_input_csv(csv, size)
-            print(f"generated {csv} ({os.path.getsize(csv) / 1e9:.2f} GB) in {time.perf_counter() - t0:.0f} s",
-                  file=sys.stderr)
-        for what, cmd in (("heading", exe + ["heading", csv, "--accel-convention", "specific-force",
-                                             "--mag-units", "gauss", "-o", os.path.join(tmp, "h.csv")]),
-                          ("calibrate", exe + ["calibrate", csv, "--accel-convention", "specific-force",
-                                               "--mag-units", "gauss", "-o", os.path.join(tmp, "cal.json")])):
-            t0 = time.perf_counter()
-            try:
-                rss = peak_rss_mb(cmd)
-            except RuntimeError as e:
-                rows.append((f"`ecompass {what}`, {size:.0e}-row CSV", "failed", str(e)[:200], "—"))
-                continue
-            t = time.perf_counter() - t0
-            rows.append((f"`ecompass {what}`, {size:.0e}-row CSV", f"{t:.1f} s, peak RSS {rss:.0f} MB",
-                         f"{rate(size, t)}", f"input {os.path.getsize(csv) / 1e9:.2f} GB"))
+    for size in sorted({1_000_000, n}):
+        for ext in ("csv", "npy"):
+            src = os.path.join(folder, f"scale_{size}.{ext}")
+            if not os.path.exists(src):
+                t0 = time.perf_counter()
+                (write_input_csv if ext == "csv" else write_input_npy)(src, size)
+                print(f"generated {src} ({os.path.getsize(src) / 1e9:.2f} GB) in {time.perf_counter() - t0:.0f} s",
+                      file=sys.stderr)
+            conv = ["--accel-convention", "specific-force", "--mag-units", "gauss"]
+            cmds = [("heading", exe + ["heading", src, *conv, "-o", os.path.join(tmp, "h.csv")])]
+            if size <= calibrate_max:
+                cmds.append(("calibrate", exe + ["calibrate", src, *conv, "-o", os.path.join(tmp, "cal.json")]))
+            else:
+                rows.append((f"`ecompass calibrate`, {size:.0e}-row {ext}", "not run",
+                             "the fit holds whole arrays", f"about {size * 200 / 1e9:.0f} GB: not bounded"))
+            for what, cmd in cmds:
+                t0 = time.perf_counter()
+                try:
+                    rss = peak_rss_mb(cmd)
+                except RuntimeError as e:
+                    rows.append((f"`ecompass {what}`, {size:.0e}-row {ext}", "failed", str(e)[:200], "—"))
+                    continue
+                t = time.perf_counter() - t0
+                rows.append((f"`ecompass {what}`, {size:.0e}-row {ext}", f"{t:.1f} s, peak RSS {rss:.0f} MB",
+                             f"{rate(size, t)}", f"input {os.path.getsize(src) / 1e9:.2f} GB"))
     return rows
 
 
@@ -330,6 +360,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", type=lambda s: int(float(s)), default=100_000_000,
                     help="samples of the generated log for the scale part (default 1e8)")
     ap.add_argument("--keep", metavar="DIR", help="keep (and reuse) the generated scale logs in DIR")
+    ap.add_argument("--calibrate-max", type=lambda s: int(float(s)), default=10_000_000,
+                    help="largest log the scale part calibrates (default 1e7; the fit holds whole arrays)")
     ap.add_argument("--out", default=str(ROOT / "build" / "bench" / "speed.md"))
     args = ap.parse_args(argv)
     parts = args.only.split(",")
@@ -344,7 +376,7 @@ def main(argv=None) -> int:
         if "fit" in parts:
             rows += bench_fit(args.sizes, args.repeat)
         if "scale" in parts:
-            rows += bench_scale(args.scale, tmp, args.keep)
+            rows += bench_scale(args.scale, tmp, args.keep, args.calibrate_max)
     text = f"Measured on {machine()}; best of {args.repeat}.\n\n" + table(rows) + "\n"
     print(text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -182,15 +182,59 @@ def write_table(path: str, columns: dict, precision: dict | None = None, inputs:
     inputs : tuple of str
         Input paths; writing over any of them is refused.
     """
-    from .atomic import open_output
+    with stream_writer(path, inputs, precision) as write:
+        write(columns)
 
-    if is_parquet(path):
-        table = parquet_table(columns)
-        import pyarrow.parquet as pq
 
-        with open_output(path, binary=True, inputs=inputs) as f:
-            pq.write_table(table, f)
-        return
-    with open_output(path, binary=True, inputs=inputs) as f:
-        for block in csv_blocks(columns, precision):
-            f.write(block)
+class stream_writer:
+    """Write a table of many column chunks to ``path`` atomically: ``with stream_writer(p) as write: write(cols)``.
+
+    CSV (header once, then each chunk's rows) or, for ``.parquet``/``.pq``,
+    one Parquet row group per chunk. The file appears only when the block
+    ends without an error.
+
+    Parameters
+    ----------
+    path : str
+        Output file or ``-`` (stdout, CSV).
+    inputs : tuple of str
+        Input paths the output must not overwrite.
+    precision : dict of str to int, optional
+        CSV decimals per column (default: ``t`` 6, others 4).
+    """
+
+    def __init__(self, path: str, inputs: tuple = (), precision: dict | None = None):
+        from .atomic import open_output
+
+        self.path = path
+        self.precision = precision
+        self._file = open_output(path, binary=True, inputs=inputs)
+        self._f = None
+        self._pq = None
+        self._header = True
+
+    def __enter__(self):
+        self._f = self._file.__enter__()
+        return self.write
+
+    def write(self, columns: dict) -> None:
+        if is_parquet(self.path):
+            table = parquet_table(columns)
+            if self._pq is None:
+                import pyarrow.parquet as pq
+
+                self._pq = pq.ParquetWriter(self._f, table.schema)
+            self._pq.write_table(table)
+            return
+        for block in csv_blocks(columns, self.precision, header=self._header):
+            self._f.write(block)
+        self._header = False
+
+    def __exit__(self, exc_type, exc, tb):
+        if self._pq is not None:
+            try:
+                self._pq.close()
+            except BaseException as e:         # the file is incomplete: drop it, then report
+                self._file.__exit__(type(e), e, e.__traceback__)
+                raise
+        return self._file.__exit__(exc_type, exc, tb)

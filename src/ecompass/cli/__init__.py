@@ -9,8 +9,15 @@ from __future__ import annotations
 import argparse
 import errno
 import importlib
+import os
 import re
 import sys
+
+# Before numpy loads: the library's linear algebra is small (3 x 3 maps over N x 3 data,
+# 10 x 10 SVDs), where one BLAS thread is as fast on an idle machine and many times faster
+# on a loaded one (see ecompass.blas). A value the user set is kept.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 from .. import __version__
 from ..atomic import detach_stdout

@@ -1,9 +1,9 @@
 """``ecompass heading FILE [--cal CAL.json] [--location LAT,LON[,ALT_KM] [--date D]] -o OUT.csv``."""
 from __future__ import annotations
 
-from .. import calfile, pipeline, wmm
+from .. import calfile
 from ..atomic import check_output
-from ..write_columns import write_table
+from ..stream import stream_heading
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
 
@@ -31,21 +31,10 @@ def run(args) -> int:
         say(f"declination {site.declination_deg:+.2f} deg, inclination {site.inclination_deg:+.2f} deg "
             f"at {args.location} on {site.date.isoformat()}, from {site.model}")
     incl = site.inclination_deg if site else None
-    if cal is None:
-        norm, _ = pipeline.load_normalised(args.file, inclination_deg=incl, **opts)
-        notes, warnings = [], []
-    else:
-        norm, _, cal, notes = pipeline.load_for_heading(args.file, cal, args.cal, inclination_deg=incl, **opts)
-        warnings = pipeline.check_calibration(norm, cal, args.file, args.cal)
-    for m in norm.messages + notes:
-        say("note: " + m)
-    for w in warnings:
-        say("warning: " + w)
-    res = pipeline.compute_heading(norm, cal)
-    columns = res.columns()
-    if site is not None:
-        columns["true_heading_deg"] = wmm.true_heading_deg(res.heading_deg, site.declination_deg)
-    write_table(args.output, columns, inputs=(args.file, args.cal))
-    say(f"{len(res.t)} rows, {res.unusable} unusable (NaN)" +
+    # Chunk by chunk (ecompass.stream): bounded memory for a log of any length.
+    res = stream_heading(args.file, args.output, cal, args.cal or "the calibration", inclination_deg=incl,
+                         declination_deg=site.declination_deg if site else None, say=say,
+                         inputs=(args.file, args.cal), **opts)
+    say(f"{res.rows} rows, {res.unusable} unusable (NaN)" +
         ("" if args.output == "-" else f"; wrote {args.output}"))
     return 0

@@ -1,0 +1,140 @@
+"""The heading of a log of any length, chunk by chunk in bounded memory.
+
+The same stages as :func:`ecompass.pipeline.compute_heading` (read,
+normalise, apply, heading, write), on chunks of :data:`CHUNK_ROWS` rows from
+:func:`ecompass.io.iter_chunks`: memory is one chunk's arrays and one block of
+output text, whatever the length of the file.
+
+Conventions are resolved once, on the first chunk, exactly as for a whole
+file (given options, the format's own, the calibration's, or detected), and
+then held fixed for the rest of the file, so every chunk is treated alike.
+When the file is longer than one chunk and something was detected or checked
+from the data, a note says it was on the first chunk's rows. A file of one
+chunk gives byte-for-byte the output of the whole-file path.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from . import io
+from .normalise import normalise
+
+#: Rows per chunk: about 80 MB of float64 arrays, and fast numpy passes.
+CHUNK_ROWS = 1_000_000
+
+
+@dataclass
+class HeadingStream:
+    """What a streamed heading run did.
+
+    Attributes
+    ----------
+    messages : list of str
+        Convention notes (what was detected, why, and the flag that overrides it).
+    notes : list of str
+        Where the file's conventions and the calibration's differ, and what was done.
+    warnings : list of str
+        Calibration checks that did not pass cleanly.
+    rows, unusable : int
+        Rows written, and rows whose heading is NaN.
+    chunks : int
+        Chunks read.
+    """
+
+    messages: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    rows: int = 0
+    unusable: int = 0
+    chunks: int = 0
+
+
+def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibration",
+                   inclination_deg: float | None = None, declination_deg: float | None = None,
+                   rows: int = CHUNK_ROWS, say=None, inputs: tuple = (), **options) -> HeadingStream:
+    """Write roll, pitch and heading for every row of ``path`` to ``output``, chunk by chunk.
+
+    Parameters
+    ----------
+    path : str
+        Data file (any format :func:`ecompass.io.iter_chunks` takes).
+    output : str
+        Output file (``.parquet``/``.pq``: typed columns; else CSV; ``-``: stdout).
+    cal : ecompass.calfile.Calibration, optional
+        Calibration to apply (None: the field as it is).
+    cal_path : str
+        The calibration's file name, for messages.
+    inclination_deg : float, optional
+        Expected inclination, degrees, positive down (resolves the accelerometer sign).
+    declination_deg : float, optional
+        Declination, degrees east: adds ``true_heading_deg``.
+    rows : int
+        Rows per chunk.
+    say : callable, optional
+        Called with each note line as soon as it is known (before the long write).
+    inputs : tuple of str
+        Input paths the output must not overwrite.
+    **options
+        Convention and reader options (``None`` = not given).
+
+    Returns
+    -------
+    HeadingStream
+    """
+    from . import pipeline
+    from .write_columns import stream_writer
+
+    conv, rd = pipeline.split_options(options)
+    chunks = io.iter_chunks(path, rows=rows, **rd)
+    first = next(chunks)
+    out = HeadingStream()
+    if cal is not None:
+        from . import consistency
+
+        opts, out.notes = consistency.heading_conventions(first, cal, conv, cal_path)
+    else:
+        opts = dict(conv)
+    norm = normalise(first, inclination_deg=inclination_deg, **opts)
+    if cal is not None:
+        cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
+                                                    cal_path)
+        out.notes += [note] if note else []
+        out.warnings = pipeline.check_calibration(norm, cal, path, cal_path)
+    out.messages = list(norm.messages)
+    fixed = {k: getattr(norm.conventions, k) for k in pipeline.CONVENTION_KEYS}
+    second = next(chunks, None)
+    if second is not None and (norm.conventions.detected or cal is not None):
+        what = " and ".join(x for x in ("conventions detected" if norm.conventions.detected else "",
+                                         "calibration checked" if cal is not None else "") if x)
+        out.messages.append(f"{what} on the first {len(first)} rows (the file is read in chunks of "
+                            f"{rows} rows) and held for the whole file")
+    if say is not None:
+        for m in out.messages + out.notes:
+            say("note: " + m)
+        for w in out.warnings:
+            say("warning: " + w)
+
+    def pieces():
+        yield norm
+        rest = () if second is None else _chain([second], chunks)
+        for rec in rest:
+            yield normalise(rec, inclination_deg=inclination_deg, **fixed)
+
+    with stream_writer(output, inputs) as write:
+        for part in pieces():
+            res = pipeline.compute_heading(part, cal)
+            columns = res.columns()
+            if declination_deg is not None:
+                from .wmm import true_heading_deg
+
+                columns["true_heading_deg"] = true_heading_deg(res.heading_deg, declination_deg)
+            write(columns)
+            out.rows += len(res.t)
+            out.unusable += res.unusable
+            out.chunks += 1
+    return out
+
+
+def _chain(head, tail):
+    yield from head
+    yield from tail

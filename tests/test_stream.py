@@ -1,0 +1,77 @@
+"""The chunked heading path gives byte-for-byte the whole-file output, in chunks of any size."""
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from conftest import shared
+from ecompass import calfile, pipeline
+from ecompass.cli import main
+from ecompass.errors import UserError
+from ecompass.stream import stream_heading
+
+BROAD01 = "broad/01_undisturbed_slow_rotation_A.csv"
+BROAD32 = "broad/32_disturbed_attached_magnet_1cm.csv"
+
+
+def whole_file_text(path, cal=None, cal_path="cal", **opts):
+    if cal is None:
+        norm, _ = pipeline.load_normalised(path, **opts)
+    else:
+        norm, _, cal, _ = pipeline.load_for_heading(path, cal, cal_path, **opts)
+    return pipeline.format_csv(pipeline.compute_heading(norm, cal).columns())
+
+
+@pytest.mark.parametrize("rows", [7001, 10 ** 6])
+def test_chunks_equal_the_whole_file_without_cal(tmp_path, rows):
+    data = shared(BROAD32)
+    out = tmp_path / "h.csv"
+    res = stream_heading(data, str(out), rows=rows, accel_convention="specific-force")
+    assert out.read_text() == whole_file_text(data, accel_convention="specific-force")
+    n = len(out.read_text().splitlines()) - 1
+    assert res.rows == n and res.chunks == -(-n // rows)
+    if res.chunks > 1:          # units were detected: the note says on which rows
+        assert any("on the first 7001 rows" in m for m in res.messages)
+
+
+def test_chunks_equal_the_whole_file_with_cal(tmp_path):
+    data = shared(BROAD01)
+    cal_file = tmp_path / "cal.json"
+    assert main(["calibrate", data, "--accel-convention", "specific-force", "-o", str(cal_file)]) == 0
+    cal = calfile.load(str(cal_file))
+    out = tmp_path / "h.csv"
+    res = stream_heading(data, str(out), cal=cal, cal_path=str(cal_file), rows=9999)
+    assert res.chunks > 3
+    assert out.read_text() == whole_file_text(data, cal, str(cal_file))
+
+
+def test_parquet_chunks_hold_the_same_rows(tmp_path):
+    data = shared(BROAD32)
+    csv, par = tmp_path / "h.csv", tmp_path / "h.parquet"
+    stream_heading(data, str(csv), rows=5000, accel_convention="specific-force")
+    res = stream_heading(data, str(par), rows=5000, accel_convention="specific-force")
+    t = pq.read_table(par)
+    assert t.num_rows == res.rows and pq.ParquetFile(par).num_row_groups == res.chunks
+    cols = {k: t.column(k).to_numpy() for k in t.column_names}
+    assert pipeline.format_csv(cols) == csv.read_text()
+
+
+def test_npy_chunks_equal_csv(tmp_path):
+    rng = np.random.default_rng(4)
+    n = 25000
+    a = np.column_stack([np.arange(n) * 0.01, rng.normal(0, 0.1, (n, 2)), np.full(n, -1.0),
+                         rng.normal(0, 0.3, (n, 3))])
+    p = tmp_path / "d.npy"
+    np.save(p, a)
+    out = tmp_path / "h.csv"
+    res = stream_heading(str(p), str(out), rows=4096, accel_convention="specific-force", mag_units="gauss")
+    assert res.chunks == 7
+    assert out.read_text() == whole_file_text(str(p), accel_convention="specific-force", mag_units="gauss")
+
+
+def test_failed_stream_leaves_no_output(tmp_path):
+    p = tmp_path / "d.csv"
+    p.write_text("t,ax,ay,az,mx,my,mz\n" + "0,0,0,-1,0.2,0,0.4\n" * 10 + "x,y\n")
+    out = tmp_path / "h.csv"
+    with pytest.raises(UserError):
+        stream_heading(str(p), str(out), rows=3, accel_convention="specific-force", mag_units="gauss")
+    assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
