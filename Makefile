@@ -6,11 +6,16 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed clean chromium
 
+# The first run installs for about a minute: say so, step by step, instead of staying silent.
 $(STAMP): pyproject.toml
-	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[all,test]'
-	touch $(STAMP)
+	@echo "ecompass: setting up $(VENV) (first run, or pyproject.toml changed)"
+	@test -x $(PY) || { echo "  creating the virtual environment $(VENV) with $(PYTHON)"; $(PYTHON) -m venv $(VENV); }
+	@echo "  upgrading pip"
+	@$(PY) -m pip install --quiet --upgrade pip
+	@echo "  installing ecompass and its dependencies (numpy, scipy, pyarrow, ...: about a minute)"
+	@$(PY) -m pip install --quiet -e '.[all,test]'
+	@touch $(STAMP)
+	@echo "ecompass: $(VENV) is ready"
 
 demo: $(STAMP)
 	$(VENV)/bin/ecompass demo --out build/demo
