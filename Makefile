@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed clean chromium
+.PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed fuzz clean chromium
 
 # The first run installs for about a minute: say so, step by step, instead of staying silent.
 $(STAMP): pyproject.toml
@@ -54,6 +54,19 @@ bench-speed: $(STAMP)
 # Instructions per heading update of the C library, under valgrind --tool=callgrind.
 bench-c:
 	$(PYTHON) bench/c_instructions.py
+
+# Coverage-guided fuzzing (atheris) of the calibration loader and each reader, FUZZ_SECONDS each.
+# A crash stops the run and leaves the input in build/fuzz/crash-TARGET-*.
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS ?= calfile csv txt npy parquet ulg bin bag
+fuzz: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[fuzz]'
+	@for t in $(FUZZ_TARGETS); do \
+		echo "fuzz: $$t for $(FUZZ_SECONDS) s"; \
+		$(PY) fuzz/fuzz_inputs.py $$t -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 2>&1 \
+			| grep -E "^(stat::number_of_executed_units|stat::new_units_added|==|Traceback|[A-Za-z]*Error)" || exit 1; \
+		test -z "$$(ls build/fuzz/crash-$$t-* 2>/dev/null)" || { echo "fuzz: $$t crashed, see build/fuzz/crash-$$t-*"; exit 1; }; \
+	done
 
 clean:
 	rm -rf build .pytest_cache
