@@ -66,12 +66,6 @@ def family(fn):
     return fn
 
 
-#: Cases that crash the readers on main today and pass with the io engineer's reader work (not yet
-#: merged); listed in notes/for-io.md. Run as non-strict xfail until then: delete an entry once it passes.
-READER_PENDING = ("csv-wide-header-", "npy-zero-rows-", "npy-npz-named-npy-", "npy-claims-1e12-rows-",
-                  "npy-bit-flips-header-", "parquet-zero-rows-")
-
-
 def all_cases(data_dir: Path) -> list[Case]:
     """Every registered family's cases (those needing absent shared data are left out)."""
     out = []
@@ -79,8 +73,6 @@ def all_cases(data_dir: Path) -> list[Case]:
         for c in fn(data_dir):
             if c.needs and not (data_dir / c.needs).exists():
                 continue
-            if c.id.startswith(READER_PENDING) and not c.xfail:
-                c.xfail = "reader crash, fixed by the io reader work not yet on main"
             out.append(c)
     ids = [c.id for c in out]
     assert len(ids) == len(set(ids)), "duplicate case ids"
