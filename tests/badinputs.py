@@ -303,6 +303,8 @@ def log_files(data_dir):
         ("bag-magic-only", "in.bag", lambda: b"#ROSBAG V2.0\n", ""),
         ("dataflash-garbage", "in.bin", lambda: b"\xa3\x95" + random.Random(9).randbytes(4000), ""),
         ("dataflash-empty", "in.bin", lambda: b"", ""),
+        # Found by the fuzzer: \x1d matched the reader's \s, then int() refused it (ValueError).
+        ("motioncal-control-chars", "in.txt", lambda: b"Raw:\x1d\x1d0,1,2,3,4,5,6,7,8\n" * 30, ""),
         ("motioncal-cut", "in.txt", lambda: b"Raw:1,2,3,4\nRaw:8192,0,-8192,16,-32,0,250,-120,4", ""),
     ]
     for name, fname, content, needs in variants:

@@ -30,9 +30,11 @@ MAG_COUNTS_PER_UT = 10.0
 CONVENTIONS = {"accel_units": "g", "mag_units": "ut"}
 
 _INT = r"[-+]?\d{1,6}"
-_RECORD = re.compile(r"Raw:\s*(" + _INT + r"(?:\s*,\s*" + _INT + r"){8})\s*$")
-_STAMP = re.compile(r"^\s*\[?\s*(\d{1,2}):(\d{2}):(\d{2})(?:[.,](\d{1,6}))?\s*\]?\s*(?:->)?\s*Raw:")
-_ECHO = re.compile(r"^\s*Cal[12]:")
+# re.ASCII: \s and \d of a str pattern also match control characters such as \x1d and non-ASCII
+# digits, which int() then refuses (found by the fuzzer); a serial capture is ASCII.
+_RECORD = re.compile(r"Raw:\s*(" + _INT + r"(?:\s*,\s*" + _INT + r"){8})\s*$", re.ASCII)
+_STAMP = re.compile(r"^\s*\[?\s*(\d{1,2}):(\d{2}):(\d{2})(?:[.,](\d{1,6}))?\s*\]?\s*(?:->)?\s*Raw:", re.ASCII)
+_ECHO = re.compile(r"^\s*Cal[12]:", re.ASCII)
 
 
 def parse_lines(lines):
