@@ -49,6 +49,8 @@ def test_demo_report_renders_offline(tmp_path, capsys):
     assert got["sphere_points"] == 2 * 3559
     cal = json.loads((tmp_path / "calibration.json").read_text())
     assert got["table_rows"] == 1 + len(cal["details"]["candidates"])    # model selection: header + candidates
+    assert f"heading report: {tmp_path / 'heading.html'}" in out
+    _check_page(tmp_path / "heading.html", "report-demo-heading", ["heading", "attitude", "error"])
 
 
 def test_ros_bag_report_renders_offline(tmp_path):

@@ -68,11 +68,17 @@ def demo_report(res: DemoResult, out_dir: str) -> list:
     from . import report_pages
     from .errors import UserError
 
+    from .reference import load_reference
+
     path = os.path.join(out_dir, "report.html")
+    hpath = os.path.join(out_dir, "heading.html")
     try:
         view = report_pages.run_view(res.run, demo_path())
         lines = report_pages.calibration_outputs(view, calibration_report(
             res.run.calibration, res.run.residual_before_pct, res.run.messages), path)
+        ref = load_reference("ref_heading_x_deg", demo_path(), res.heading.t)
+        lines += report_pages.heading_outputs(res.heading, res.run.normalised, demo_path(), res.run.calibration,
+                                              "calibration.json", ref, html_path=hpath)
     except UserError as e:
         return [f"note: no HTML report: {e}"]
-    return lines + [f"report: {os.path.abspath(path)}"]
+    return lines + [f"report: {os.path.abspath(path)}", f"heading report: {os.path.abspath(hpath)}"]

@@ -10,6 +10,8 @@ from __future__ import annotations
 import os
 from datetime import datetime, timezone
 
+import numpy as np
+
 from .atomic import write_text
 from .html_report import Section, render
 
@@ -106,3 +108,82 @@ def calibration_file_outputs(cal, cal_path: str, text: str, html_path=None, png_
                                           "point, coverage, |m|, dip and residual figures"], figures=figs)]
     return _outputs(figs, sections, f"ecompass calibration report: {os.path.basename(cal_path)}",
                     f"{cal_path} · model {cal.model} · {_now()}", html_path, png_dir, (cal_path,))
+
+
+def heading_outputs(res, norm, source: str, cal=None, cal_path=None, reference=None, lines=(),
+                    html_path=None, png_dir=None, inputs=()) -> list:
+    """The heading report page and/or its PNG figures.
+
+    Parameters
+    ----------
+    res : object
+        The heading result (``t, heading_deg, roll_deg, pitch_deg``; a fused
+        run also ``static_heading_deg``, ``mag_disturbed``, ``method``).
+    norm : ecompass.normalise.Normalised
+    source : str
+        Data file.
+    cal : ecompass.calfile.Calibration, optional
+    cal_path : str, optional
+    reference : ecompass.reference.Reference, optional
+    lines : sequence of str
+        Notes and warnings as printed (``note:``/``warning:`` lines).
+    html_path, png_dir : str, optional
+    inputs : tuple of str
+    """
+    from .figures.heading import from_result, heading_figures
+
+    view = from_result(res, norm, cal, reference, source)
+    figs = heading_figures(view)
+    n = len(view.t)
+    ok = int(np.isfinite(view.heading_deg).sum())
+    text = [f"data: {source}", f"rows: {n}, with a heading: {ok}, unusable (NaN): {n - ok}",
+            f"method: {view.method}",
+            "calibration: " + (f"{cal_path} (model {cal.model}, field {cal.field_strength:.4f} G)" if cal is not None
+                               else "none (the field is used as it is)")]
+    text += [str(ln) for ln in lines]
+    for f in figs:
+        text += [f"{f.name}: {nt}" for nt in f.notes]
+    text = "\n".join(text) + "\n"
+    sections = [Section("Warnings and notes", lines=_warning_lines(text) or ["no warnings"]),
+                Section("Summary", text=text), Section("Figures", figures=figs)]
+    return _outputs(figs, sections, f"ecompass heading report: {os.path.basename(source)}",
+                    f"{source} · {view.method} · {_now()}", html_path, png_dir, inputs)
+
+
+def heading_report(path: str, cal, cal_path, options: dict, inclination_deg=None, reference=None,
+                   html_path=None, png_dir=None, inputs=()) -> list:
+    """Read ``path`` whole (the report draws the whole run) and write its heading report.
+
+    ``heading`` itself streams the file in chunks; a report needs every row
+    at once (thinned for drawing), so it reads the file again here, with the
+    same conventions and checks (:func:`ecompass.pipeline.load_for_heading`).
+
+    Parameters
+    ----------
+    path : str
+        Data file.
+    cal : ecompass.calfile.Calibration or None
+    cal_path : str or None
+    options : dict
+        Convention and reader options, as for :func:`ecompass.pipeline.load_normalised`.
+    inclination_deg : float, optional
+        Degrees, positive down.
+    reference : str, optional
+        ``--reference`` SPEC (:mod:`ecompass.reference`).
+    html_path, png_dir : str, optional
+    inputs : tuple of str
+    """
+    from . import pipeline
+    from .reference import load_reference
+
+    if cal is None:
+        norm, _ = pipeline.load_normalised(path, inclination_deg=inclination_deg, **options)
+        notes, warnings = [], []
+    else:
+        norm, _, cal, notes = pipeline.load_for_heading(path, cal, cal_path or "the calibration",
+                                                        inclination_deg=inclination_deg, **options)
+        warnings = pipeline.check_calibration(norm, cal, path, cal_path or "the calibration")
+    res = pipeline.compute_heading(norm, cal)
+    ref = load_reference(reference, path, res.t) if reference else None
+    lines = ["note: " + m for m in norm.messages + notes] + ["warning: " + w for w in warnings]
+    return heading_outputs(res, norm, path, cal, cal_path, ref, lines, html_path, png_dir, inputs)

@@ -15,8 +15,8 @@ def register(sub) -> None:
                        description="Calibrate the bundled BROAD trial 01 (CC BY 4.0, Laidig et al. 2021), print "
                                    "the report, compute heading and print its error against the optical reference.")
     p.add_argument("--model", default="auto", choices=list(MODELS))
-    p.add_argument("--out", metavar="DIR", help="also write calibration.json, heading.csv and the HTML report "
-                                                "report.html (when plotly is installed) into DIR")
+    p.add_argument("--out", metavar="DIR", help="also write calibration.json, heading.csv and the HTML reports "
+                                                "report.html and heading.html (when plotly is installed) into DIR")
     p.set_defaults(func=run)
 
 
@@ -43,5 +43,5 @@ def _make_out_dir(out: str) -> None:
         os.makedirs(out, exist_ok=True)
     except OSError as e:
         raise UserError(f"--out {out}: cannot create the folder ({e.strerror}); choose another --out") from None
-    for name in ("calibration.json", "heading.csv", "report.html"):
+    for name in ("calibration.json", "heading.csv", "report.html", "heading.html"):
         check_output(os.path.join(out, name))

@@ -1,8 +1,9 @@
 """``ecompass heading FILE [--cal CAL.json] [--location LAT,LON[,ALT_KM] [--date D]] -o OUT.csv``."""
 from __future__ import annotations
 
-from .. import calfile
+from .. import calfile, report_pages
 from ..atomic import check_output
+from ..errors import UserError
 from ..stream import stream_heading
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
@@ -18,12 +19,23 @@ def register(sub) -> None:
     add_location_options(p, "where the data were recorded (degrees, km above the WGS-84 ellipsoid): adds "
                             "true_heading_deg = heading_deg + declination from the World Magnetic Model, and "
                             "resolves --accel-convention auto in the southern hemisphere")
+    p.add_argument("--report", metavar="REPORT.html",
+                   help="also write one self-contained HTML report: heading, roll and pitch over time, disturbed "
+                        "spans, and the error against --reference")
+    p.add_argument("--plot", metavar="DIR", help="also write the report's figures as PNG files into DIR")
+    p.add_argument("--reference", metavar="COLUMN|FILE[:COLUMN]",
+                   help="reference heading (degrees) for the report: a column of the data file, or a CSV with "
+                        "t and a heading column (default heading_x_deg), interpolated onto the data's times")
     add_input_options(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     check_output(args.output, inputs=(args.file, args.cal))
+    check_output(args.report, inputs=(args.file, args.cal, args.output))
+    if args.reference and not (args.report or args.plot):
+        raise UserError(f"--reference {args.reference}: the reference is drawn in the report; add --report "
+                        "REPORT.html or --plot DIR")
     cal = calfile.load(args.cal) if args.cal else None
     opts = input_options(args)
     site = site_from_args(args)
@@ -37,4 +49,8 @@ def run(args) -> int:
                          inputs=(args.file, args.cal), **opts)
     say(f"{res.rows} rows, {res.unusable} unusable (NaN)" +
         ("" if args.output == "-" else f"; wrote {args.output}"))
+    if args.report or args.plot:
+        for line in report_pages.heading_report(args.file, cal, args.cal, opts, incl, args.reference, args.report,
+                                                args.plot, inputs=(args.file, args.cal, args.output)):
+            say(line)
     return 0

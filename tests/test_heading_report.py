@@ -1,0 +1,98 @@
+"""`heading --report/--plot/--reference`: the reference, the comparison gate, the disturbed spans."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import shared
+from ecompass import pipeline
+from ecompass.cli import main
+from ecompass.demo import demo_path
+from ecompass.errors import UserError
+from ecompass.evaluate import heading_error
+from ecompass.figures import data as fd
+from ecompass.figures.heading import comparison_gate, from_result, heading_figures, x_elevation_deg
+from ecompass.reference import circular_interp, load_reference
+
+DEMO = ["--accel-convention", "specific-force", "--mag-units", "gauss", "--accel-units", "g", "--frame", "z-up"]
+
+
+def test_circular_interp_known_answers():
+    t = np.array([0.0, 1.0, 2.0, 3.0, 10.0, 11.0])
+    h = np.array([350.0, 10.0, 20.0, np.nan, 100.0, 110.0])
+    got = circular_interp(np.array([0.5, 1.5, -1.0, 6.0, 10.5, 12.0]), t, h)
+    assert got[0] == pytest.approx(0.0, abs=1e-9) or got[0] == pytest.approx(360.0)   # across north, not 180
+    assert got[1] == pytest.approx(15.0, abs=0.01)
+    assert np.isnan(got[2]) and np.isnan(got[5])       # outside the reference
+    assert np.isnan(got[3])                            # a gap of 8 s is not bridged
+    assert got[4] == pytest.approx(105.0, abs=0.01)
+
+
+def test_x_elevation_and_gate_known_answers():
+    down = np.array([[0, 0, 1.0], [-1.0, 0, 0], [0.5, 0, np.sqrt(0.75)], [0, 0, 1.2]])
+    assert x_elevation_deg(down) == pytest.approx([0.0, 90.0, -30.0, 0.0])
+    gyro = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0.5], [0, 0, 0]], float)
+    # level and still: compared; +x vertical: not; 30 deg and slow: compared; |a| = 1.2 g: not
+    assert comparison_gate(down, gyro).tolist() == [True, False, True, False]
+
+
+def test_reference_column_and_file(tmp_path):
+    t = np.arange(4) * 0.5
+    ref = tmp_path / "truth.csv"
+    ref.write_text("t,heading_x_deg,other\n0,10,1\n0.5,20,1\n1.0,30,1\n1.5,40,1\n")
+    r = load_reference(str(ref), "unused.csv", t)
+    assert r.heading_deg == pytest.approx([10, 20, 30, 40]) and r.source.endswith("truth.csv:heading_x_deg")
+    assert load_reference(f"{ref}:other", "unused.csv", t).heading_deg == pytest.approx([1, 1, 1, 1])
+    data = tmp_path / "data.csv"
+    data.write_text("t,ax,ay,az,mx,my,mz,ref\n" + "".join(f"{x},0,0,1,0.2,0,0.4,{370 + x}\n" for x in t))
+    assert load_reference("ref", str(data), t).heading_deg == pytest.approx(10 + t)
+    with pytest.raises(UserError, match="no column 'nope'"):
+        load_reference("nope", str(data), t)
+    with pytest.raises(UserError, match="has no column 'missing'"):
+        load_reference(f"{ref}:missing", str(data), t)
+
+
+def test_heading_report_on_the_demo(tmp_path, capsys):
+    pytest.importorskip("plotly")
+    pytest.importorskip("matplotlib")
+    cal, out, page, plots = (tmp_path / n for n in ("cal.json", "h.csv", "h.html", "png"))
+    assert main(["calibrate", demo_path(), *DEMO, "-o", str(cal)]) == 0
+    assert main(["heading", demo_path(), "--cal", str(cal), "-o", str(out), "--reference", "ref_heading_x_deg",
+                 "--report", str(page), "--plot", str(plots)]) == 0
+    assert sorted(p.name for p in plots.glob("*.png")) == ["01-heading.png", "02-attitude.png", "03-error.png"]
+    html = page.read_text()
+    start = html.index('id="ecompass-figures">') + len('id="ecompass-figures">')
+    figs = json.loads(html[start:html.index("</script>", start)])
+    assert list(figs) == ["heading", "attitude", "error"]
+    # the error line on the page is evaluate.heading_error on the gated samples of the written headings
+    h = np.genfromtxt(out, delimiter=",", names=True)["heading_deg"]
+    raw = np.genfromtxt(demo_path(), delimiter=",", names=True)
+    norm, _ = pipeline.load_normalised(demo_path(), accel_convention="specific-force", mag_units="gauss",
+                                       accel_units="g", frame="z-up")
+    e = heading_error(h, raw["ref_heading_x_deg"], comparison_gate(norm.down, norm.gyro))
+    assert e.n > 500
+    assert e.line().replace("'", "&#x27;") in html
+    capsys.readouterr()
+    assert main(["heading", demo_path(), "--cal", str(cal), "-o", str(out), "--reference", "nope",
+                 "--report", str(page)]) == 2
+    assert "--reference nope" in capsys.readouterr().err
+    assert main(["heading", demo_path(), "--cal", str(cal), "-o", str(out), "--reference", "ref_heading_x_deg"]) == 2
+    assert "add --report" in capsys.readouterr().err
+
+
+def test_disturbed_spans_on_broad_32_cover_the_magnet():
+    path = shared("broad/32_disturbed_attached_magnet_1cm.csv")
+    norm, _ = pipeline.load_normalised(path)
+    run = pipeline.calibrate(norm)          # segments 1 and 3: the board without the magnet
+    res = pipeline.compute_heading(norm, run.calibration)
+    v = from_result(res, norm, run.calibration)
+    magnet = (norm.t > 38.1) & (norm.t < 95.4)
+    assert v.disturbed[magnet].mean() > 0.5
+    assert v.disturbed[~magnet].mean() < 0.02
+    spans = fd.spans(v.t, v.disturbed)
+    inside = sum(b - a for a, b in spans if a > 37.5 and b < 96.0)
+    assert inside / sum(b - a for a, b in spans) > 0.95
+    fig = heading_figures(v)[0]
+    assert len(fig.panels[0].spans) == min(len(spans), 500)
