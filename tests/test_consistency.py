@@ -184,3 +184,78 @@ def test_milligauss_calibration_kept_where_magnitude_cannot_tell(tmp_path, capsy
     calfile.save(cal, str(tmp_path / "c.json"))
     assert main(["heading", str(p), "--cal", str(tmp_path / "c.json"), "-o", str(tmp_path / "h.csv")]) == 0
     assert "mag-units: mgauss, as in" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- calibrate uses what inspect knows
+
+
+@pytest.fixture(scope="module")
+def icm(tmp_path_factory):
+    """BROAD trial 01 with its magnetometer in ICM-20948 axes (x,-y,-z against the accelerometer's)."""
+    d = tmp_path_factory.mktemp("icm")
+    rec = io.read(shared(BROAD01))
+    p = parse_axes("x,-y,-z")                    # its own inverse
+    rows = slice(None, None, 4)
+    path = d / "icm.csv"
+    np.savetxt(path, np.column_stack([rec.t[rows], rec.accel[rows], rec.mag[rows] @ p.T]), delimiter=",",
+               header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.9g")
+    return d, str(path)
+
+
+def test_calibrate_without_maps_finds_the_icm_map_and_sign(icm, broad, capsys):
+    d, path = icm
+    cal = str(d / "icm.json")
+    capsys.readouterr()
+    assert main(["calibrate", path, "-o", cal]) == 0
+    err_out = capsys.readouterr()
+    assert "mag-axes: detected x,-y,-z as ecompass inspect does" in err_out.out + err_out.err
+    from ecompass import calfile
+
+    c = calfile.load(cal)
+    assert c.conventions.mag_axes == "x,-y,-z" and c.conventions.accel_convention == "specific-force"
+    assert c.quality["dip_deg"] > 60
+    assert c.extra.get("alignment_deg", c.extra.get("alignment_tested_deg", 0.0)) < 5
+    # Its headings agree with the calibration of the same data in the original axes.
+    _, gauss, _, cal_g, _ = broad
+    assert main(["heading", path, "--cal", cal, "-o", str(d / "h_icm.csv")]) == 0
+    assert main(["heading", gauss, "--cal", cal_g, "-o", str(d / "h_g.csv")]) == 0
+    assert circ_rms(headings(d / "h_icm.csv"), headings(d / "h_g.csv")) < 1.0
+
+
+def test_calibrate_with_the_wrong_map_is_refused_pointing_to_inspect(icm, tmp_path):
+    d, path = icm
+    out = tmp_path / "c.json"
+    r = run_cli("calibrate", path, "--mag-axes", "x,y,z", "-o", str(out))
+    assert r.returncode == 2 and not out.exists()
+    assert "ecompass inspect" in r.stderr and "Traceback" not in r.stderr
+    assert "dip angle varies by" in r.stderr or "rotation is" in r.stderr
+
+
+def test_inspect_never_suggests_a_reflection_to_rescue_a_wrong_sign(icm):
+    from ecompass.inspect import inspect_file
+
+    d, path = icm
+    ins = inspect_file(path, accel_convention="gravity")       # the wrong sign, given
+    assert np.linalg.det(parse_axes(ins.mag_axes)) > 0
+    assert "--accel-convention specific-force" in ins.suggested_command
+    assert any("only the reflection" in n for n in ins.notes)
+
+
+def test_reflecting_maps_are_warned():
+    from ecompass.normalise import improper_map_warnings
+
+    assert improper_map_warnings("x,y,z", "y,x,-z", False) == []
+    w = improper_map_warnings("x,y,z", "-x,y,z", True)
+    assert len(w) == 1 and "--mag-axes -x,y,z is a reflection" in w[0] and "gyro" in w[0]
+    w = improper_map_warnings("x,-y,z", "x,-y,z", False)
+    assert len(w) == 1 and "left-handed" in w[0]
+
+
+def test_gyro_refuses_a_mirrored_frame_on_the_bag(tmp_path):
+    bag = shared(ROS_BAG)
+    out = tmp_path / "c.json"
+    r = run_cli("calibrate", bag, "--accel-axes", "x,-y,z", "--mag-axes", "x,-y,z", "-o", str(out))
+    assert r.returncode == 2 and not out.exists()
+    assert "MIRRORED" in r.stderr and "reflections" in r.stderr
+    r = run_cli("calibrate", bag, "-o", str(out))
+    assert r.returncode == 0 and "handedness (gyro): ok" in r.stdout

@@ -103,6 +103,8 @@ class Inspection:
     suggested_command: str
     options: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
+    #: Accelerometer axis map the findings hold in (a handedness fix changes it).
+    accel_axes: str = "x,y,z"
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -459,6 +461,11 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
             notes.append(f"the {rec.format} format puts the magnetometer in the accelerometer's axes ({fmt_axes}), "
                          f"but the data fit {format_axes(chosen)} better")
     ambiguous = len(tied) > 1
+    sign_fix = None
+    if given_axes and np.linalg.det(chosen) < 0:
+        notes.append(f"--mag-axes {given_axes} is a reflection (determinant -1): a physical sensor's axes are "
+                     f"right-handed, so it mirrors the heading unless one of the file's sensors is left-handed; "
+                     f"the rotation {format_axes(-chosen)} with the other accelerometer sign fits as well")
     if not exact:
         # The pair is chosen; pick its sign. The dip angle fixes P against -P once the
         # accelerometer sign is known; without it, take the rotation (two right-handed chips).
@@ -468,6 +475,16 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
             expect_down = True if inclination_deg is None else inclination_deg >= 0
             dips = [float(np.median(dip_angle_deg(sgn * acc, mag @ q.T - _hard_iron(ranking, q)))) for q in cand]
             chosen = cand[0] if (dips[0] > 0) == expect_down else cand[1]
+            if np.linalg.det(chosen) < 0:
+                # A reflection makes a wrong accelerometer sign look right (heading 180 - h): never suggest it.
+                chosen = -chosen
+                other = (AccelConvention.SPECIFIC_FORCE if fixed_sign == AccelConvention.GRAVITY.value
+                         else AccelConvention.GRAVITY).value
+                sign_fix = other
+                notes.append(f"with the accelerometer sign {fixed_sign}, only the reflection {format_axes(-chosen)} "
+                             f"(determinant -1) makes the field point {'down' if expect_down else 'up'}; "
+                             "two right-handed chips never need a reflection, so ecompass keeps the rotation "
+                             f"{format_axes(chosen)}: the accelerometer sign is {other} (--accel-convention {other})")
         else:
             chosen = cand[0] if np.linalg.det(cand[0]) > 0 else cand[1]
             notes.append(f"{format_axes(chosen)} with this accelerometer sign and {format_axes(-chosen)} with the "
@@ -564,8 +581,8 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         flags += ["--accel-units", a_units]
     if not rec.conventions.get("mag_units") or mag_units not in (None, "auto"):
         flags += ["--mag-units", m_units]
-    if not rec.conventions.get("accel_convention") or accel_convention not in (None, "auto"):
-        flags += ["--accel-convention", conv]
+    if not rec.conventions.get("accel_convention") or accel_convention not in (None, "auto") or sign_fix:
+        flags += ["--accel-convention", sign_fix or conv]
     axes_str = format_axes(chosen)
     if accel_axes_fix or accel_axes:
         if accel_axes_fix and accel_axes:
@@ -600,7 +617,8 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         mag_axes_ambiguous=ambiguous, angle_spread_deg=spread_chosen, handedness=hand,
         frame=frame, frame_reason=frame_why, tilt=tilt, coverage_pct=cov, azimuth_coverage_deg=az,
         hard_iron_gauss=None if hard is None else [float(x) for x in hard],
-        suggested_command=cmd, options=ropts, notes=notes)
+        suggested_command=cmd, options=ropts, notes=notes,
+        accel_axes=accel_axes_fix or accel_axes or rec.conventions.get("accel_axes") or "x,y,z")
 
 
 def _circular_range(deg: np.ndarray) -> list:

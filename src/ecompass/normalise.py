@@ -36,6 +36,8 @@ class Normalised:
         What was used, with ``detected`` filled for the detected ones.
     messages : list of str
         One line per detected convention: what, why, and how to override.
+    warnings : list of str
+        Conventions given that are physically doubtful (a reflecting axis map).
     """
 
     t: np.ndarray
@@ -44,6 +46,7 @@ class Normalised:
     gyro: np.ndarray | None
     conventions: Conventions
     messages: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
 
 
 def _choice(name, value, enum):
@@ -110,6 +113,7 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
         conv.mag_axes = "x,y,z"
     pa = parse_axes(conv.accel_axes, "--accel-axes")
     pm = parse_axes(conv.mag_axes, "--mag-axes")
+    warns = improper_map_warnings(conv.accel_axes, conv.mag_axes, rec.gyro is not None)
     accel = rec.accel @ pa.T
     mag = rec.mag @ pm.T
     gyro = None if rec.gyro is None else rec.gyro @ pa.T
@@ -154,4 +158,34 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     conv.frame = _choice("frame", fr, Frame)
     down, mag, gyro, screened = screen(down, mag, gyro)
     msgs.extend(screened)
-    return Normalised(rec.t, down, mag, gyro, conv, msgs)
+    return Normalised(rec.t, down, mag, gyro, conv, msgs, warns)
+
+
+def improper_map_warnings(accel_axes: str, mag_axes: str, has_gyro: bool) -> list:
+    """Warnings for axis maps with determinant -1 (reflections).
+
+    A physical sensor's axes are right-handed, so a reflecting map mirrors
+    the heading (h -> 360 - h or 180 - h) unless the file itself stores a
+    left-handed set. Both maps reflecting alike is that case (a file with one
+    axis negated); one alone turns one sensor into its mirror image.
+
+    Parameters
+    ----------
+    accel_axes, mag_axes : str
+        Axis maps (see :func:`ecompass.conventions.parse_axes`).
+    has_gyro : bool
+        Whether a gyro can settle the handedness (``ecompass inspect`` does).
+    """
+    out = []
+    da = np.linalg.det(parse_axes(accel_axes, "--accel-axes"))
+    dm = np.linalg.det(parse_axes(mag_axes, "--mag-axes"))
+    check = ("ecompass inspect checks the handedness with the gyro" if has_gyro else
+             "without a gyro only a known heading can check it")
+    for name, spec, d in (("accel", accel_axes, da), ("mag", mag_axes, dm)):
+        if d < 0 and not (da < 0 and dm < 0):
+            out.append(f"--{name}-axes {spec} is a reflection (determinant -1): it makes a right-handed sensor "
+                       f"its mirror image and the heading mirrored; {check}")
+    if da < 0 and dm < 0:
+        out.append(f"--accel-axes {accel_axes} and --mag-axes {mag_axes} are both reflections (determinant -1): "
+                   f"right only if the file stores a left-handed set of axes; {check}")
+    return out

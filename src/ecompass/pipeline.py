@@ -38,6 +38,63 @@ def load_normalised(path: str, inclination_deg: float | None = None, **options) 
     return norm, rec
 
 
+def load_for_calibration(path: str, inclination_deg: float | None = None, **options):
+    """Read ``path`` to calibrate it, deciding the axis maps and sign as ``ecompass inspect`` does.
+
+    Without ``mag_axes`` (given or from the format), the magnetometer map, the
+    accelerometer sign (unless given or the format's) and a handedness fix of
+    the accelerometer map (from the gyro) come from
+    :func:`ecompass.inspect.inspect_recording`; each decision is a message
+    naming the option that overrides it.
+
+    Parameters
+    ----------
+    path : str
+        Data file.
+    inclination_deg : float, optional
+        Expected inclination, degrees, positive down.
+    **options
+        Convention and reader options the user gave (``None`` = not given).
+
+    Returns
+    -------
+    norm : Normalised
+    rec : Recording
+    """
+    from .inspect import inspect_recording
+
+    conv, rd = split_options(options)
+    rec = io.read(path, **rd)
+    notes, detected = [], {}
+    if conv.get("mag_axes") in (None, "auto") and "mag_axes" not in rec.conventions:
+        try:
+            ins = inspect_recording(rec, inclination_deg=inclination_deg, reader_options=rd,
+                                    **{k: v for k, v in conv.items() if k != "mag_axes"})
+        except UserError:
+            ins = None          # too few rows to inspect: normalise says what is wrong
+        if ins is not None:
+            conv["mag_axes"] = ins.mag_axes
+            detected["mag_axes"] = "as ecompass inspect: " + ins.mag_axes_reason
+            notes.append(f"mag-axes: detected {ins.mag_axes} as ecompass inspect does ({ins.mag_axes_reason}); "
+                         "override with --mag-axes")
+            if conv.get("accel_axes") in (None, "auto") and ins.accel_axes != (rec.conventions.get("accel_axes")
+                                                                             or "x,y,z"):
+                conv["accel_axes"] = ins.accel_axes
+                detected["accel_axes"] = "gyro handedness"
+                notes.append(f"accel-axes: {ins.accel_axes}, from the gyro ({ins.handedness.get('reason')}); "
+                             "override with --accel-axes")
+            if conv.get("accel_convention") is None and "accel_convention" not in rec.conventions:
+                conv["accel_convention"] = ins.accel_convention
+                detected["accel_convention"] = "as ecompass inspect: " + ins.accel_convention_reason
+                notes.append(f"accel-convention: detected {ins.accel_convention} as ecompass inspect does "
+                             f"({ins.accel_convention_reason}, with the axes above); override with "
+                             "--accel-convention gravity|specific-force")
+    norm = normalise(rec, inclination_deg=inclination_deg, **conv)
+    norm.messages[:0] = notes
+    norm.conventions.detected.update(detected)
+    return norm, rec
+
+
 def load_for_heading(path: str, cal: Calibration, cal_path: str = "the calibration",
                      inclination_deg: float | None = None, **options):
     """Read ``path`` to apply ``cal`` to it, with conventions that agree (see :mod:`ecompass.consistency`).
@@ -182,7 +239,10 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                    f"{len({sg.state for sg in segs})} distortion states); a calibration over the whole log "
                    f"would mix them. Calibrated on segment {k}{with_same}; choose another with --segment N")
         q.setdefault("segment_lines", [sg.describe(i + 1) for i, sg in enumerate(segs)])
+    _physical_checks(norm, rows, res, q, inclination_deg)
     q["report_lines"] = report_lines(q, res)
+    if "handedness" in q:
+        q["report_lines"].append("handedness (gyro): " + q["handedness"]["reason"])
     cal = Calibration(offset=res.offset, matrix=res.matrix, model=res.model,
                       conventions=norm.conventions, field_strength=res.field_strength,
                       residual_pct=res.residual_pct, samples=res.samples,
@@ -209,6 +269,32 @@ def usable_or_refused(cal: Calibration) -> None:
         raise CalibrationRefused("the fit does not give a usable calibration",
                                  [reason + "; the samples do not determine this model: record more "
                                   "varied motion, or choose a simpler --model"]) from None
+
+
+def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclination_deg: float | None) -> None:
+    """Refuse a fit whose field, dip or alignment is physically impossible (see :mod:`ecompass.physical`)."""
+    from .fit import CalibrationRefused
+    from .physical import convention_reasons, field_range_reason
+
+    reasons = convention_reasons(q, res.details or {}, inclination_deg)
+    if norm.gyro is not None and len(rows) >= 20:
+        from .inspect import handedness
+
+        # The gyro settles what no magnetometer data can: whether the frame is a mirror image.
+        hand = handedness(norm.t[rows], norm.down[rows], apply_calibration(norm.mag[rows], res.offset, res.matrix),
+                          norm.gyro[rows])
+        q["handedness"] = {k: hand[k] for k in ("checked", "ok", "agreement", "samples", "reason")}
+        if hand["checked"] and not hand["ok"]:
+            reasons.append("handedness (gyro): " + hand["reason"] + "; ecompass inspect suggests the axis maps "
+                           "that fix it")
+    measured = float(np.median(np.linalg.norm(norm.mag[rows] - res.offset, axis=1)))
+    q["field_measured_g"] = measured
+    why = field_range_reason(measured, norm.conventions.mag_units)
+    if why:
+        reasons.insert(0, "units: " + why)
+    if reasons:
+        raise CalibrationRefused("the fit says the conventions or units are wrong (nothing is fitted away)",
+                                 reasons)
 
 
 @dataclass

@@ -100,6 +100,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
                                                     cal_path)
         out.notes += [note] if note else []
         out.warnings = pipeline.check_calibration(norm, cal, path, cal_path)
+    out.warnings[:0] = norm.warnings
     out.messages = list(norm.messages)
     fixed = {k: getattr(norm.conventions, k) for k in pipeline.CONVENTION_KEYS}
     second = next(chunks, None)

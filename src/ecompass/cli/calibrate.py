@@ -56,7 +56,9 @@ def run(args) -> int:
             f"inclination {incl:+.2f} deg (used as priors; override with --field/--inclination)")
         args.field = field if args.field is None else args.field
         args.inclination = incl if args.inclination is None else args.inclination
-    norm, _ = pipeline.load_normalised(args.file, inclination_deg=args.inclination, **input_options(args))
+    norm, _ = pipeline.load_for_calibration(args.file, inclination_deg=args.inclination, **input_options(args))
+    for w in norm.warnings:
+        say("warning: " + w)
     if args.note_plot:
         files = pipeline.note_figures(norm, args.note_plot)
         print(f"note: wrote {len(files)} figures of the application note's method to {args.note_plot}",
