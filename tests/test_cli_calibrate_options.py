@@ -55,7 +55,8 @@ def test_selection_log_only_with_verbose(capsys):
 
 
 @pytest.mark.parametrize("args,match", [
-    (["--field", "-1"], "--field -1.0: the field strength must be a positive"),
+    (["--field", "-1"], "--field -1: give the field strength in Gauss; the Earth's is 0.22-0.67 G"),
+    (["--field", "50"], "(50 reads as ut: --field 0.5)"),
     (["--inclination", "120"], "--inclination 120.0: give degrees in -90..90"),
 ])
 def test_bad_priors_are_one_line_errors(args, match, capsys):

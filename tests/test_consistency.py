@@ -259,3 +259,69 @@ def test_gyro_refuses_a_mirrored_frame_on_the_bag(tmp_path):
     assert "MIRRORED" in r.stderr and "reflections" in r.stderr
     r = run_cli("calibrate", bag, "-o", str(out))
     assert r.returncode == 0 and "handedness (gyro): ok" in r.stdout
+
+
+# ---------------------------------------------------------------- ranges and scales
+
+
+def test_raw_int16_counts_with_scales_match_the_physical_copy(tmp_path, broad):
+    d, gauss, _, cal_g, _ = broad
+    rec = io.read(gauss)
+    raw = tmp_path / "raw.csv"
+    np.savetxt(raw, np.column_stack([rec.t, np.round(rec.accel * 16384), np.round(rec.mag * 100 * 6.6667)]),
+               delimiter=",", header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.9g")
+    from ecompass.inspect import inspect_file
+
+    ins = inspect_file(str(raw))
+    assert "--accel-scale" in ins.suggested_command and "--accel-units g" in ins.suggested_command
+    r = run_cli("calibrate", str(raw), "-o", str(tmp_path / "no.json"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and not (tmp_path / "no.json").exists()
+    cal = str(tmp_path / "raw.json")
+    assert main(["calibrate", str(raw), "--accel-units", "g", "--accel-scale", "16384", "--mag-units", "ut",
+                 "--mag-scale", "6.6667", "-o", cal]) == 0
+    from ecompass import calfile
+
+    c = calfile.load(cal)
+    assert c.conventions.accel_scale == 16384 and c.conventions.mag_scale == pytest.approx(6.6667)
+    assert 0.40 < c.field_strength < 0.48
+    assert main(["heading", str(raw), "--cal", cal, "-o", str(tmp_path / "h.csv")]) == 0
+    assert main(["heading", gauss, "--cal", cal_g, "-o", str(tmp_path / "g.csv")]) == 0
+    assert circ_rms(headings(tmp_path / "h.csv"), headings(tmp_path / "g.csv")) < 1.5
+
+
+@pytest.mark.parametrize("units,expect", [("ut", "gauss"), ("mgauss", "gauss"), ("nt", "gauss")])
+def test_wrong_mag_units_at_calibrate_refused_naming_the_units_that_fit(broad, tmp_path, units, expect):
+    d, gauss, _, _, _ = broad
+    out = tmp_path / "c.json"
+    r = run_cli("calibrate", gauss, "--mag-units", units, "-o", str(out))
+    assert r.returncode == 2 and not out.exists() and "Traceback" not in r.stderr
+    assert f"probably in {expect}" in r.stderr or "no sensor can read" in r.stderr
+
+
+def test_normalised_field_is_recognised():
+    from ecompass.physical import field_range_reason
+
+    why = field_range_reason(1.0, "gauss")
+    assert "normalised to unit length" in why and "--mag-scale" in why
+    assert field_range_reason(0.45, "gauss") is None
+    assert "probably in ut" in field_range_reason(45.0, "gauss")
+
+
+@pytest.mark.parametrize("value", ["50", "1e308", "0.05", "nan"])
+def test_field_option_range_checked(broad, value, tmp_path):
+    d, gauss, _, _, _ = broad
+    r = run_cli("calibrate", gauss, "--field", value, "-o", str(tmp_path / "c.json"))
+    assert r.returncode == 2 and "the Earth's is 0.22-0.67 G" in r.stderr and not (tmp_path / "c.json").exists()
+
+
+def test_location_records_and_warns_the_field_ratio(broad, tmp_path):
+    d, gauss, _, _, _ = broad
+    cal = tmp_path / "c.json"
+    # Berlin's field (0.50 G) against BROAD's indoor 0.43 G: a 0.87 ratio, past the 1.15 limit.
+    r = run_cli("calibrate", gauss, "--location", "52.5,13.4", "--date", "2025-06-01", "-o", str(cal))
+    assert r.returncode == 0, r.stderr
+    assert "times the World Magnetic Model's" in r.stdout and "warning: field:" in r.stdout
+    import json
+
+    q = json.loads(cal.read_text())["quality"]
+    assert 0.8 < q["field_ratio_wmm"] < 0.92

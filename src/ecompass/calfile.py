@@ -26,7 +26,7 @@ import numpy as np
 
 from . import __version__
 from .atomic import write_text
-from .conventions import AccelConvention, AccelUnits, Conventions, Frame, MagUnits, parse_axes
+from .conventions import AccelConvention, AccelUnits, Conventions, Frame, MagUnits, parse_axes, parse_scale
 from .errors import UserError
 
 FORMAT = "ecompass-calibration"
@@ -240,7 +240,14 @@ def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
             except ValueError:
                 allowed = "|".join(e.value for e in checks[k])
                 raise UserError(f"{path}: conventions.{k} = {json.dumps(v)[:40]}; use one of {allowed}") from None
-        if k in ("accel_axes", "mag_axes"):
+        if k in ("accel_scale", "mag_scale"):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise UserError(f"{path}: conventions.{k} must be a positive number of counts per unit")
+            try:
+                v = parse_scale(v, f"{path}: conventions.{k}")
+            except UserError:
+                raise UserError(f"{path}: conventions.{k} must be a positive number of counts per unit") from None
+        elif k in ("accel_axes", "mag_axes"):
             try:
                 parse_axes(v)
             except UserError:

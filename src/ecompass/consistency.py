@@ -81,6 +81,10 @@ def heading_conventions(rec: Recording, cal: Calibration, given: dict, cal_path:
     opts = {k: v for k, v in given.items() if v is not None}
     notes = []
     name = rec.format or "file"
+    for key, skey in (("accel_units", "accel_scale"), ("mag_units", "mag_scale")):
+        # A format's documented units are physical (scale 1); a text file has the calibration's scale.
+        if skey not in opts:
+            opts[skey] = 1.0 if key in fmt else getattr(cc, skey, 1.0)
     for key in UNIT_KEYS:
         if key in opts and opts[key] != "auto":
             continue
@@ -92,7 +96,7 @@ def heading_conventions(rec: Recording, cal: Calibration, given: dict, cal_path:
                              "units matter)")
             opts[key] = fmt[key]
             continue
-        data = rec.mag if key == "mag_units" else rec.accel
+        data = rec.mag / opts["mag_scale"] if key == "mag_units" else rec.accel / opts["accel_scale"]
         det = (detect_mag_units if key == "mag_units" else detect_accel_units)(data)
         mine = det.value
         if key == "mag_units" and theirs == MagUnits.MG.value and mine == MagUnits.UT.value:

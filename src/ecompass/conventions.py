@@ -69,6 +69,31 @@ class Frame(str, Enum):
     Z_UP = "z-up"
 
 
+# ---------------------------------------------------------------- scales
+
+
+def parse_scale(value, what: str = "--mag-scale") -> float:
+    """A counts-per-unit scale: a positive, finite number (booleans are not numbers).
+
+    Parameters
+    ----------
+    value : float or str
+        Counts per unit, for example ``16384`` for an int16 accelerometer at +-2 g.
+    what : str
+        Option or field named in the error message.
+    """
+    try:
+        if isinstance(value, bool):
+            raise ValueError
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not (np.isfinite(v) and 0 < v < 1e12):
+        raise UserError(f"{what} {value!r}: give the counts per unit as a positive number "
+                        "(for example 16384 counts per g, or 6.67 counts per uT)")
+    return v
+
+
 # ---------------------------------------------------------------- axis maps
 
 
@@ -256,6 +281,9 @@ class Conventions:
         Axis maps from file columns to body axes (see :func:`parse_axes`).
     frame : str
         ``"z-down"`` or ``"z-up"``; only roll and pitch depend on it.
+    accel_scale, mag_scale : float
+        Counts per unit (per ``accel_units``, per ``mag_units``): a file value
+        is divided by it before the unit conversion (1 = the file holds units).
     """
 
     accel_convention: str = AccelConvention.SPECIFIC_FORCE.value
@@ -264,6 +292,8 @@ class Conventions:
     accel_axes: str = "x,y,z"
     mag_axes: str = "x,y,z"
     frame: str = Frame.Z_DOWN.value
+    accel_scale: float = 1.0
+    mag_scale: float = 1.0
     detected: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:

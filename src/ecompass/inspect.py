@@ -30,7 +30,8 @@ import numpy as np
 from . import io
 from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnits, MagUnits,
                           detect_accel_convention, detect_accel_units, detect_mag_units, dip_angle_deg,
-                          format_axes, parse_axes, signed_permutations)
+                          format_axes, parse_axes, parse_scale, signed_permutations)
+from .physical import TYPICAL_FIELD_G, accel_range_reason, field_range_reason, units_that_fit
 from .coverage import azimuth_coverage_deg, coverage_pct, region_index
 from .errors import UserError
 from .heading import heading_deg, horizontal_field, roll_pitch_deg
@@ -359,6 +360,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
                       accel_units: str | None = None, mag_axes: str | None = None,
                       accel_axes: str | None = None, frame: str | None = None,
                       inclination_deg: float | None = None, reader_options: dict | None = None,
+                      mag_scale: float | None = None, accel_scale: float | None = None,
                       **_ignored) -> Inspection:
     """Decide a recording's conventions from its data.
 
@@ -381,8 +383,17 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     reader_options : dict, optional
         ``instance``, ``imu_topic``, ``mag_topic`` that were used, for the
         suggested command.
+    mag_scale, accel_scale : float, optional
+        Counts per unit of raw integer readings (suggested when the magnitudes fit no unit).
     """
     notes = []
+    scales = {}
+    if mag_scale is not None or accel_scale is not None:
+        sa = parse_scale(accel_scale, "--accel-scale") if accel_scale is not None else 1.0
+        sm = parse_scale(mag_scale, "--mag-scale") if mag_scale is not None else 1.0
+        scales = {k: v for k, v in (("--accel-scale", accel_scale), ("--mag-scale", mag_scale)) if v is not None}
+        rec = Recording(rec.t, rec.accel / sa, rec.mag / sm, rec.gyro, rec.source, rec.format,
+                        dict(rec.conventions), dict(rec.info), rec.has_time)
     for name, val in (("accel_convention", accel_convention), ("frame", frame)):
         allowed = {"accel_convention": ("gravity", "specific-force", "auto"), "frame": ("z-down", "z-up", "auto")}
         if val is not None and val not in allowed[name]:
@@ -530,9 +541,23 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     m_cov = m_hand = m_corr
     cov = coverage_pct(m_cov)
     az = azimuth_coverage_deg(hx, hy)
-    if not (0.15 <= field_g <= 1.2):
-        notes.append(f"the field is {field_g:.3f} G after the units; the Earth's is {EARTH_FIELD_G[0]}-"
-                     f"{EARTH_FIELD_G[1]} G: check the units (--mag-units)")
+    field_why = field_range_reason(field_g, m_units)
+    if field_why:
+        notes.append(field_why)
+        if not units_that_fit(field_g, m_units) and "--mag-scale" not in scales and field_g > 0:
+            # Raw counts: gravity fixes the accelerometer's scale, but the field's needs the site's strength.
+            raw = field_g / TO_GAUSS[MagUnits(m_units)]
+            m_units, scales["--mag-scale"] = "gauss", f"{raw / TYPICAL_FIELD_G:.4g}"
+            notes.append(f"raw magnetometer counts? --mag-units gauss --mag-scale {scales['--mag-scale']} assumes "
+                         f"a field of {TYPICAL_FIELD_G} G; with the site's field F G (ecompass field --location), "
+                         f"give --mag-scale {raw:.4g}/F")
+    a_med = float(np.median(np.linalg.norm(acc, axis=1)))
+    acc_range = accel_range_reason(a_med, a_units)
+    if acc_range:
+        notes.append(acc_range)
+        raw = a_med * (STANDARD_GRAVITY if a_units == AccelUnits.MPS2.value else 1.0)
+        if raw > 20 and "--accel-scale" not in scales:
+            a_units, scales["--accel-scale"] = "g", f"{raw:.5g}"
 
     # Frame (only roll and pitch depend on it).
     fmt_frame = rec.conventions.get("frame")
@@ -581,6 +606,8 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         flags += ["--accel-units", a_units]
     if not rec.conventions.get("mag_units") or mag_units not in (None, "auto"):
         flags += ["--mag-units", m_units]
+    for k, v in scales.items():
+        flags += [k, str(v)]
     if not rec.conventions.get("accel_convention") or accel_convention not in (None, "auto") or sign_fix:
         flags += ["--accel-convention", sign_fix or conv]
     axes_str = format_axes(chosen)

@@ -12,7 +12,7 @@ import numpy as np
 
 from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnits, Conventions, Frame,
                           MagUnits, detect_accel_convention, detect_accel_units, detect_mag_units,
-                          parse_axes)
+                          parse_axes, parse_scale)
 from .errors import UserError
 from .plausible import screen
 from .recording import Recording
@@ -74,7 +74,8 @@ def normalise(rec: Recording, *args, **kwargs) -> Normalised:
 def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: str | None = None,
               accel_units: str | None = None, accel_axes: str | None = None,
               mag_axes: str | None = None, frame: str | None = None,
-              inclination_deg: float | None = None) -> Normalised:
+              inclination_deg: float | None = None, mag_scale: float | None = None,
+              accel_scale: float | None = None) -> Normalised:
     """Resolve conventions and bring a recording into body axes, g and Gauss.
 
     Each option is taken, in order, from the argument, from the format's own
@@ -114,8 +115,12 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     pa = parse_axes(conv.accel_axes, "--accel-axes")
     pm = parse_axes(conv.mag_axes, "--mag-axes")
     warns = improper_map_warnings(conv.accel_axes, conv.mag_axes, rec.gyro is not None)
-    accel = rec.accel @ pa.T
-    mag = rec.mag @ pm.T
+    conv.accel_scale = parse_scale(accel_scale if accel_scale is not None else fmt.get("accel_scale", 1.0),
+                                   "--accel-scale")
+    conv.mag_scale = parse_scale(mag_scale if mag_scale is not None else fmt.get("mag_scale", 1.0),
+                                 "--mag-scale")
+    accel = rec.accel @ pa.T / conv.accel_scale
+    mag = rec.mag @ pm.T / conv.mag_scale
     gyro = None if rec.gyro is None else rec.gyro @ pa.T
 
     au = pick("accel_units", accel_units)

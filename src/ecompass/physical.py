@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .conventions import TO_GAUSS, MagUnits
+from .conventions import STANDARD_GRAVITY, TO_GAUSS, MagUnits
 
 #: |dip| (degrees) from which its sign is trusted; nearer the magnetic equator either sign is real.
 DIP_SIGN_MIN_DEG = 10.0
@@ -33,6 +33,34 @@ MAX_DIP_SPREAD_DEG = 10.0
 MAX_ALIGNMENT_DEG = 10.0
 #: The Earth's field strength at the surface, Gauss (World Magnetic Model extremes, rounded out).
 EARTH_FIELD_G = (0.22, 0.67)
+#: A typical mid-latitude field, Gauss, for a first guess at a raw magnetometer's scale.
+TYPICAL_FIELD_G = 0.5
+#: Warn when the fitted field differs from the World Magnetic Model's by more than this factor.
+WMM_RATIO_WARN = 1.15
+#: Median |a| (g) of any recording of a sensor that is not in free fall or a centrifuge.
+ACCEL_RANGE_G = (0.8, 1.25)
+
+
+def accel_range_reason(median_g: float, accel_units: str, accel_scale: float = 1.0) -> str | None:
+    """Why a median |a| is not gravity's, and the option that fixes it (None when it is).
+
+    Parameters
+    ----------
+    median_g : float
+        Median |a| after the units and scale, g.
+    accel_units : str
+        Units the accelerometer was read in.
+    accel_scale : float
+        Counts per unit it was read with.
+    """
+    lo, hi = ACCEL_RANGE_G
+    if lo <= median_g <= hi:
+        return None
+    raw = median_g * (STANDARD_GRAVITY if accel_units == "m/s2" else 1.0) * accel_scale
+    hint = (f"for raw integer readings give --accel-units g --accel-scale {raw:.5g} (counts per g)"
+            if raw > 20 else "check --accel-units and --accel-scale")
+    return (f"the accelerometer reads {median_g:.4g} g (median |a|, read as {accel_units}); at rest and in "
+            f"ordinary motion it is about 1 g: {hint}")
 
 
 def units_that_fit(field_g: float, mag_units: str) -> list:

@@ -12,12 +12,14 @@ import numpy as np
 from . import io
 from .apply import apply_calibration
 from .calfile import Calibration
+from .conventions import TO_GAUSS, MagUnits
 from .errors import UserError
 from .fit import CalibrationRefused, fit_calibration, valid_rows
 from .heading import attitude_deg
 from .normalise import Normalised, normalise
 
-CONVENTION_KEYS = ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame")
+CONVENTION_KEYS = ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame",
+                   "mag_scale", "accel_scale")
 READER_KEYS = ("instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables")
 
 
@@ -85,7 +87,8 @@ def load_for_calibration(path: str, inclination_deg: float | None = None, **opti
                              "override with --accel-axes")
             if conv.get("accel_convention") is None and "accel_convention" not in rec.conventions:
                 conv["accel_convention"] = ins.accel_convention
-                detected["accel_convention"] = "as ecompass inspect: " + ins.accel_convention_reason
+                detected["accel_convention"] = "as ecompass inspect: " + ins.accel_convention_reason.removeprefix(
+                    "detected: ")
                 notes.append(f"accel-convention: detected {ins.accel_convention} as ecompass inspect does "
                              f"({ins.accel_convention_reason}, with the axes above); override with "
                              "--accel-convention gravity|specific-force")
@@ -174,7 +177,7 @@ class CalibrationRun:
 
 def calibrate(norm: Normalised, model: str = "auto", field_strength: float | None = None,
               messages: list | None = None, inclination_deg: float | None = None,
-              align: str = "auto", segment="auto") -> CalibrationRun:
+              align: str = "auto", segment="auto", reference_field_g: float | None = None) -> CalibrationRun:
     """Fit a calibration to normalised data and wrap it with its conventions.
 
     Step changes of the distortion are looked for first
@@ -194,6 +197,9 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
         Known inclination, degrees, positive down.
     align : {"auto", "on", "off"}
     segment : int or "auto"
+    reference_field_g : float, optional
+        The World Magnetic Model's field at the site, Gauss: the fitted field's ratio to it is
+        recorded and warned past :data:`ecompass.physical.WMM_RATIO_WARN`.
 
     Raises
     ------
@@ -203,9 +209,15 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
     from .quality import add_reason, report_lines
     from .segments import choose, detect_segments
 
-    if field_strength is not None and not (np.isfinite(field_strength) and field_strength > 0):
-        raise UserError(f"--field {field_strength}: the field strength must be a positive number of Gauss "
-                        "(the Earth's is 0.25-0.65 G)")
+    from .physical import EARTH_FIELD_G, units_that_fit
+
+    if field_strength is not None and not (np.isfinite(field_strength)
+                                           and EARTH_FIELD_G[0] <= field_strength <= EARTH_FIELD_G[1]):
+        fits = units_that_fit(field_strength, "gauss") if np.isfinite(field_strength) else []
+        raise UserError(f"--field {field_strength:g}: give the field strength in Gauss; the Earth's is "
+                        f"{EARTH_FIELD_G[0]}-{EARTH_FIELD_G[1]} G"
+                        + (f" ({field_strength:g} reads as {fits[0]}: --field "
+                           f"{field_strength * TO_GAUSS[MagUnits(fits[0])]:.4g})" if fits else ""))
     if inclination_deg is not None and not (np.isfinite(inclination_deg) and abs(inclination_deg) <= 90):
         raise UserError(f"--inclination {inclination_deg}: give degrees in -90..90, positive down")
 
@@ -239,8 +251,12 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                    f"{len({sg.state for sg in segs})} distortion states); a calibration over the whole log "
                    f"would mix them. Calibrated on segment {k}{with_same}; choose another with --segment N")
         q.setdefault("segment_lines", [sg.describe(i + 1) for i, sg in enumerate(segs)])
-    _physical_checks(norm, rows, res, q, inclination_deg)
+    _physical_checks(norm, rows, res, q, inclination_deg, reference_field_g)
     q["report_lines"] = report_lines(q, res)
+    if "field_ratio_wmm" in q:
+        q["report_lines"].append(f"field: the data measure {q['field_measured_g']:.4f} G, "
+                                 f"{q['field_ratio_wmm']:.3f} times the World Magnetic Model's "
+                                 f"{reference_field_g:.4f} G (M scales it to the model's)")
     if "handedness" in q:
         q["report_lines"].append("handedness (gyro): " + q["handedness"]["reason"])
     cal = Calibration(offset=res.offset, matrix=res.matrix, model=res.model,
@@ -271,10 +287,12 @@ def usable_or_refused(cal: Calibration) -> None:
                                   "varied motion, or choose a simpler --model"]) from None
 
 
-def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclination_deg: float | None) -> None:
+def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclination_deg: float | None,
+                     reference_field_g: float | None = None) -> None:
     """Refuse a fit whose field, dip or alignment is physically impossible (see :mod:`ecompass.physical`)."""
     from .fit import CalibrationRefused
-    from .physical import convention_reasons, field_range_reason
+    from .physical import WMM_RATIO_WARN, accel_range_reason, convention_reasons, field_range_reason
+    from .quality import add_reason
 
     reasons = convention_reasons(q, res.details or {}, inclination_deg)
     if norm.gyro is not None and len(rows) >= 20:
@@ -292,6 +310,17 @@ def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclinati
     why = field_range_reason(measured, norm.conventions.mag_units)
     if why:
         reasons.insert(0, "units: " + why)
+    a_why = accel_range_reason(float(np.median(np.linalg.norm(norm.down[rows], axis=1))),
+                               norm.conventions.accel_units, norm.conventions.accel_scale)
+    if a_why:
+        reasons.insert(0, "units: " + a_why)
+    if reference_field_g:
+        ratio = measured / reference_field_g
+        q["field_ratio_wmm"] = ratio
+        if not (1 / WMM_RATIO_WARN <= ratio <= WMM_RATIO_WARN):
+            add_reason(q, "field-ratio", f"field: the data measure {measured:.4f} G, {ratio:.2f} times the World "
+                       f"Magnetic Model's {reference_field_g:.4f} G, and M is scaled by {1 / ratio:.2f} to the "
+                       "model's: the site's field is disturbed (steel, buildings, vehicles) or the units are off")
     if reasons:
         raise CalibrationRefused("the fit says the conventions or units are wrong (nothing is fitted away)",
                                  reasons)

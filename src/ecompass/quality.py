@@ -121,8 +121,8 @@ def motion_hints(rot: dict, three_d: bool = True) -> list:
         elif three_d and deg < LITTLE_ROTATION_DEG:
             out.append(f"little rotation about the {axis} axis ({deg:.0f} deg): {MOTION[key]} further")
     if rot["vertical"] < FULL_TURN_DEG:
-        out.append(f"coverage: the heading turned through only {rot['vertical']:.0f} of 360 deg: "
-                   f"{MOTION['vertical']}")
+        out.append(f"the heading turned through only {rot['vertical']:.0f} of 360 deg (azimuth of the horizontal "
+                   f"field swept, quasi-static samples): {MOTION['vertical']}")
     return out
 
 

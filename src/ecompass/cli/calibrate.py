@@ -66,7 +66,8 @@ def run(args) -> int:
     try:
         result = pipeline.calibrate(norm, model=args.model, field_strength=args.field,
                                     inclination_deg=args.inclination, align=args.align,
-                                    segment=args.segment)
+                                    segment=args.segment,
+                                    reference_field_g=site.intensity_gauss if site is not None else None)
     except CalibrationRefused as e:
         for m in norm.messages:
             print("note: " + m, file=sys.stderr)

@@ -14,6 +14,11 @@ def add_input_options(p) -> None:
     g.add_argument("--mag-axes", metavar="MAP", help="remap magnetometer columns onto body axes, e.g. y,x,-z")
     g.add_argument("--mag-units", choices=["gauss", "ut", "nt", "mgauss", "tesla", "auto"])
     g.add_argument("--accel-units", choices=["g", "m/s2", "auto"])
+    g.add_argument("--mag-scale", type=float, metavar="COUNTS",
+                   help="raw integer magnetometer: counts per --mag-units unit (e.g. 6.67 per ut); ecompass "
+                        "inspect suggests it")
+    g.add_argument("--accel-scale", type=float, metavar="COUNTS",
+                   help="raw integer accelerometer: counts per --accel-units unit (e.g. 16384 per g)")
     g.add_argument("--frame", choices=["z-down", "z-up", "auto"],
                    help="which way body z points when level (only roll and pitch depend on it)")
     r = p.add_argument_group("readers")
@@ -32,6 +37,7 @@ def add_input_options(p) -> None:
 
 def input_options(args) -> dict:
     keys = ["accel_convention", "accel_axes", "mag_axes", "mag_units", "accel_units", "frame",
+            "mag_scale", "accel_scale",
             "instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables"]
     return {k: getattr(args, k, None) for k in keys}
 
