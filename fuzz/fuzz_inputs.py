@@ -20,12 +20,13 @@ import tempfile
 
 import atheris
 
-with atheris.instrument_imports():
-    import numpy as np
+import numpy as np  # not instrumented: numpy's own Python would slow every run tenfold
 
+with atheris.instrument_imports(include=["ecompass"]):
     from ecompass import calfile
     from ecompass import io as readers
     from ecompass.errors import UserError
+    from ecompass.io import dataflash, motioncal, npy, parquet, rosbag, text_table, ulog  # noqa: F401 - instrumented
     from ecompass.normalise import normalise
 
 TARGETS = ("calfile", "csv", "npy", "parquet", "ulg", "bin", "bag", "txt")

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import io as _io
+import os
 
 import numpy as np
 
@@ -88,6 +89,10 @@ def _open(path: str):
     return ulog, sink.getvalue()
 
 
+#: See :class:`_CutDetector`: reading more than this many times the file size means pyulog is stuck.
+READ_LIMIT_FACTOR = 16
+
+
 class _CutDetector:
     """A file wrapper that notices a log cut in the middle of a message.
 
@@ -99,10 +104,18 @@ class _CutDetector:
     def __init__(self, f):
         self._f = f
         self.cut_at = None          # file offset of the cut, bytes
+        self.bytes_read = 0
+        # pyulog seeks back over a corrupt message to resync; near a cut end it can seek back further
+        # than it read and loop for ever (found by the fuzzer). Reading the file this many times over
+        # is that loop, never a real log.
+        self._limit = READ_LIMIT_FACTOR * max(os.fstat(f.fileno()).st_size, 1 << 16)
 
     def read(self, n=-1):
         pos = self._f.tell()
         data = self._f.read(n)
+        self.bytes_read += len(data)
+        if self.bytes_read > self._limit:
+            raise ValueError("the reader keeps re-reading the same damaged part of the file and makes no progress")
         if n is not None and n >= 0 and len(data) < n and not (n == 3 and not data) and self.cut_at is None:
             self.cut_at = pos
         return data
