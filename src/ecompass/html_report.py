@@ -21,7 +21,7 @@ body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;mar
 padding:1em 2em;color:#222}
 h1{font-size:1.5em;margin-bottom:.2em}h2{font-size:1.15em;margin:1.6em 0 .2em}
 .meta{color:#666;font-size:.9em}.caption{margin:.2em 0 .4em;color:#333}
-pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em;line-height:1.35}
+pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em;line-height:1.35;white-space:pre-wrap}
 .plot{width:100%;min-height:300px}ul.notes{font-size:.88em;color:#444;margin-top:.2em}
 table.tbl{border-collapse:collapse;font-size:.9em}table.tbl td,table.tbl th{border:1px solid #ccc;
 padding:.25em .6em;text-align:left}table.tbl th{background:#eee}

@@ -44,7 +44,7 @@ def _read_columns(path: str, names: list | None, option: str) -> dict:
     try:
         from pyarrow import csv as pacsv
     except ImportError:
-        raise UserError(f"{option}: reading a reference CSV needs pyarrow; pip install 'ecompass[report]'") from None
+        raise UserError(f"{option}: reading a reference CSV needs pyarrow; pip install pyarrow") from None
     try:
         table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(include_columns=names))
     except FileNotFoundError:

@@ -175,9 +175,9 @@ def sphere_figure(v: CalibrationView) -> Figure:
         after.append(Trace("points", g.label, g.colour, c[:, 0], c[:, 1], c[:, 2], size=2))
     ex, ey, ez = fd.ellipsoid_mesh(cal.offset, cal.matrix, cal.field_strength, 18)
     sx, sy, sz = fd.sphere_mesh(cal.field_strength, 18)
-    before.append(Trace("surface", "fitted ellipsoid", fd.FIT_COLOUR, ex, ey, ez, opacity=0.15))
+    before.append(Trace("surface", "fitted ellipsoid", fd.FIT_COLOUR, ex, ey, ez, opacity=0.08))
     after.append(Trace("surface", f"sphere |m| = {cal.field_strength:.3f} G", fd.FIT_COLOUR, sx, sy, sz,
-                       opacity=0.15))
+                       opacity=0.08))
     lab = dict(xlabel="x (G)", ylabel="y (G)", zlabel="z (G)", equal=True)
     return Figure("sphere", "Field points before and after calibration",
                   "Before: the raw points should lie on the grey ellipsoid; after: on the sphere, evenly "
@@ -222,8 +222,8 @@ def coverage_map(cells, what: str) -> Figure:
             by_axis[k] = by_axis.get(k, 0) + 1
     where = ", ".join(f"{n} near {k}" for k, n in sorted(by_axis.items(), key=lambda kv: -kv[1]))
     return Figure("coverage", "Coverage of the sphere of field directions",
-                  "Each cell is 1 % of the sphere (equal area); hatched pink cells were never visited: turn "
-                  "the sensor so the field points there.",
+                  "Each cell is 1 % of the sphere (equal area); pink cells (marked x) were never visited: "
+                  "turn the sensor so the field points there.",
                   [Panel("map", what, xlabel="longitude of the field direction (deg, from +x towards +y)",
                          ylabel="z of the unit field direction", traces=[tr])],
                   notes=[f"{100 - n_empty} of 100 regions visited; empty regions by nearest body axis of the "

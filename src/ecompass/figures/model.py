@@ -20,7 +20,7 @@ TRACE_KINDS = {
     "bars": "bars at centres x with heights y and width `width`",
     "surface": "a wireframe/surface from 2-D grids x, y, z",
     "mesh": "triangles: vertices x, y, z and faces i, j, k (0-based)",
-    "cells": "rectangles [x0, x1] x [y0, y1] filled by `values`; `empty` marks are hatched",
+    "cells": "rectangles [x0, x1] x [y0, y1] filled by `values`; `empty` ones are marked",
 }
 PANEL_KINDS = ("2d", "3d", "map", "table")
 

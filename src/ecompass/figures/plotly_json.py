@@ -92,14 +92,14 @@ def _cell_shapes(tr: Trace, xref: str, yref: str) -> list:
     return out
 
 
-def to_plotly(fig: Figure, height: int = 420) -> dict:
+def to_plotly(fig: Figure, height: int | None = None) -> dict:
     """The figure as a Plotly figure dict.
 
     Parameters
     ----------
     fig : Figure
-    height : int
-        Pixels.
+    height : int, optional
+        Pixels (default 420, 560 for a figure with a 3-D panel).
 
     Returns
     -------
@@ -107,6 +107,8 @@ def to_plotly(fig: Figure, height: int = 420) -> dict:
         ``{"data": [...], "layout": {...}}``, JSON-serialisable.
     """
     n = len(fig.panels)
+    if height is None:
+        height = 560 if any(p.kind == "3d" for p in fig.panels) else 420
     width = (1.0 - GAP * (n - 1)) / max(n, 1)
     data, shapes, annotations = [], [], []
     layout = {"height": height, "margin": {"l": 60, "r": 20, "t": 40, "b": 50},
@@ -129,6 +131,7 @@ def to_plotly(fig: Figure, height: int = 420) -> dict:
             n3d += 1
             axes = {"scene": name}
             layout[name] = {"domain": {"x": dom, "y": [0, 1]}, "aspectmode": "data" if p.equal else "auto",
+                            "camera": {"eye": {"x": 1.3, "y": 1.3, "z": 0.9}},
                             "xaxis": {"title": {"text": p.xlabel}}, "yaxis": {"title": {"text": p.ylabel}},
                             "zaxis": {"title": {"text": p.zlabel}}}
             for tr in p.traces:
