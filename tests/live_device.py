@@ -75,6 +75,22 @@ class PtyDevice:
                     break
         return bytes(self.received)
 
+    def start_reader(self):
+        """Read what the host sends, in the background (a host's tcdrain waits for it)."""
+        self._reading = True
+
+        def loop():
+            while self._reading:
+                self.read_available(0.1)
+
+        self._reader = threading.Thread(target=loop, daemon=True)
+        self._reader.start()
+
+    def stop_reader(self) -> bytes:
+        self._reading = False
+        self._reader.join()
+        return bytes(self.received)
+
     def disconnect(self):
         os.close(self.slave)
         os.close(self.master)
@@ -111,12 +127,16 @@ class UdpDevice:
         self.sock.close()
 
 
-def stream(device, text_lines, rate_hz, chunk=10, pause=None):
-    """Write lines at ``rate_hz`` (``chunk`` lines per write); ``pause(i)`` is called at the half."""
+def stream(device, text_lines, rate_hz, chunk=10, pause=None, alive=None):
+    """Write lines at ``rate_hz`` (``chunk`` lines per write); ``pause()`` is called at the half.
+
+    Stops early when ``alive()`` turns false (the receiver has exited)."""
     n = len(text_lines)
     start = time.monotonic()
     half = n // 2
     for i in range(0, n, chunk):
+        if alive is not None and not alive():
+            return i
         if pause is not None and i <= half < i + chunk:
             pause()
             start = time.monotonic() - i / rate_hz
@@ -124,6 +144,7 @@ def stream(device, text_lines, rate_hz, chunk=10, pause=None):
         delay = start + (i + chunk) / rate_hz - time.monotonic()
         if delay > 0:
             time.sleep(delay)
+    return n
 
 
 def free_udp_port() -> int:

@@ -132,3 +132,36 @@ def test_udp_device_at_1khz(tmp_path):
     assert code == 0, err
     assert record_rows(rec) == n
     _check_against_calibrate(tmp_path, rec, cal)
+
+
+def test_motioncal_device_receives_the_packet(tmp_path):
+    from ecompass import calfile
+    from ecompass.export import motioncal
+
+    dev = PtyDevice(tmp_path)
+    n, rate = 1500, 500
+    raw_lines = []
+    # The device speaks MotionCal's protocol: Raw: counts (8192/g, 16/(deg/s), 10/uT).
+    for ln in lines(n, rate, garbage_every=0):
+        t, ax, ay, az, mx, my, mz = (float(x) for x in ln.strip().split(","))
+        raw_lines.append("Raw:%d,%d,%d,0,0,0,%d,%d,%d\r\n" % (round(ax * 8192), round(ay * 8192), round(az * 8192),
+                                                                round(mx * 10), round(my * 10), round(mz * 10)))
+    live = Live(f"serial:{dev.path}", tmp_path, extra=("--until", "good", "--send"))
+    try:
+        live.wait_for("live: reading")
+        dev.start_reader()
+        stream(dev, raw_lines, rate, chunk=5, alive=lambda: live.p.poll() is None)
+        live.p.wait(timeout=120)
+        code = live.p.returncode
+        got = dev.stop_reader()
+    finally:
+        live.kill()
+        dev.close()
+    assert code == 0, "".join(live.err)
+    k = got.find(motioncal.SIGNATURE)
+    assert k >= 0 and len(got) - k >= motioncal.PACKET_BYTES, got
+    pkt = motioncal.decode_packet(got[k:k + motioncal.PACKET_BYTES])      # checks the CRC
+    want = motioncal.numbers(calfile.load(str(live.cal)))[0]
+    assert np.allclose(pkt["V"], want["V"], atol=1e-4)
+    assert np.allclose(pkt["invW"], want["invW"], atol=1e-6)
+    assert pkt["B"] == pytest.approx(want["B"], rel=1e-6)

@@ -49,7 +49,7 @@ def _run(session, args) -> int:
         from .web import WebView
 
         web = WebView(session, args.bind, args.web, output=args.output, allow_send=True,
-                      autopilot=args.autopilot)
+                      autopilot=args.autopilot, target=args.until or "good")
         web.start()
         say(f"browser view: {web.url}" + (" (127.0.0.1 only; --bind ADDR to serve elsewhere)"
                                           if web.loopback else " (keep the token secret)"))

@@ -69,6 +69,10 @@ class Status:
         0..1 towards the chosen level.
     points : numpy.ndarray, shape (N, 3)
         Calibrated field of the kept samples, Gauss (raw minus centre before a calibration).
+    raw : numpy.ndarray, shape (N, 3)
+        The kept samples normalised (body axes, Gauss) but not calibrated.
+    sphere : tuple
+        ``(offset, matrix, field strength)`` of the calibration (centre, identity and median radius before one).
     messages : list of str
         Convention notes (what was detected, why, and the flag that overrides it).
     """
@@ -88,6 +92,8 @@ class Status:
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     messages: list = field(default_factory=list)
     time: float = 0.0
+    raw: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    sphere: tuple = (np.zeros(3), np.eye(3), float("nan"))
 
     @property
     def calibration(self):
@@ -203,6 +209,12 @@ class Engine:
                 radius_raw = float(np.median(np.linalg.norm(norm.mag - centre_g, axis=1))) / k
                 self.buffer.set_sphere(self._to_raw(centre_g, norm), radius_raw)
         st.points = cal
+        st.raw = norm.mag
+        if st.run is not None:
+            c = st.run.calibration
+            st.sphere = (np.asarray(c.offset, float), np.asarray(c.matrix, float), float(c.field_strength))
+        else:
+            st.sphere = (centre_g, np.eye(3), float(np.median(np.linalg.norm(cal, axis=1))))
         st.occupied = guidance.occupied(cal)
         st.motioncal = motioncal_numbers(cal)
         dip = np.nan
