@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..io import motioncal as mc
-from ..io.table import ALIASES, TIME_UNITS, canonical
+from ..io.columns import ALIASES, TIME_UNITS, canonical
 
 LOCK_LINES = 5
 #: Lines kept while the format is not locked yet (older ones count as garbage).

@@ -165,7 +165,7 @@ class Session:
                 "samples": self.samples, "skipped": dict((k, v) for k, v in d.items() if k != "samples"),
                 "reconnects": self.source.reconnects,
                 "format": self.decoder.format.describe() if self.decoder.format else
-                ("" if self.source.kind == "samples" else "detecting"),
+                ("samples in the source's own units" if self.source.kind == "samples" else "detecting the line format"),
                 "recorded": None if self.recorder is None else self.recorder.rows}
 
 
