@@ -139,7 +139,7 @@ def test_motioncal_device_receives_the_packet(tmp_path):
     from ecompass.export import motioncal
 
     dev = PtyDevice(tmp_path)
-    n, rate = 1500, 500
+    n, rate = 3000, 500
     raw_lines = []
     # The device speaks MotionCal's protocol: Raw: counts (8192/g, 16/(deg/s), 10/uT).
     for ln in lines(n, rate, garbage_every=0):

@@ -156,6 +156,7 @@ def test_levels_are_ordered():
     assert LEVELS["excellent"] < LEVELS["good"]
     assert level_of(0.3) == "excellent" and level_of(1.5) == "good" and level_of(3.0) is None
     assert level_of(float("nan")) is None
+    assert level_of(0.3, kept=50) is None          # too few kept samples to trust the estimate
 
 
 @pytest.mark.parametrize("spec,msg", [("serial:", "give the port"), ("serial:/dev/x@fast", "baud"),

@@ -15,7 +15,7 @@ def register(sub) -> None:
         description="Stream samples from a device, watch the coverage fill in, and stop when the calibration "
                     "is good enough. SOURCE: serial:PORT[@BAUD], udp://HOST:PORT, tcp://HOST:PORT, "
                     "mavlink:CONNECTION, - (stdin) or replay:FILE[@SPEED]. Levels, by the expected heading "
-                    "error at 30 deg tilt: good <= 2 deg, excellent <= 0.5 deg.")
+                    "error at 30 deg tilt (with at least 100 samples kept): good <= 2 deg, excellent <= 0.5 deg.")
     p.add_argument("source", metavar="SOURCE")
     p.add_argument("-o", "--output", metavar="CAL.json", help="write the calibration here (atomically)")
     p.add_argument("--until", choices=["good", "excellent"],

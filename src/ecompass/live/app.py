@@ -82,14 +82,16 @@ def _run(session, args) -> int:
         print(line)
     if args.output:
         print(write_calibration(st, args.output))
+    failed = False
     if args.send:
         for line in sendback.send(session.source, st.calibration, args.autopilot):
             print(line)
+            failed |= line.startswith("error:")
     if args.until and not st.reached(args.until):
         say(f"the level {args.until} was not reached (expected heading error "
             f"{st.heading_error_deg:.2f} deg at 30 deg tilt)")
         return 1
-    return 0
+    return 1 if failed else 0
 
 
 def _watch(session, args) -> str:

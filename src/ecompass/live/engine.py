@@ -12,7 +12,10 @@ uncertainty at 30 deg tilt, :mod:`ecompass.quality`), on a calibration that
 ``calibrate`` would write:
 
 - ``good``: at most :data:`LEVELS` ``["good"]`` = 2 deg;
-- ``excellent``: at most 0.5 deg.
+- ``excellent``: at most 0.5 deg;
+
+both with at least :data:`MIN_KEPT` samples kept on the sphere (with fewer,
+the uncertainty estimate is itself too uncertain to stop on).
 """
 from __future__ import annotations
 
@@ -35,6 +38,8 @@ from .thinning import DEFAULT_CAPACITY, ThinnedBuffer
 
 #: Expected heading error (deg, at 30 deg tilt, from the parameter uncertainty) of each level.
 LEVELS = {"good": 2.0, "excellent": 0.5}
+#: Kept samples below which no level counts as reached.
+MIN_KEPT = 100
 #: Seconds between refits (at least; a refit that takes longer stretches it so one core is never used up).
 REFIT_INTERVAL_S = 0.5
 
@@ -100,11 +105,13 @@ class Status:
         return None if self.run is None else self.run.calibration
 
     def reached(self, level: str) -> bool:
-        return self.run is not None and self.heading_error_deg <= LEVELS[level]
+        return self.run is not None and self.kept >= MIN_KEPT and self.heading_error_deg <= LEVELS[level]
 
 
-def level_of(e30: float) -> str | None:
-    """Highest level an expected heading error (deg) reaches."""
+def level_of(e30: float, kept: int = MIN_KEPT) -> str | None:
+    """Highest level an expected heading error (deg) reaches with ``kept`` samples."""
+    if kept < MIN_KEPT:
+        return None
     best = None
     for name, lim in sorted(LEVELS.items(), key=lambda kv: -kv[1]):
         if np.isfinite(e30) and e30 <= lim:
@@ -221,9 +228,10 @@ class Engine:
         if st.run is not None and st.run.calibration.quality.get("dip_deg") is not None:
             dip = float(st.run.calibration.quality["dip_deg"])
         st.motions = guidance.motions(cal, dip, norm.conventions.frame or "z-down")
-        st.level = level_of(st.heading_error_deg) if st.run is not None else None
+        st.level = level_of(st.heading_error_deg, st.kept) if st.run is not None else None
         lim = LEVELS[self.target]
-        st.progress = 0.0 if not np.isfinite(st.heading_error_deg) else float(min(1.0, lim / st.heading_error_deg))
+        st.progress = 0.0 if not np.isfinite(st.heading_error_deg) else \
+            float(min(1.0, lim / st.heading_error_deg, st.kept / MIN_KEPT))
         return st
 
     @staticmethod

@@ -68,9 +68,10 @@ class MavlinkSource(Source):
                 time.sleep(0.002)
                 continue
             typ = m.get_type()
-            if typ == "HEARTBEAT" and self.target is None and m.get_srcComponent() == 1:
+            if typ == "HEARTBEAT" and self.autopilot is None and m.autopilot in MAV_AUTOPILOT:
+                # The autopilot's own heartbeat (a GCS or a camera sends others): its id is the target.
                 self.target = (m.get_srcSystem(), m.get_srcComponent())
-                self.autopilot = MAV_AUTOPILOT.get(m.autopilot)
+                self.autopilot = MAV_AUTOPILOT[m.autopilot]
             elif typ == "PARAM_VALUE":
                 self.params.put(m)
             elif typ in SCALES:

@@ -78,10 +78,12 @@ def send_mavlink(source, cal, autopilot: str | None = None, instance: int = 0) -
 def _wait_param(source, name):
     end = time.monotonic() + PARAM_TIMEOUT_S
     while time.monotonic() < end:
+        if not source.reader_running:
+            source.read(0.05)             # nobody else reads the link now: pump it here
         try:
-            m = source.params.get(timeout=max(0.01, end - time.monotonic()))
+            m = source.params.get(timeout=0.05)
         except queue.Empty:
-            return None
+            continue
         pid = m.param_id.decode() if isinstance(m.param_id, bytes) else m.param_id
         if pid.rstrip("\x00") == name:
             return float(m.param_value)

@@ -92,11 +92,14 @@ class Session:
         self._thread.start()
 
     def _run(self):
+        self.source.reader_running = True
         try:
             while not self._stop.is_set() and not self.source.finished:
                 self.step(0.05)
         except Exception as e:    # shown by the view and re-raised by stop(); never a silent death
             self.error = e
+        finally:
+            self.source.reader_running = False
 
     def step(self, timeout: float) -> int:
         """Read once and hand the samples on; returns how many arrived."""

@@ -43,6 +43,8 @@ class Source:
         self.finished = False
         self.reconnects = 0
         self.state = "open"
+        #: Whether a session's reader thread is reading this source (then nobody else may).
+        self.reader_running = False
 
     def read(self, timeout: float):
         raise NotImplementedError
