@@ -164,3 +164,27 @@ def test_levels_are_ordered():
 def test_bad_source_specs_are_one_line_errors(spec, msg):
     with pytest.raises(UserError, match=msg):
         parse_source(spec)
+
+
+def test_terminal_panel_shows_the_status():
+    from live_device import lines
+
+    from ecompass.live.engine import Engine
+    from ecompass.live.terminal import coverage_map, render_text
+
+    dec = LineDecoder()
+    b = dec.feed(lines(1200, 100, garbage_every=0, ending=""))
+    eng = Engine(format_conventions=dec.format.conventions)
+    eng.add(b.t, b.accel, b.gyro, b.mag)
+    st = eng.refit()
+    rows = coverage_map(st.occupied)
+    assert sum(r.count("#") + r.count(".") for r in rows) == 100
+    assert sum(r.count("#") for r in rows) == int(st.occupied.sum())
+    h = {"source": "serial /dev/ttyX", "state": "open", "rate_hz": 100.0, "samples": len(b), "skipped": {"garbage": 3},
+         "reconnects": 1, "format": dec.format.describe(), "recorded": len(b)}
+    text = render_text(st, h, "good")
+    assert f"{st.heading_error_deg:.2f} deg at 30 deg tilt" in text
+    assert f"gaps {st.motioncal['gaps']:.1f} %" in text
+    assert f"{st.kept} kept samples" in text and "reconnects 1" in text
+    for m in st.motions:
+        assert m["text"][:40] in text.replace("\n", " ")

@@ -118,7 +118,7 @@ def _watch(session, args) -> str:
             if session.error is not None:
                 return f"error: {session.error}"
             if live is not None and st is not None:
-                live.update(render(st, session.health(), args.until or "good"), refresh=True)
+                live.update(render(st, session.health(), args.until or "good", live.console.width), refresh=True)
             elif st is not None and time.monotonic() - last_line > 2.0:
                 last_line = time.monotonic()
                 h = session.health()

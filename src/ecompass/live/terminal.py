@@ -26,10 +26,41 @@ def _f(v, fmt="{:.1f}"):
     return "-" if v is None or not np.isfinite(v) else fmt.format(v)
 
 
-def render(status, health: dict, target: str):
-    """A rich renderable of the whole panel."""
+_CACHE: dict = {}
+
+
+def render(status, health: dict, target: str, width: int | None = None):
+    """A rich renderable of the whole panel.
+
+    The part that changes only at a refit is laid out once per refit (and
+    terminal width) and kept as styled text; each redraw then lays out only
+    the stream's health line, so a redraw costs little at any input rate.
+    """
     from rich.console import Group
     from rich.panel import Panel
+
+    key = (id(status), status.refit, target, width)
+    body = _CACHE.get("key") == key and _CACHE.get("body")
+    if not body:
+        body = _styled_text(_refit_part(status, target), width)
+        _CACHE.update(key=key, body=body)
+    return Panel(Group(body, _health_line(health)), title="ecompass live", expand=False)
+
+
+def _styled_text(renderable, width):
+    import io
+
+    from rich.console import Console
+    from rich.text import Text
+
+    con = Console(width=(width or 110) - 4, file=io.StringIO(), force_terminal=True, color_system="standard")
+    with con.capture() as cap:
+        con.print(renderable)
+    return Text.from_ansi(cap.get().rstrip("\n"))
+
+
+def _refit_part(status, target):
+    from rich.console import Group
     from rich.progress_bar import ProgressBar
     from rich.table import Table
     from rich.text import Text
@@ -62,14 +93,19 @@ def render(status, health: dict, target: str):
         guide.append("-> " + m["text"] + "\n", style="bold")
     if not st.motions and st.run is not None:
         guide.append("every region has samples\n", style="green")
-    h = health
+    return Group(top, Text(""), bar, guide)
+
+
+def _health_line(h):
+    from rich.text import Text
+
     sk = h["skipped"]
     health_line = Text(
         f"{h['source']} [{h['state']}] | {h['format']} | {h['rate_hz']:.0f} samples/s | {h['samples']} received"
         + (f", {h['recorded']} recorded" if h["recorded"] is not None else "")
         + f" | skipped {sum(sk.values())} lines ({sk.get('garbage', 0)} garbage, {sk.get('partial', 0)} cut, "
           f"{sk.get('echo', 0)} echo) | reconnects {h['reconnects']}", style="dim")
-    return Panel(Group(top, Text(""), bar, guide, health_line), title="ecompass live", expand=False)
+    return health_line
 
 
 def render_text(status, health, target, width: int = 110) -> str:
@@ -79,5 +115,5 @@ def render_text(status, health, target, width: int = 110) -> str:
     from rich.console import Console
 
     con = Console(width=width, record=True, file=io.StringIO(), color_system=None)
-    con.print(render(status, health, target))
+    con.print(render(status, health, target, width))
     return con.export_text()
