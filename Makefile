@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed fuzz clean chromium
+.PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed bench-live fuzz clean chromium
 
 # The first run installs for about a minute: say so, step by step, instead of staying silent.
 $(STAMP): pyproject.toml
@@ -50,6 +50,10 @@ bench-memory: $(STAMP)
 bench-speed: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[bench]'
 	$(PY) bench/speed.py
+
+# ecompass live at 1 kHz: sample-to-screen latency, refit time, 10 minutes over UDP (lost samples, CPU, memory).
+bench-live: $(STAMP)
+	$(PY) bench/live.py
 
 # Instructions per heading update of the C library, under valgrind --tool=callgrind.
 bench-c:
