@@ -31,11 +31,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from live_device import free_udp_port, lines, record_rows  # noqa: E402
+from live_device import OFFSET, SOFT, free_udp_port, lines, record_rows  # noqa: E402
+from synth import attitudes, body_samples, distort  # noqa: E402
 
 from ecompass.live.app import REDRAW_HZ  # noqa: E402
 from ecompass.live.engine import Engine  # noqa: E402
-from ecompass.live.lineformat import LineDecoder  # noqa: E402
 from ecompass.live.session import Session  # noqa: E402
 from ecompass.live.sources import UdpSource  # noqa: E402
 from ecompass.live.terminal import render_text  # noqa: E402
@@ -92,13 +92,15 @@ def latency(rate, seconds=20.0):
 
 
 def refit_time(capacity=400, repeats=5):
-    text = lines(8000, 1000, garbage_every=0, ending="")
-    dec = LineDecoder()
-    b = dec.feed(text)
+    # Random attitudes fill every region, so the buffer really is full.
+    rot = attitudes(40000, seed=4)
+    down, mag = body_samples(rot)
+    raw = distort(mag, SOFT, OFFSET, 0.002, 4)
     eng = Engine(capacity=capacity)
-    eng.add(b.t, b.accel, b.gyro, b.mag)
+    t, gyro = np.arange(len(raw)) / 1000.0, np.full(raw.shape, np.nan)
+    eng.add(t[:2000], -down[:2000], gyro[:2000], raw[:2000])
     eng.refit()                           # sets the sphere; the buffer then refines
-    eng.add(b.t, b.accel, b.gyro, b.mag)
+    eng.add(t, -down, gyro, raw)
     times = [eng.refit().fit_seconds * 1e3 for _ in range(repeats)]
     return np.array(times), eng.status.kept
 
@@ -165,7 +167,7 @@ def main():
           f"max {lat.max():.0f} ms over {len(lat)} samples (target p95 <= {TARGETS['p95_ms']:.0f} ms: "
           f"{'met' if np.percentile(lat, 95) <= TARGETS['p95_ms'] else 'NOT met'}); {got} of {sent} received")
     t, kept = refit_time()
-    print(f"2. one refit of a full buffer ({kept} kept samples): median {np.median(t):.0f} ms, max {t.max():.0f} ms "
+    print(f"2. one refit of a full buffer ({kept} of 400 kept samples): median {np.median(t):.0f} ms, max {t.max():.0f} ms "
           f"over {len(t)} refits (target <= {TARGETS['refit_ms']:.0f} ms: "
           f"{'met' if np.median(t) <= TARGETS['refit_ms'] else 'NOT met'})")
     sent, rec, cpu, rss, wall = long_run(a.rate, a.minutes)
