@@ -52,15 +52,26 @@ class PtyDevice:
     def _open(self):
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
+        os.set_blocking(self.master, False)
         tmp = self.path + ".new"
         os.symlink(os.ttyname(self.slave), tmp)
         os.replace(tmp, self.path)
 
-    def write(self, text: str):
+    def write(self, text: str, patience_s: float = 10.0):
+        """Write to the device side; gives up (returns False) when the host has not read for ``patience_s``."""
+        import select
+
         data = text.encode("latin-1")
         while data:
-            n = os.write(self.master, data)
+            _, w, _ = select.select([], [self.master], [], patience_s)
+            if not w:
+                return False          # nobody reads the port any more (the host has exited)
+            try:
+                n = os.write(self.master, data[:1024])
+            except BlockingIOError:
+                continue
             data = data[n:]
+        return True
 
     def read_available(self, timeout=0.2) -> bytes:
         import select
