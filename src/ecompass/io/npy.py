@@ -109,8 +109,14 @@ def iter_npy(path: str, rows: int | None = None, rate: float | None = None, **_i
         if t0 is None:
             C.time_origin(path, np.array([np.nan]))
     step = n if not rows else int(rows)
+    del arr
     for a in range(0, n, step):
-        yield C.build(path, "npy", cols, _columns(arr, cols, a, a + step), t0, rate, a)
+        # A fresh mapping per chunk, unmapped after it: the pages already read leave the
+        # resident set, so memory stays one chunk whatever the length of the file.
+        part, _ = _open(path)
+        data = _columns(part, cols, a, a + step)
+        del part
+        yield C.build(path, "npy", cols, data, t0, rate, a)
 
 
 def read_npy(path: str, rate: float | None = None, **_ignored) -> Recording:
