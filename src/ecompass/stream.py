@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from . import io
-from .normalise import normalise
+from .normalise import Normalised, normalise
 
 #: Rows per chunk: about 80 MB of float64 arrays, and fast numpy passes.
 CHUNK_ROWS = 1_000_000
@@ -115,10 +115,15 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         for w in out.warnings:
             say("warning: " + w)
 
+    # Hold no chunk longer than its turn: memory is one chunk at a time.
+    pending = [norm] + ([] if second is None else [second])
+    del first, norm, second
+
     def pieces():
-        yield norm
-        rest = () if second is None else _chain([second], chunks)
-        for rec in rest:
+        while pending:
+            item = pending.pop(0)
+            yield item if isinstance(item, Normalised) else normalise(item, inclination_deg=inclination_deg, **fixed)
+        for rec in chunks:
             yield normalise(rec, inclination_deg=inclination_deg, **fixed)
 
     with stream_writer(output, inputs) as write:
@@ -133,9 +138,5 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
             out.rows += len(res.t)
             out.unusable += res.unusable
             out.chunks += 1
+            del part, res, columns        # before the next chunk is read
     return out
-
-
-def _chain(head, tail):
-    yield from head
-    yield from tail
