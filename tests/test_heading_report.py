@@ -96,3 +96,22 @@ def test_disturbed_spans_on_broad_32_cover_the_magnet():
     assert inside / sum(b - a for a, b in spans) > 0.95
     fig = heading_figures(v)[0]
     assert len(fig.panels[0].spans) == min(len(spans), 500)
+
+
+def test_a_fused_run_draws_both_headings_and_its_own_flags():
+    from types import SimpleNamespace
+
+    norm, _ = pipeline.load_normalised(demo_path(), accel_convention="specific-force", mag_units="gauss",
+                                       accel_units="g", frame="z-up")
+    n = len(norm.t)
+    flags = np.zeros(n, bool)
+    flags[100:200] = True
+    per = pipeline.compute_heading(norm, None)
+    run = SimpleNamespace(t=norm.t, heading_deg=(per.heading_deg + 1.0) % 360, roll_deg=per.roll_deg,
+                          pitch_deg=per.pitch_deg, method="vqf-offline", static_heading_deg=per.heading_deg,
+                          mag_disturbed=flags)
+    v = from_result(run, norm)
+    fig = heading_figures(v)[0]
+    names = [t.name for t in fig.panels[0].traces]
+    assert names == ["per-sample (accelerometer + magnetometer)", "heading (vqf-offline)"]
+    assert fig.panels[0].spans == [(float(norm.t[100]), float(norm.t[199]), "#ff7f0e", "magnetometer disturbed")]

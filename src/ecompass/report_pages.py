@@ -151,7 +151,7 @@ def heading_outputs(res, norm, source: str, cal=None, cal_path=None, reference=N
 
 
 def heading_report(path: str, cal, cal_path, options: dict, inclination_deg=None, reference=None,
-                   html_path=None, png_dir=None, inputs=()) -> list:
+                   html_path=None, png_dir=None, inputs=(), result=None, norm=None, lines=()) -> list:
     """Read ``path`` whole (the report draws the whole run) and write its heading report.
 
     ``heading`` itself streams the file in chunks; a report needs every row
@@ -172,10 +172,19 @@ def heading_report(path: str, cal, cal_path, options: dict, inclination_deg=None
         ``--reference`` SPEC (:mod:`ecompass.reference`).
     html_path, png_dir : str, optional
     inputs : tuple of str
+    result, norm : optional
+        A run already computed on the whole file (a fused run: ``method``,
+        ``static_heading_deg`` and ``mag_disturbed`` are drawn) and its
+        normalised data; the file is then not read again.
+    lines : sequence of str
+        Notes and warnings printed for ``result``.
     """
     from . import pipeline
     from .reference import load_reference
 
+    if result is not None and norm is not None:
+        ref = load_reference(reference, path, result.t) if reference else None
+        return heading_outputs(result, norm, path, cal, cal_path, ref, list(lines), html_path, png_dir, inputs)
     if cal is None:
         norm, _ = pipeline.load_normalised(path, inclination_deg=inclination_deg, **options)
         notes, warnings = [], []
