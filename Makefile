@@ -5,6 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
 .PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed bench-live fuzz clean chromium
+.PHONY: bench-readers
 
 # The first run installs for about a minute: say so, step by step, instead of staying silent.
 $(STAMP): pyproject.toml
@@ -54,6 +55,11 @@ bench-speed: $(STAMP)
 # ecompass live at 1 kHz: sample-to-screen latency, refit time, 10 minutes over UDP (lost samples, CPU, memory).
 bench-live: $(STAMP)
 	$(PY) bench/live.py
+
+# Reader times beside pandas, polars, pyarrow and each log format's own library, as ratios.
+bench-readers: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[bench]'
+	$(PY) bench/readers.py
 
 # Instructions per heading update of the C library, under valgrind --tool=callgrind.
 bench-c:

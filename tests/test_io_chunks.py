@@ -7,7 +7,7 @@ from conftest import shared
 
 from ecompass import io
 from ecompass.io.chunks import concat
-from ecompass.io.text_table import iter_text_table
+from ecompass.io.text_table import iter_text_table, read_text_table
 
 CSVS = ["broad/01_undisturbed_slow_rotation_A.csv", "px4/sample_ulg.csv", "ros1/phidgets_upside_down.csv"]
 
@@ -21,8 +21,14 @@ def _same(a, b):
     assert a.has_time == b.has_time and a.conventions == b.conventions
 
 
+@pytest.mark.parametrize("engine", ["polars", "pyarrow"])
 @pytest.mark.parametrize("rel", CSVS)
-def test_chunks_of_the_shared_csvs_are_byte_identical_to_the_whole_file(rel):
+def test_chunks_of_the_shared_csvs_are_byte_identical_to_the_whole_file(rel, engine, monkeypatch):
+    from ecompass.io import text_table
+
+    if engine == "polars":
+        pytest.importorskip("polars")
+    monkeypatch.setattr(text_table, "_ENGINE", engine)
     path = shared(rel)
     whole = io.read(path)
     chunks = list(io.iter_chunks(path, rows=1000))
@@ -30,7 +36,10 @@ def test_chunks_of_the_shared_csvs_are_byte_identical_to_the_whole_file(rel):
     assert [c.info["row_offset"] for c in chunks] == [1000 * k for k in range(len(chunks))]
     _same(concat(chunks), whole)
     # Small blocks: many parser calls, rows cut across blocks.
-    _same(concat(iter_text_table(path, rows=777, block_bytes=4096)), whole)
+    small = list(iter_text_table(path, rows=777, block_bytes=4096))
+    assert all(len(c) == 777 for c in small[:-1])
+    _same(concat(small), whole)
+    _same(read_text_table(path, block_bytes=4096), whole)
 
 
 @pytest.mark.parametrize("rel", CSVS[:2])
@@ -68,3 +77,16 @@ def test_rows_must_be_positive(tmp_path):
 
     with pytest.raises(UserError, match="at least 1"):
         next(io.iter_chunks(shared("px4/sample_ulg.csv"), rows=0))
+
+
+def test_both_parsers_give_the_same_doubles():
+    from ecompass.io import text_table
+
+    pytest.importorskip("polars")
+    path = shared(CSVS[0])
+    got = {}
+    for engine in ("polars", "pyarrow"):
+        text_table._ENGINE = engine
+        got[engine] = io.read(path)
+    text_table._ENGINE = None
+    _same(got["polars"], got["pyarrow"])

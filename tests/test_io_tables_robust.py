@@ -7,6 +7,17 @@ import pytest
 from ecompass import io
 from ecompass.errors import UserError
 
+@pytest.fixture(autouse=True, params=["polars", "pyarrow"])
+def csv_engine(request, monkeypatch):
+    """Every text-table case runs on both parsers (polars when installed, pyarrow otherwise)."""
+    if request.param == "polars":
+        pytest.importorskip("polars")
+    from ecompass.io import text_table
+
+    monkeypatch.setattr(text_table, "_ENGINE", request.param)
+    return request.param
+
+
 ROWS = "\n".join(f"{k * 0.01},0,0,1,{0.2 + k * 1e-3},0,0.4" for k in range(20)) + "\n"
 
 

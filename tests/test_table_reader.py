@@ -6,6 +6,17 @@ from ecompass import io
 from ecompass.errors import UserError
 
 
+@pytest.fixture(autouse=True, params=["polars", "pyarrow"])
+def csv_engine(request, monkeypatch):
+    """Every text-table case runs on both parsers (polars when installed, pyarrow otherwise)."""
+    if request.param == "polars":
+        pytest.importorskip("polars")
+    from ecompass.io import text_table
+
+    monkeypatch.setattr(text_table, "_ENGINE", request.param)
+    return request.param
+
+
 def write(tmp_path, name, text):
     p = tmp_path / name
     p.write_text(text)

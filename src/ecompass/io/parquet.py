@@ -37,12 +37,22 @@ def _open(path: str):
 def _arrays(path: str, batch, cols: C.Columns) -> dict:
     out = {}
     for k, j in cols.index.items():
-        col = batch.column(j)
-        out[k] = col.to_numpy(zero_copy_only=False).astype(float, copy=False) if col.null_count == 0 else \
-            col.to_numpy(zero_copy_only=False).astype(float)
+        out[k] = _to_float(batch.column(j))
     if "t" in out:
         out["t"] = out["t"] * cols.t_scale
     return out
+
+
+def _to_float(col) -> np.ndarray:
+    """An integer or float pyarrow column as float64 numpy, nulls as NaN (no pandas detour)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    col = pc.cast(col, pa.float64())
+    if col.null_count:
+        col = pc.fill_null(col, np.nan)
+    parts = [c.to_numpy(zero_copy_only=False) for c in getattr(col, "chunks", [col])]
+    return np.concatenate(parts) if len(parts) != 1 else parts[0]
 
 
 def iter_parquet(path: str, rows: int | None = None, rate: float | None = None, **_ignored):
@@ -57,7 +67,7 @@ def iter_parquet(path: str, rows: int | None = None, rate: float | None = None, 
     try:
         if "t" in cols.index:
             for batch in pf.iter_batches(batch_size=1 << 20, columns=[names[cols.index["t"]]]):
-                t0 = C.first_finite(batch.column(0).to_numpy(zero_copy_only=False).astype(float) * cols.t_scale)
+                t0 = C.first_finite(_to_float(batch.column(0)) * cols.t_scale)
                 if t0 is not None:
                     break
             if t0 is None:

@@ -1,10 +1,11 @@
-"""Delimited text tables (CSV, TSV, semicolon, whitespace), read in blocks with pyarrow's CSV parser.
+"""Delimited text tables (CSV, TSV, semicolon, whitespace), read in blocks by polars' or pyarrow's CSV parser.
 
-Why pyarrow: its parser is multi-threaded C++ and within a few percent of
-polars and pandas on our files (``bench/readers.py``), it parses numbers
-with correct rounding (the same doubles as Python's ``float``) and
-strictly (``10_0.05`` and ``0x10`` are errors), and pyarrow is already the
-Parquet dependency.
+Why these parsers: both are multi-threaded compiled code with correctly
+rounded and strict number parsing (the same doubles as Python's
+``float``; ``10_0.05`` and ``0x10`` are errors). polars is the fastest of
+pandas, polars and pyarrow on our files (``bench/readers.py``) and is used
+when installed (the ``fast`` extra); pyarrow, a core dependency because it
+also reads Parquet, is the fallback. Both give identical arrays (tested).
 
 What the parser is not asked to do is done here, block by block, so that
 memory stays bounded by the block size plus the arrays of the columns used:
@@ -33,10 +34,12 @@ from . import columns as C
 
 #: Bytes read per block; a block is parsed in one pyarrow call.
 BLOCK_BYTES = 1 << 24
+#: pyarrow's own block size within one read block; several blocks let it use every core.
+PARSE_BLOCK_BYTES = 1 << 20
 #: The longest line accepted, bytes.
 MAX_LINE_BYTES = 1 << 20
-#: Cell texts taken as a missing value.
-NULLS = ["", "nan", "NaN", "NAN", "-nan", "-NaN", "+nan"]
+#: Cell texts taken as a missing value (``nan`` is parsed as the number NaN).
+NULLS = [""]
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?|inf|infinity|nan)",
                      re.IGNORECASE)
 _SKIP = re.compile(rb"(?m)^[ \t]*(?:#[^\n]*)?\r?(?:\n|\Z)")
@@ -48,7 +51,7 @@ def _is_number(cell: str) -> bool:
     c = cell.strip()
     if len(c) >= 2 and c[0] == c[-1] == '"':
         c = c[1:-1].strip()
-    return c in NULLS or _NUMBER.fullmatch(c) is not None
+    return c == "" or _NUMBER.fullmatch(c) is not None
 
 
 class _Layout:
@@ -127,28 +130,41 @@ def _read_layout(path: str, f) -> _Layout:
 
 
 def _blocks(path: str, f, start: int, block_bytes: int):
-    """``(first line number, bytes)`` blocks of whole lines from byte ``start``."""
-    f.seek(start)
-    carry = b""
+    """Blocks of whole lines from byte ``start``: ``(offset, bytes)``."""
+    pos = start
+    size = max(int(block_bytes), 1)
     while True:
-        chunk = f.read(block_bytes)
+        f.seek(pos)
+        chunk = f.read(size)
         if not chunk:
-            break
-        buf = carry + chunk if carry else chunk
-        cut = buf.rfind(b"\n")
+            return
+        cut = chunk.rfind(b"\n")
         if cut < 0:
-            if len(buf) > MAX_LINE_BYTES:
-                raise UserError(f"{path}: a line is longer than {MAX_LINE_BYTES >> 20} MiB (after byte {start}); "
+            more = f.read(1)
+            if not more and len(chunk) <= MAX_LINE_BYTES:      # the last line, without a line end
+                yield pos, chunk + b"\n"
+                return
+            if len(chunk) >= MAX_LINE_BYTES:
+                raise UserError(f"{path}: a line is longer than {MAX_LINE_BYTES >> 20} MiB (from byte {pos}); "
                                 "this is not a table of samples (one row per line)")
-            carry = buf
+            size *= 2                          # a block smaller than one line: read more
             continue
-        if len(buf) - cut - 1 > MAX_LINE_BYTES:
-            raise UserError(f"{path}: a line is longer than {MAX_LINE_BYTES >> 20} MiB; "
-                            "this is not a table of samples (one row per line)")
-        yield buf[:cut + 1]
-        carry = buf[cut + 1:]
-    if carry:
-        yield carry + b"\n"
+        yield pos, (chunk if cut == len(chunk) - 1 else chunk[:cut + 1])
+        pos += cut + 1
+        size = max(int(block_bytes), 1)
+
+
+def _line_of(f, start: int, start_line: int, offset: int) -> int:
+    """Line number at byte ``offset``, counting from ``start`` (line ``start_line``); used only for errors."""
+    f.seek(start)
+    line, left = start_line, offset - start
+    while left > 0:
+        buf = f.read(min(left, 1 << 24))
+        if not buf:
+            break
+        line += buf.count(b"\n")
+        left -= len(buf)
+    return line
 
 
 def _locate_error(path: str, block: bytes, first_line: int, lay: _Layout, needed: list[int], why: str):
@@ -176,35 +192,114 @@ def _locate_error(path: str, block: bytes, first_line: int, lay: _Layout, needed
                     "check the delimiter and quoting")
 
 
-def _parse_block(path: str, block: bytes, first_line: int, lay: _Layout) -> dict:
-    """Columns of one block as float arrays ``{key: (n,)}``."""
+class _Refused(Exception):
+    """pyarrow refused a block; the caller finds the line."""
+
+    def __init__(self, needed, why):
+        super().__init__(why)
+        self.needed, self.why = needed, why
+
+
+def engine() -> str:
+    """The CSV parser used: polars when installed (the fastest here), else pyarrow."""
+    global _ENGINE
+    if _ENGINE is None:
+        try:
+            import polars  # noqa: F401
+            _ENGINE = "polars"
+        except ImportError:
+            _ENGINE = "pyarrow"
+    return _ENGINE
+
+
+_ENGINE = None
+
+
+def _field_counts_ok(text: bytes, delim: bytes, ncol: int) -> bool:
+    """Every line of ``text`` has ``ncol`` fields (numpy: delimiters between line ends)."""
+    buf = np.frombuffer(text, np.uint8)
+    ends = np.flatnonzero(buf == 10)
+    seps = np.flatnonzero(buf == delim[0])
+    per_line = np.diff(np.searchsorted(seps, np.r_[-1, ends]))
+    return bool(np.all(per_line == ncol - 1))
+
+
+def _parse_block(path: str, block: bytes, lay: _Layout) -> dict:
+    """Columns of one block as float arrays ``{key: (n,)}``.
+
+    The block goes to the parser as it is; only when the parser refuses it
+    or returns missing values are comment, blank and whitespace-only lines
+    taken out and the block parsed again (scanning every block for them
+    would cost more than parsing it).
+    """
+    keys = list(lay.cols.index)
+    needed = [lay.cols.index[k] for k in keys]
+    text = block if lay.delim is not None else _WS_RUN.sub(b",", _WS_EDGES.sub(b"", block))
+    parse = _parse_polars if engine() == "polars" else _parse_pyarrow
+    try:
+        out, nulls = parse(text, lay, keys, needed)
+        if not nulls:
+            return out
+    except _Refused:
+        pass
+    clean = _SKIP.sub(b"", text)
+    if not clean.strip():
+        return {k: np.empty(0) for k in keys}
+    out, nulls = parse(clean, lay, keys, needed)
+    # A missing value may be a row with too few fields (polars fills those with nulls).
+    if nulls and not _field_counts_ok(clean if clean.endswith(b"\n") else clean + b"\n",
+                                      (lay.delim or ",").encode(), lay.ncol):
+        raise _Refused(needed, "a row with too few fields")
+    return out
+
+
+def _parse_polars(text: bytes, lay: _Layout, keys, needed):
+    import polars as pl
+
+    names = [f"c{j}" for j in range(lay.ncol)]
+    try:
+        # No column projection: with it polars would accept rows with too many fields.
+        df = pl.read_csv(text, has_header=False, new_columns=names,
+                         schema_overrides={names[j]: pl.Float64 for j in needed}, separator=lay.delim or ",",
+                         quote_char='"', infer_schema=False, null_values=[""], raise_if_empty=False,
+                         comment_prefix="#")
+    except Exception as e:  # polars raises ComputeError, ShapeError ... on a bad row
+        raise _Refused(needed, str(e).splitlines()[0]) from None
+    cols = [df.get_column(names[j]) for j in needed]
+    nulls = sum(c.null_count() for c in cols)
+    return {k: np.asarray(c.to_numpy(), dtype=float) for k, c in zip(keys, cols)}, nulls
+
+
+def _parse_pyarrow(text: bytes, lay: _Layout, keys, needed) -> dict:
     import pyarrow as pa
     import pyarrow.csv as pcsv
 
-    text = block
-    if lay.delim is None:
-        text = _WS_RUN.sub(b",", _WS_EDGES.sub(b"", text))
-    if b"#" in text or b"\n \n" in text or b"\n\t\n" in text or text[:1] in (b" ", b"\t", b"#"):
-        text = _SKIP.sub(b"", text)
-    keys = list(lay.cols.index)
-    needed = [lay.cols.index[k] for k in keys]
     names = [f"c{j}" for j in range(lay.ncol)]
     try:
         table = pcsv.read_csv(
             _io.BytesIO(text),
-            read_options=pcsv.ReadOptions(column_names=names, block_size=max(1 << 20, min(len(text) + 1, 1 << 26))),
+            read_options=pcsv.ReadOptions(column_names=names, block_size=PARSE_BLOCK_BYTES),
             parse_options=pcsv.ParseOptions(delimiter=lay.delim or ",", newlines_in_values=False),
             convert_options=pcsv.ConvertOptions(column_types={names[j]: pa.float64() for j in needed},
                                                 include_columns=[names[j] for j in needed],
                                                 null_values=NULLS, strings_can_be_null=False,
                                                 quoted_strings_can_be_null=True))
-    except pa.ArrowInvalid as e:
-        _locate_error(path, block, first_line, lay, needed, str(e).splitlines()[0])
     except pa.ArrowException as e:
-        raise UserError(f"{path}: lines from {first_line}: cannot parse ({str(e).splitlines()[0][:120]})") from None
+        raise _Refused(needed, str(e).splitlines()[0]) from None
     if table.num_rows == 0:
-        return {k: np.empty(0) for k in keys}
-    return {k: table.column(names[j]).to_numpy() for k, j in zip(keys, needed)}
+        return {k: np.empty(0) for k in keys}, 0
+    cols = [table.column(names[j]) for j in needed]
+    return {k: _to_float(c) for k, c in zip(keys, cols)}, sum(c.null_count for c in cols)
+
+
+def _to_float(col) -> np.ndarray:
+    """A float64 pyarrow column as one numpy array, nulls as NaN (array by array: no pandas detour)."""
+    import pyarrow.compute as pc
+
+    if col.null_count:
+        col = pc.fill_null(col, np.nan)
+    parts = [c.to_numpy(zero_copy_only=False) for c in col.chunks]
+    return np.concatenate(parts) if len(parts) != 1 else parts[0]
 
 
 def _layout_of(path: str) -> _Layout:
@@ -230,22 +325,70 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES):
     """
     with _open(path) as f:
         lay = _read_layout(path, f)
-        line = lay.data_line
-        for block in _blocks(path, f, lay.data_offset, block_bytes):
-            yield lay, _parse_block(path, block, line, lay)
-            line += block.count(b"\n")
+        for pos, block in _blocks(path, f, lay.data_offset, block_bytes):
+            try:
+                data = _parse_block(path, block, lay)
+            except _Refused as r:
+                with _open(path) as g:
+                    first = _line_of(g, lay.data_offset, lay.data_line, pos)
+                _locate_error(path, block, first, lay, r.needed, r.why)
+            yield lay, data
+
+
+def _iter_data(path: str, block_bytes: int):
+    """``(layout, data, t0)`` per block, time scaled to seconds, ``t0`` the file's first finite time."""
+    lay, t0, held = None, None, []
+    for lay, data in iter_blocks(path, block_bytes):
+        if "t" in lay.cols.index:
+            data["t"] = data["t"] * lay.cols.t_scale
+            if t0 is None:
+                t0 = C.first_finite(data["t"])
+                if t0 is None:
+                    held.append(data)          # wait for the first finite time
+                    continue
+        for d in held + [data]:
+            yield lay, d, t0
+        held = []
+    if lay is None:
+        raise UserError(f"{path}: the file has a header but no data rows")
+    if held:
+        C.time_origin(path, np.concatenate([d["t"] for d in held]))
+
+
+def _rechunk(pieces, rows: int):
+    """Re-cut a stream of column dicts into dicts of exactly ``rows`` rows (the last one shorter)."""
+    buf, have = [], 0
+    for d in pieces:
+        n = len(d["ax"])
+        a = 0
+        while a < n:
+            take = min(rows - have, n - a)
+            buf.append({k: v[a:a + take] for k, v in d.items()})
+            have += take
+            a += take
+            if have == rows:
+                yield _join(buf)
+                buf, have = [], 0
+    if have:
+        yield _join(buf)
+
+
+def _join(parts: list[dict]) -> dict:
+    if len(parts) == 1:
+        return parts[0]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
 def iter_text_table(path: str, rows: int | None = None, rate: float | None = None,
                     block_bytes: int = BLOCK_BYTES, **_ignored):
-    """Read a text table as :class:`Recording` chunks of at most ``rows`` rows (all the file when None).
+    """Read a text table as :class:`Recording` chunks of ``rows`` rows (the last may be shorter).
 
     Parameters
     ----------
     path : str
         Text file.
     rows : int, optional
-        Rows per chunk (the last may be shorter); None: one chunk per block.
+        Rows per chunk; None: one chunk per block read.
     rate : float, optional
         Sample rate, Hz, for a file without a time column.
     block_bytes : int
@@ -257,40 +400,27 @@ def iter_text_table(path: str, rows: int | None = None, rate: float | None = Non
         ``t`` on the whole file's origin (its first finite time), so the
         concatenated chunks equal :func:`read_text_table`'s result.
     """
-    lay = None
-    t0 = None
-    held = []          # parsed blocks waiting for the first finite time
+    state = {}
+
+    def pieces():
+        for lay, d, t0 in _iter_data(path, block_bytes):
+            state.update(lay=lay, t0=t0)
+            yield d
+
     offset = 0
-    for lay, data in iter_blocks(path, block_bytes):
-        if "t" in lay.cols.index:
-            data["t"] = data["t"] * lay.cols.t_scale
-            if t0 is None:
-                t0 = C.first_finite(data["t"])
-                if t0 is None:
-                    held.append(data)
-                    continue
-        for d in held + [data]:
-            for rec in _split_rows(path, lay, d, t0, rate, offset, rows):
-                offset += len(rec)
-                yield rec
-        held = []
-    if lay is None:
-        raise UserError(f"{path}: the file has a header but no data rows")
-    if held:
-        C.time_origin(path, np.concatenate([d["t"] for d in held]))
+    stream = pieces() if rows is None else _rechunk(pieces(), int(rows))
+    for d in stream:
+        n = len(d["ax"])
+        if n == 0:
+            continue
+        yield C.build(path, "csv", state["lay"].cols, d, state["t0"], rate, offset)
+        offset += n
     if offset == 0:
-        raise UserError(f"{path}: the file has {'a header but ' if lay.has_header else ''}no data rows")
+        raise UserError(f"{path}: the file has {'a header but ' if state.get('lay') and state['lay'].has_header else ''}"
+                        "no data rows")
 
 
-def _split_rows(path, lay, data, t0, rate, offset, rows):
-    n = len(data["ax"])
-    step = n if not rows else int(rows)
-    for a in range(0, n, max(step, 1)):
-        part = {k: v[a:a + step] for k, v in data.items()}
-        yield C.build(path, "csv", lay.cols, part, t0, rate, offset + a)
-
-
-def read_text_table(path: str, rate: float | None = None, **_ignored) -> Recording:
+def read_text_table(path: str, rate: float | None = None, block_bytes: int = BLOCK_BYTES, **_ignored) -> Recording:
     """Read a delimited text file (comma, tab, semicolon or whitespace) whole.
 
     Parameters
@@ -299,8 +429,13 @@ def read_text_table(path: str, rate: float | None = None, **_ignored) -> Recordi
         Text file.
     rate : float, optional
         Sample rate, Hz, for a file without a time column (``--rate``).
+    block_bytes : int
+        Bytes read per block.
     """
-    from .chunks import concat
-
-    return concat(iter_text_table(path, rows=None, rate=rate))
-
+    lay, t0, parts = None, None, []
+    for lay, d, t0 in _iter_data(path, block_bytes):
+        parts.append(d)
+    data = _join(parts)
+    if len(data["ax"]) == 0:
+        raise UserError(f"{path}: the file has {'a header but ' if lay.has_header else ''}no data rows")
+    return C.build(path, "csv", lay.cols, data, t0, rate, 0)
