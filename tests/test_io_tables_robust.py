@@ -206,3 +206,33 @@ def test_nine_columns_without_header_hold_the_gyro(tmp_path):
     rec = io.read(str(p))
     np.testing.assert_allclose(rec.gyro[0], [0.1, 0.2, 0.3])
     np.testing.assert_allclose(rec.accel[0], [0, 0, 1])
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda d: "/dev/zero", "NUL bytes"),
+    (lambda d: _write(d / "n.csv", "t,ax,ay,az,mx,my,mz\n" + ROWS + "0.5,0,0,1,10_0.05,0,0.4\n"), "line 22: field 5"),
+    (lambda d: _write(d / "w.csv", ",".join(f"c{k}" for k in range(50_000)) + "\n1\n"), "and 49988 more"),
+    (lambda d: _npz(d / "z.npy"), ".npz archive"),
+])
+def test_cli_reader_errors_are_one_short_line(tmp_path, make, match, csv_engine):
+    import subprocess
+    import sys
+
+    if csv_engine == "pyarrow":
+        pytest.skip("the command line uses the default parser; both parsers are covered in-process above")
+    path = make(tmp_path)
+    r = subprocess.run([sys.executable, "-m", "ecompass", "heading", str(path)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and match in r.stderr and len(r.stderr) < 400
+
+
+def _write(p, text):
+    p.write_text(text)
+    return p
+
+
+def _npz(p):
+    np.savez(str(p) + ".npz", a=np.zeros((3, 7)))
+    (p.parent / (p.name + ".npz")).rename(p)
+    return p

@@ -179,8 +179,9 @@ def build(path: str, fmt: str, cols: Columns, data: dict, t0: float | None, rate
     cols : Columns
         The mapping.
     data : dict
-        ``{key: 1-D float array}`` for every key of ``cols.index``; the time
-        column already in seconds (scaled).
+        ``{key: 1-D float array}`` for every key of ``cols.index``, or
+        ``{"t": ..., "accel": (N, 3), "mag": (N, 3), "gyro": (N, 3)}``; the
+        time column already in seconds (scaled).
     t0 : float or None
         Time origin, seconds (the whole file's; None when there is no time column).
     rate_hz : float, optional
@@ -190,7 +191,8 @@ def build(path: str, fmt: str, cols: Columns, data: dict, t0: float | None, rate
     info : dict, optional
         Extra reader notes.
     """
-    n = len(data["ax"])
+    stacked = "accel" in data          # (N, 3) arrays already, not columns
+    n = len(data["accel"] if stacked else data["ax"])
     info = dict(info or {})
     info.setdefault("notes", [])
     info["columns"] = dict(cols.names)
@@ -211,9 +213,12 @@ def build(path: str, fmt: str, cols: Columns, data: dict, t0: float | None, rate
         what = f"column {cols.sample_column!r} counts samples, not seconds, so " if cols.sample_column else ""
         info["notes"].append(f"time: {what}the file has no time column; t is the sample number "
                              "(give --rate HZ for seconds)")
-    accel = np.column_stack([data["ax"], data["ay"], data["az"]])
-    mag = np.column_stack([data["mx"], data["my"], data["mz"]])
-    gyro = np.column_stack([data["gx"], data["gy"], data["gz"]]) if cols.has_gyro else None
+    if stacked:
+        accel, mag, gyro = data["accel"], data["mag"], data.get("gyro")
+    else:
+        accel = np.column_stack([data["ax"], data["ay"], data["az"]])
+        mag = np.column_stack([data["mx"], data["my"], data["mz"]])
+        gyro = np.column_stack([data["gx"], data["gy"], data["gz"]]) if cols.has_gyro else None
     conventions = {}
     if gyro is not None and cols.gyro_units:
         conventions["gyro_units"] = cols.gyro_units

@@ -324,6 +324,8 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES):
         (time still in the file's units).
     """
     with _open(path) as f:
+        if not f.seekable():
+            raise UserError(f"{path}: is a pipe or stream, not a file; save the data to a file and give that")
         lay = _read_layout(path, f)
         for pos, block in _blocks(path, f, lay.data_offset, block_bytes):
             try:
@@ -423,6 +425,10 @@ def iter_text_table(path: str, rows: int | None = None, rate: float | None = Non
 def read_text_table(path: str, rate: float | None = None, block_bytes: int = BLOCK_BYTES, **_ignored) -> Recording:
     """Read a delimited text file (comma, tab, semicolon or whitespace) whole.
 
+    Each block is copied once, straight into the output arrays, which are
+    sized from the file size and the first block's bytes per row (and grown
+    if that was short): peak memory is the arrays plus one block.
+
     Parameters
     ----------
     path : str
@@ -432,10 +438,51 @@ def read_text_table(path: str, rate: float | None = None, block_bytes: int = BLO
     block_bytes : int
         Bytes read per block.
     """
-    lay, t0, parts = None, None, []
+    import os
+
+    lay, t0, out, n = None, None, None, 0
+    size = os.path.getsize(path) if os.path.isfile(path) else 0
     for lay, d, t0 in _iter_data(path, block_bytes):
-        parts.append(d)
-    data = _join(parts)
-    if len(data["ax"]) == 0:
+        k = len(d["ax"])
+        if out is None:
+            per_row = max(block_bytes if k == 0 else min(block_bytes, size) / max(k, 1), 1.0)
+            out = _Arrays(int(size / per_row * 1.02) + k + 1024, "t" in d, "gx" in d)
+        out.put(n, d)
+        n += k
+    if n == 0:
         raise UserError(f"{path}: the file has {'a header but ' if lay.has_header else ''}no data rows")
+    data = out.trimmed(n)
+    if "t" in data:
+        data["t"] -= t0
+        t0 = 0.0
     return C.build(path, "csv", lay.cols, data, t0, rate, 0)
+
+
+class _Arrays:
+    """Growable output arrays: ``t`` (N,), ``accel``/``mag``/``gyro`` (N, 3)."""
+
+    def __init__(self, cap: int, has_t: bool, has_gyro: bool):
+        self.a = {"accel": np.empty((cap, 3)), "mag": np.empty((cap, 3))}
+        if has_t:
+            self.a["t"] = np.empty(cap)
+        if has_gyro:
+            self.a["gyro"] = np.empty((cap, 3))
+
+    def put(self, at: int, d: dict) -> None:
+        k = len(d["ax"])
+        cap = len(self.a["accel"])
+        if at + k > cap:
+            new = max(2 * cap, at + k)
+            for name, v in self.a.items():
+                grown = np.empty((new,) + v.shape[1:])
+                grown[:at] = v[:at]
+                self.a[name] = grown
+        for name, keys in (("accel", ("ax", "ay", "az")), ("mag", ("mx", "my", "mz")), ("gyro", ("gx", "gy", "gz"))):
+            if name in self.a:
+                for j, key in enumerate(keys):
+                    self.a[name][at:at + k, j] = d[key]
+        if "t" in self.a:
+            self.a["t"][at:at + k] = d["t"]
+
+    def trimmed(self, n: int) -> dict:
+        return {name: v[:n] for name, v in self.a.items()}
