@@ -236,3 +236,23 @@ def _npz(p):
     np.savez(str(p) + ".npz", a=np.zeros((3, 7)))
     (p.parent / (p.name + ".npz")).rename(p)
     return p
+
+
+def test_heading_of_a_file_without_times_names_its_first_column_sample(tmp_path, csv_engine):
+    import subprocess
+    import sys
+
+    if csv_engine == "pyarrow":
+        pytest.skip("the command line uses the default parser")
+    p = tmp_path / "d.csv"
+    p.write_text("ax,ay,az,mx,my,mz\n" + "".join(f"0,0,1,{0.2 + k * 1e-3},0.05,0.4\n" for k in range(20)))
+    out = tmp_path / "h.csv"
+    r = subprocess.run([sys.executable, "-m", "ecompass", "heading", str(p), "-o", str(out),
+                        "--accel-convention", "specific-force"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert out.read_text().splitlines()[0].startswith("sample,")
+    r = subprocess.run([sys.executable, "-m", "ecompass", "heading", str(p), "-o", str(out), "--rate", "50",
+                        "--accel-convention", "specific-force"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("t,") and float(lines[2].split(",")[0]) == pytest.approx(0.02)

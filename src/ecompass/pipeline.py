@@ -130,6 +130,7 @@ def load_for_heading(path: str, cal: Calibration, cal_path: str = "the calibrati
     rec = io.read(path, **rd)
     opts, notes = consistency.heading_conventions(rec, cal, conv, cal_path)
     norm = normalise(rec, inclination_deg=inclination_deg, **opts)
+    norm.messages[:0] = [f"{path}: {w}" for w in rec.info.get("warnings", [])]
     cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
                                                 cal_path)
     return norm, rec, cal, notes + ([note] if note else [])
@@ -334,9 +335,17 @@ class HeadingResult:
     heading_deg: np.ndarray
     unusable: int
 
+    #: Name of the time column: ``sample`` when the file had no times (``t`` is then the sample number).
+    time_name: str = "t"
+
     def columns(self) -> dict:
-        return {"t": self.t, "roll_deg": self.roll_deg, "pitch_deg": self.pitch_deg,
+        return {self.time_name: self.t, "roll_deg": self.roll_deg, "pitch_deg": self.pitch_deg,
                 "heading_deg": self.heading_deg}
+
+
+def time_column(rec) -> str:
+    """Output name of the time column: ``t`` (seconds) or ``sample`` when the file had no times."""
+    return "t" if rec.has_time else "sample"
 
 
 def compute_heading(norm: Normalised, cal: Calibration | None = None) -> HeadingResult:

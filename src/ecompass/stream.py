@@ -101,7 +101,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         out.notes += [note] if note else []
         out.warnings = pipeline.check_calibration(norm, cal, path, cal_path)
     out.warnings[:0] = norm.warnings
-    out.messages = list(norm.messages)
+    out.messages = [f"{path}: {w}" for w in first.info.get("warnings", [])] + list(norm.messages)
     fixed = {k: getattr(norm.conventions, k) for k in pipeline.CONVENTION_KEYS}
     second = next(chunks, None)
     if second is not None and (norm.conventions.detected or cal is not None):
@@ -129,6 +129,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
     with stream_writer(output, inputs) as write:
         for part in pieces():
             res = pipeline.compute_heading(part, cal)
+            res.time_name = pipeline.time_column(first)          # "sample" when the file has no times
             columns = res.columns()
             if declination_deg is not None:
                 from .wmm import true_heading_deg
