@@ -85,13 +85,43 @@ def _open(path: str):
 
 
 def _columns(arr, cols: C.Columns, a: int, b: int) -> dict:
+    """Rows ``a:b`` as ``{"t", "accel", "mag", "gyro"}`` float arrays: one read of the rows, one copy per sensor."""
+    block = arr[a:b]
     out = {}
-    for k, j in cols.index.items():
-        v = arr[arr.dtype.names[j]][a:b] if arr.dtype.names else arr[a:b, j]
-        out[k] = np.array(v, dtype=float)
-    if "t" in out:
+    groups = {"accel": ("ax", "ay", "az"), "mag": ("mx", "my", "mz")}
+    if cols.has_gyro:
+        groups["gyro"] = ("gx", "gy", "gz")
+    if arr.dtype.names:
+        names = arr.dtype.names
+        for g, keys in groups.items():
+            m = np.empty((len(block), 3))
+            for j, k in enumerate(keys):
+                m[:, j] = block[names[cols.index[k]]]
+            out[g] = m
+        if "t" in cols.index:
+            out["t"] = np.array(block[names[cols.index["t"]]], dtype=float)
+    else:
+        block = np.asarray(block)                 # sequential read of whole rows
+        for g, keys in groups.items():
+            out[g] = block[:, [cols.index[k] for k in keys]].astype(float, copy=False)
+        if "t" in cols.index:
+            out["t"] = block[:, cols.index["t"]].astype(float)
+    if "t" in out and cols.t_scale != 1.0:
         out["t"] = out["t"] * cols.t_scale
     return out
+
+
+def _first_time(arr, cols: C.Columns) -> float | None:
+    """The first finite time (seconds), read in pieces."""
+    step = 1 << 20
+    j = cols.index["t"]
+    for a in range(0, arr.shape[0], step):
+        v = arr[a:a + step]
+        v = np.asarray(v[arr.dtype.names[j]] if arr.dtype.names else v[:, j], dtype=float) * cols.t_scale
+        t0 = C.first_finite(v)
+        if t0 is not None:
+            return t0
+    return None
 
 
 def iter_npy(path: str, rows: int | None = None, rate: float | None = None, **_ignored):
@@ -100,12 +130,7 @@ def iter_npy(path: str, rows: int | None = None, rate: float | None = None, **_i
     n = arr.shape[0]
     t0 = None
     if "t" in cols.index:
-        # The origin is the first finite time; find it without reading the whole column at once.
-        step = 1 << 20
-        for a in range(0, n, step):
-            t0 = C.first_finite(_columns(arr, C.Columns({"t": cols.index["t"]}, cols.t_scale), a, a + step)["t"])
-            if t0 is not None:
-                break
+        t0 = _first_time(arr, cols)
         if t0 is None:
             C.time_origin(path, np.array([np.nan]))
     step = n if not rows else int(rows)

@@ -35,11 +35,20 @@ def _open(path: str):
 
 
 def _arrays(path: str, batch, cols: C.Columns) -> dict:
+    """``{"t", "accel", "mag", "gyro"}`` float arrays of a batch or table, one copy per sensor."""
+    groups = {"accel": ("ax", "ay", "az"), "mag": ("mx", "my", "mz")}
+    if cols.has_gyro:
+        groups["gyro"] = ("gx", "gy", "gz")
     out = {}
-    for k, j in cols.index.items():
-        out[k] = _to_float(batch.column(j))
-    if "t" in out:
-        out["t"] = out["t"] * cols.t_scale
+    for g, keys in groups.items():
+        m = np.empty((batch.num_rows, 3))
+        for j, k in enumerate(keys):
+            m[:, j] = _to_float(batch.column(cols.index[k]))
+        out[g] = m
+    if "t" in cols.index:
+        out["t"] = _to_float(batch.column(cols.index["t"]))
+        if cols.t_scale != 1.0:
+            out["t"] = out["t"] * cols.t_scale
     return out
 
 
@@ -65,7 +74,7 @@ def iter_parquet(path: str, rows: int | None = None, rate: float | None = None, 
                     cols.gyro_units, cols.sample_column)
     t0 = None
     try:
-        if "t" in cols.index:
+        if "t" in cols.index and rows is not None:          # chunks: the origin before the first chunk
             for batch in pf.iter_batches(batch_size=1 << 20, columns=[names[cols.index["t"]]]):
                 t0 = C.first_finite(_to_float(batch.column(0)) * cols.t_scale)
                 if t0 is not None:
@@ -80,7 +89,10 @@ def iter_parquet(path: str, rows: int | None = None, rate: float | None = None, 
         for batch in batches:
             if batch.num_rows == 0:
                 continue
-            yield C.build(path, "parquet", sub, _arrays(path, batch, sub), t0, rate, offset)
+            data = _arrays(path, batch, sub)
+            if "t" in data and t0 is None:
+                t0 = C.time_origin(path, data["t"])
+            yield C.build(path, "parquet", sub, data, t0, rate, offset)
             offset += batch.num_rows
     except UserError:
         raise

@@ -358,27 +358,23 @@ def _iter_data(path: str, block_bytes: int):
 
 
 def _rechunk(pieces, rows: int):
-    """Re-cut a stream of column dicts into dicts of exactly ``rows`` rows (the last one shorter)."""
-    buf, have = [], 0
+    """Re-cut a stream of column dicts into stacked arrays of exactly ``rows`` rows (the last one shorter)."""
+    out, have = None, 0
     for d in pieces:
         n = len(d["ax"])
         a = 0
         while a < n:
+            if out is None:
+                out = _Arrays(rows, "t" in d, "gx" in d)
             take = min(rows - have, n - a)
-            buf.append({k: v[a:a + take] for k, v in d.items()})
+            out.put(have, {k: v[a:a + take] for k, v in d.items()})
             have += take
             a += take
             if have == rows:
-                yield _join(buf)
-                buf, have = [], 0
+                yield out.trimmed(rows)
+                out, have = None, 0
     if have:
-        yield _join(buf)
-
-
-def _join(parts: list[dict]) -> dict:
-    if len(parts) == 1:
-        return parts[0]
-    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        yield out.trimmed(have)
 
 
 def iter_text_table(path: str, rows: int | None = None, rate: float | None = None,
@@ -412,7 +408,7 @@ def iter_text_table(path: str, rows: int | None = None, rate: float | None = Non
     offset = 0
     stream = pieces() if rows is None else _rechunk(pieces(), int(rows))
     for d in stream:
-        n = len(d["ax"])
+        n = len(d["accel"] if "accel" in d else d["ax"])
         if n == 0:
             continue
         yield C.build(path, "csv", state["lay"].cols, d, state["t0"], rate, offset)
