@@ -2,7 +2,9 @@
 
 A script, not a test: ``python bench/readers.py [--rows N] [--repeats R]``
 (``make bench-readers``). Every figure is the best of R runs, and each row
-pairs ecompass with its reference measured in the same run, as a ratio.
+pairs ecompass with its reference measured in the same run, as a ratio;
+the two take turns in every round, so a changing load on a shared machine
+does not favour either.
 
 * CSV: a generated file of N rows (``t,ax,ay,az,mx,my,mz``, 6 decimals, as
   the shared recordings are written); ecompass's ``io.read`` against the
@@ -40,11 +42,20 @@ from ecompass import io  # noqa: E402
 
 def best(fn, repeats: int) -> float:
     """Best wall time of ``repeats`` calls, seconds."""
-    out = float("inf")
+    return side_by_side({"x": fn}, repeats)["x"]
+
+
+def side_by_side(fns: dict, repeats: int) -> dict:
+    """Best wall time of each function, seconds, the functions taking turns in every round.
+
+    Taking turns keeps a shared machine's changing load from favouring one side.
+    """
+    out = {k: float("inf") for k in fns}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out = min(out, time.perf_counter() - t0)
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            out[k] = min(out[k], time.perf_counter() - t0)
     return out
 
 
@@ -92,24 +103,25 @@ def csv_table(n: int, repeats: int, folder: str) -> list[tuple]:
     path = os.path.join(folder, f"r{n}.csv")
     arr = make_csv(path, n)
     rows = []
-    ours = best(lambda: io.read(path), repeats)
-    refs = {k: best(f, repeats) for k, f in _references_csv(path).items()}
-    fastest = min(refs, key=refs.get)
-    for k, v in refs.items():
+    fns = {"ours": lambda: io.read(path),
+           "chunked": lambda: sum(len(c) for c in io.iter_chunks(path, rows=100_000)), **_references_csv(path)}
+    got = side_by_side(fns, repeats)
+    ours, chunked = got.pop("ours"), got.pop("chunked")
+    fastest = min(got, key=got.get)
+    for k, v in got.items():
         rows.append((f"CSV {n} rows", ours, k + (" (fastest)" if k == fastest else ""), v, ours / v))
-    chunked = best(lambda: sum(len(c) for c in io.iter_chunks(path, rows=100_000)), repeats)
-    rows.append((f"CSV {n} rows, iter_chunks(rows=1e5)", chunked, fastest, refs[fastest], chunked / refs[fastest]))
+    rows.append((f"CSV {n} rows, iter_chunks(rows=1e5)", chunked, fastest, got[fastest], chunked / got[fastest]))
     npy = os.path.join(folder, f"r{n}.npy")
     np.save(npy, arr)
-    ours = best(lambda: io.read(npy), repeats)
-    ref = best(lambda: np.load(npy) + 0.0, repeats)          # + 0.0: touch the data, as a reader must
-    rows.append((f".npy {n} rows", ours, "np.load", ref, ours / ref))
+    # + 0.0: touch the data, as a reader must.
+    got = side_by_side({"ours": lambda: io.read(npy), "ref": lambda: np.load(npy) + 0.0}, repeats)
+    rows.append((f".npy {n} rows", got["ours"], "np.load", got["ref"], got["ours"] / got["ref"]))
     pqf = os.path.join(folder, f"r{n}.parquet")
     pq.write_table(pa.table({c: arr[:, j] for j, c in enumerate(["t", "ax", "ay", "az", "mx", "my", "mz"])}), pqf)
-    ours = best(lambda: io.read(pqf), repeats)
-    ref = best(lambda: pq.read_table(pqf).to_pandas() if False else
-               [c.to_numpy() for c in pq.read_table(pqf).columns], repeats)
-    rows.append((f"Parquet {n} rows", ours, "pyarrow read_table + to_numpy", ref, ours / ref))
+    got = side_by_side({"ours": lambda: io.read(pqf),
+                        "ref": lambda: [c.to_numpy() for c in pq.read_table(pqf).columns]}, repeats)
+    rows.append((f"Parquet {n} rows", got["ours"], "pyarrow read_table + to_numpy", got["ref"],
+                 got["ours"] / got["ref"]))
     return rows
 
 
@@ -149,8 +161,9 @@ def log_table(repeats: int, folder: str) -> list[tuple]:
 
         from ecompass.io.ulog import MAG_TOPICS
         topics = list(MAG_TOPICS) + ["sensor_accel", "sensor_gyro"]
-        ours = best(lambda: io.read(str(ulg)), repeats)
-        ref = best(lambda: ULog(str(ulg), message_name_filter_list=topics, disable_str_exceptions=True), repeats)
+        got = side_by_side({"ours": lambda: io.read(str(ulg)), "ref": lambda: ULog(
+            str(ulg), message_name_filter_list=topics, disable_str_exceptions=True)}, repeats)
+        ours, ref = got["ours"], got["ref"]
         rows.append(("ULog (PX4 sample, 4 MB)", ours, "pyulog.ULog, same topics", ref, ours / ref))
     bag = DATA / "ros1/phidgets_imu_upside_down.bag"
     if bag.exists():
@@ -163,8 +176,8 @@ def log_table(repeats: int, folder: str) -> list[tuple]:
                 for c, _, raw in r.messages(connections=conns):
                     r.deserialize(raw, c.msgtype)
 
-        ours = best(lambda: io.read(str(bag)), repeats)
-        ref = best(rosbags_only, repeats)
+        got = side_by_side({"ours": lambda: io.read(str(bag)), "ref": rosbags_only}, repeats)
+        ours, ref = got["ours"], got["ref"]
         rows.append(("ROS1 bag (imu_tools sample)", ours, "rosbags: read + deserialise 2 topics", ref, ours / ref))
     df = _dataflash_copy(folder) if ulg.exists() else None
     if df:
@@ -175,8 +188,8 @@ def log_table(repeats: int, folder: str) -> list[tuple]:
             while r.recv_match(type=["MAG", "IMU"]) is not None:
                 pass
 
-        ours = best(lambda: io.read(df), repeats)
-        ref = best(pymavlink_only, repeats)
+        got = side_by_side({"ours": lambda: io.read(df), "ref": pymavlink_only}, repeats)
+        ours, ref = got["ours"], got["ref"]
         rows.append(("DataFlash (PX4 sample as .bin)", ours, "pymavlink: index + decode MAG, IMU", ref, ours / ref))
     return rows
 
