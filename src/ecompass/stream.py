@@ -103,6 +103,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
     out.warnings[:0] = norm.warnings
     out.messages = [f"{path}: {w}" for w in first.info.get("warnings", [])] + list(norm.messages)
     fixed = {k: getattr(norm.conventions, k) for k in pipeline.CONVENTION_KEYS}
+    time_name = pipeline.time_column(first)          # "sample" when the file has no times
     second = next(chunks, None)
     if second is not None and (norm.conventions.detected or cal is not None):
         what = " and ".join(x for x in ("conventions detected" if norm.conventions.detected else "",
@@ -129,7 +130,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
     with stream_writer(output, inputs) as write:
         for part in pieces():
             res = pipeline.compute_heading(part, cal)
-            res.time_name = pipeline.time_column(first)          # "sample" when the file has no times
+            res.time_name = time_name
             columns = res.columns()
             if declination_deg is not None:
                 from .wmm import true_heading_deg
