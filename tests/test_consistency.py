@@ -325,3 +325,63 @@ def test_location_records_and_warns_the_field_ratio(broad, tmp_path):
 
     q = json.loads(cal.read_text())["quality"]
     assert 0.8 < q["field_ratio_wmm"] < 0.92
+
+
+# ---------------------------------------------------------------- geometry, mixed units, messages
+
+
+def _write(path, t, acc, mag):
+    np.savetxt(path, np.column_stack([t, acc, mag]), delimiter=",", header="t,ax,ay,az,mx,my,mz",
+               comments="", fmt="%.6g")
+    return str(path)
+
+
+def test_field_along_gravity_has_no_heading(tmp_path):
+    rng = np.random.default_rng(0)
+    n = 300
+    acc = np.tile([0, 0, -1.0], (n, 1)) + rng.normal(0, 0.002, (n, 3))
+    mag = np.tile([0, 0, 0.5], (n, 1)) + rng.normal(0, 0.002, (n, 3))
+    p = _write(tmp_path / "p.csv", np.arange(n) * 0.01, acc, mag)
+    r = run_cli("heading", p, "--accel-convention", "specific-force", "-o", "-")
+    assert r.returncode == 0 and f"{n} rows, {n} unusable" in r.stderr
+    r = run_cli("calibrate", p, "-o", str(tmp_path / "c.json"))
+    assert r.returncode == 2 and "0.00 deg" not in r.stdout + r.stderr
+
+
+def test_x_near_vertical_for_most_rows_is_warned(tmp_path):
+    n = 300
+    az = np.linspace(0, 2 * np.pi, n)
+    acc = np.tile([-1.0, 0, 0], (n, 1))
+    mag = np.column_stack([np.full(n, -0.4), 0.2 * np.cos(az), 0.2 * np.sin(az)])
+    p = _write(tmp_path / "u.csv", np.arange(n) * 0.01, acc, mag)
+    r = run_cli("heading", p, "--accel-convention", "specific-force", "-o", str(tmp_path / "h.csv"))
+    assert r.returncode == 0 and "body +x is within 30 deg of the vertical in 300 of 300 rows" in r.stderr
+
+
+def test_mixed_units_within_a_file_refused(broad, tmp_path):
+    d, gauss, _, _, _ = broad
+    rec = io.read(gauss)
+    mag = rec.mag.copy()
+    mag[::2] *= 100.0
+    p = _write(tmp_path / "m.csv", rec.t, rec.accel, mag)
+    for cmd in (["calibrate", p], ["heading", p]):
+        r = run_cli(*cmd, "-o", str(tmp_path / "out"))
+        assert r.returncode == 2 and "mixes units" in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_circular_ranges_never_pass_180():
+    from ecompass.inspect import _circular_range, _range_text
+
+    assert _range_text(_circular_range(np.linspace(-10, 20, 100))) == "-10..+20 deg"
+    wrap = np.r_[np.linspace(170, 180, 50), np.linspace(-180, -170, 50)]
+    assert _range_text(_circular_range(wrap)) == "+170..-170 deg through 180"
+    assert "nearly all angles" in _range_text(_circular_range(np.linspace(-236, 110, 500)))
+    assert _range_text(_circular_range(np.linspace(-180, 180, 1000))) == "all angles"
+
+
+def test_note_2d_on_a_sphere_says_it_is_not_planar(broad):
+    d, gauss, _, _, _ = broad
+    r = run_cli("calibrate", gauss, "--model", "note-2d")
+    assert "nan deg" not in r.stdout + r.stderr
+    # The note's level-turn method on a whole sphere: flagged, or refused by its dip spread.
+    assert "not planar: tilts reach" in r.stdout or (r.returncode == 2 and "dip angle varies" in r.stderr)

@@ -46,6 +46,12 @@ DIP_SIGN_MIN_DEG = 10.0
 #: Warn when the quasi-static dip spread exceeds the calibration's by this factor and this margin.
 DIP_SPREAD_FACTOR = 2.0
 DIP_SPREAD_MARGIN_DEG = 3.0
+#: Refuse when the robust spread of |m_cal| (1.4826 MAD / median, %) exceeds the calibration's
+#: residual by this factor and this margin: the calibration does not fit the data (other axes,
+#: another sensor). The MAD ignores a disturbance in part of the file (BROAD trial 32's magnet:
+#: 3.7 % against 2.7 %), while a calibration applied in the wrong axes leaves 20 % and more.
+MAG_SPREAD_FACTOR = 3.0
+MAG_SPREAD_MARGIN_PCT = 6.0
 #: Quasi-static: |a| within this fraction of 1 g.
 STATIC_TOL = 0.05
 
@@ -124,7 +130,40 @@ def heading_conventions(rec: Recording, cal: Calibration, given: dict, cal_path:
             and given.get("accel_convention") is None:
         notes.append(f"accel-convention: the {name} format's {fmt['accel_convention']} is used; {cal_path} was "
                      f"fitted on {cc.accel_convention} data")
+    _compare_detected(rec, cal, given, opts, cal_path)
     return opts, notes
+
+
+def _compare_detected(rec: Recording, cal: Calibration, given: dict, opts: dict, cal_path: str) -> None:
+    """Refuse a text file whose own axes or sign (as ``inspect`` finds them) differ from the calibration's.
+
+    Only where neither the user nor the format fixes them: a calibration of one copy of a
+    recording applied to a copy in another chip's axes or sign would otherwise be applied in
+    the wrong axes with no word.
+    """
+    if "mag_axes" in (rec.conventions or {}) or given.get("mag_axes") not in (None, "auto"):
+        return
+    from .inspect import inspect_recording
+
+    cc = cal.conventions
+    conv = {k: opts[k] for k in ("accel_units", "mag_units", "mag_scale", "accel_scale", "accel_axes") if k in opts}
+    if given.get("accel_convention") not in (None, "auto"):
+        conv["accel_convention"] = given["accel_convention"]
+    try:
+        ins = inspect_recording(rec, **conv)
+    except UserError:
+        return              # too few rows to tell; the checks after applying still run
+    what = f"{rec.source}: ecompass inspect finds"
+    fix = ("give --mag-axes and --accel-convention to say which is right, or use the calibration made for "
+           "data like these")
+    if not ins.mag_axes_ambiguous and ins.mag_axes != cc.mag_axes and ins.accel_axes == cc.accel_axes:
+        raise UserError(f"{what} the magnetometer in axes {ins.mag_axes} (gravity-field angle spread "
+                        f"{ins.angle_spread_deg:.2f} deg), but {cal_path} was fitted with --mag-axes {cc.mag_axes}; "
+                        + fix)
+    if given.get("accel_convention") in (None, "auto") and ins.accel_convention != cc.accel_convention \
+            and abs(ins.dip_deg) >= 10.0 and ins.mag_axes == cc.mag_axes:
+        raise UserError(f"{what} the accelerometer sign {ins.accel_convention} (dip angle {ins.dip_deg:+.1f} deg), "
+                        f"but {cal_path} was fitted with --accel-convention {cc.accel_convention}; " + fix)
 
 
 def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_path: str = "the calibration"
@@ -254,6 +293,13 @@ def check_applied(down: np.ndarray, mag_cal: np.ndarray, cal: Calibration, mag_u
                             "sensor's and that the distortion has not changed")
     else:
         warnings.append(f"{cal_path} records no field strength, so the field after applying it is not checked")
+    spread = 100.0 * 1.4826 * float(np.median(np.abs(norm[ok_n] - med))) / med
+    ref_r = float(cal.residual_pct)
+    if np.isfinite(ref_r) and spread > max(MAG_SPREAD_FACTOR * ref_r, ref_r + MAG_SPREAD_MARGIN_PCT):
+        raise UserError(f"{source}: after {cal_path} the field magnitude varies by {spread:.1f} % (robust spread) "
+                        f"against {ref_r:.1f} % in the calibration: it does not fit these data; the axis maps or "
+                        "the sign differ from the calibration's, or it is another sensor's (ecompass inspect shows "
+                        "the file's own conventions)")
     q = cal.quality or {}
     an = np.linalg.norm(down, axis=1)
     static = ok & (np.abs(an - 1.0) < STATIC_TOL) & (np.linalg.norm(mag_cal, axis=1) > 0)

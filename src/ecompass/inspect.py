@@ -139,11 +139,12 @@ class Inspection:
         out.append("handedness (gyro): " + h.get("reason", "not checked"))
         out.append(f"frame: {self.frame} ({self.frame_reason})")
         t = self.tilt
-        out.append(f"tilt: roll {t['roll_deg'][0]:+.0f}..{t['roll_deg'][1]:+.0f} deg, pitch "
-                   f"{t['pitch_deg'][0]:+.0f}..{t['pitch_deg'][1]:+.0f} deg (1st-99th percentile); "
-                   f"gravity direction varies by up to {t['spread_deg']:.0f} deg")
+        out.append(f"tilt: roll {_range_text(t['roll_deg'])}, pitch {_range_text(t['pitch_deg'])} (1st-99th "
+                   f"percentile of all {self.rows} rows); gravity direction varies by up to "
+                   f"{t['spread_deg']:.0f} deg")
         out.append(f"coverage: {self.coverage_pct:.0f} % of the 100 equal-area regions of field directions; "
-                   f"azimuth {self.azimuth_coverage_deg:.0f} of 360 deg")
+                   f"azimuth of the horizontal field {self.azimuth_coverage_deg:.0f} of 360 deg (all rows, "
+                   "hard iron removed where found)")
         for n in self.notes:
             out.append("note: " + n)
         out.append("suggested: " + self.suggested_command)
@@ -649,17 +650,37 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
 
 
 def _circular_range(deg: np.ndarray) -> list:
-    """1st and 99th percentile of angles around their circular mean (so 179 and -179 are close), degrees."""
+    """1st and 99th percentile of angles around their circular mean (so 179 and -179 are close), degrees.
+
+    Both ends are wrapped into (-180, 180]; a range through +-180 deg has ``lo > hi``, and
+    one spanning (nearly) the whole circle is ``[-180, 180]``.
+    """
     a = np.radians(np.asarray(deg, float))
     a = a[np.isfinite(a)]
     if a.size == 0:
         return [float("nan"), float("nan")]
     mean = np.angle(np.mean(np.exp(1j * a)))
     dev = np.angle(np.exp(1j * (a - mean)))
-    lo, hi = np.degrees(mean + np.percentile(dev, [1, 99]))
-    if lo > 180.0 or hi < -180.0 or (lo < -180.0 and hi < 0):
-        lo, hi = (lo - 360.0, hi - 360.0) if lo > 180.0 else (lo + 360.0, hi + 360.0)
-    return [float(lo), float(hi)]
+    p1, p99 = np.degrees(np.percentile(dev, [1, 99]))
+    if p99 - p1 >= 350.0:
+        return [-180.0, 180.0]
+    lo, hi = (float((v + 180.0) % 360.0 - 180.0) for v in np.degrees(mean) + np.array([p1, p99]))
+    return [lo, hi]
+
+
+def _range_text(r) -> str:
+    """An angle range from :func:`_circular_range` in words: never past +-180 deg."""
+    lo, hi = r
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return "n/a"
+    if lo <= -180.0 and hi >= 180.0:
+        return "all angles"
+    span = (hi - lo) % 360.0
+    if span >= 300.0:
+        return f"nearly all angles ({span:.0f} of 360 deg)"
+    if lo > hi:
+        return f"{lo:+.0f}..{hi:+.0f} deg through 180"
+    return f"{lo:+.0f}..{hi:+.0f} deg"
 
 
 def _relative_spread(v: np.ndarray) -> float:

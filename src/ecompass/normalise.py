@@ -162,6 +162,12 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
                     "override with --frame z-down|z-up")
     conv.frame = _choice("frame", fr, Frame)
     down, mag, gyro, screened = screen(down, mag, gyro)
+    from .physical import mixed_units_reason
+
+    for v, what, opt in ((mag, "magnetometer", "--mag-units"), (down, "accelerometer", "--accel-units")):
+        why = mixed_units_reason(v, what, opt)
+        if why:
+            raise UserError(why)
     msgs.extend(screened)
     return Normalised(rec.t, down, mag, gyro, conv, msgs, warns)
 

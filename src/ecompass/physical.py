@@ -136,9 +136,92 @@ def convention_reasons(quality: dict, details: dict, inclination_deg: float | No
         out.append(f"dip angle varies by {spread:.1f} deg (std, quasi-static samples; a right axis map leaves "
                    f"under {MAX_DIP_SPREAD_DEG:.0f} deg): the magnetometer axes do not match the "
                    f"accelerometer's; {fix}")
+    if dip is not None and np.isfinite(dip) and abs(dip) > 90.0 - MIN_FIELD_TILT_DEG:
+        out.append(f"dip angle {dip:+.1f} deg: the field is within {MIN_FIELD_TILT_DEG:.0f} deg of the vertical, so "
+                   "it has no horizontal part to give a heading; no calibration can make one (at a magnetic "
+                   "pole a compass does not work)")
     ang = details.get("alignment_deg", details.get("alignment_tested_deg"))
     if ang is not None and np.isfinite(ang) and ang > MAX_ALIGNMENT_DEG:
         out.append(f"the magnetometer-to-accelerometer rotation is {ang:.1f} deg; chips on a board or a "
                    f"mounted module are aligned within {MAX_ALIGNMENT_DEG:.0f} deg, so this is an axis-map or "
                    f"sign error, not a misalignment; {fix}")
     return out
+
+
+#: A row whose magnitude differs from the file's median by more than this factor is in other units.
+#: Hard iron and a magnet beside the sensor change |m| by up to about 3x (BROAD trial 32: 2.3x).
+MIXED_UNITS_FACTOR = 8.0
+#: Share of such rows from which the file is refused as mixing units.
+MIXED_UNITS_SHARE = 0.02
+#: The field within this angle of the vertical has no usable horizontal part: no heading. The World
+#: Magnetic Model's blackout zone (horizontal field below 2000 nT of a ~57 000 nT polar field) is 2 deg.
+MIN_FIELD_TILT_DEG = 2.0
+
+
+def mixed_units_reason(v: np.ndarray, what: str, option: str) -> str | None:
+    """Why the magnitudes of one sensor's rows say the file mixes units (None when they do not).
+
+    Parameters
+    ----------
+    v : numpy.ndarray, shape (N, 3)
+        One sensor's readings after the unit conversion (Gauss or g).
+    what : str
+        The sensor's name for the message.
+    option : str
+        The units option to name.
+    """
+    n = np.linalg.norm(np.asarray(v, float), axis=1)
+    n = n[np.isfinite(n) & (n > 0)]
+    if n.size < 20:
+        return None
+    med = float(np.median(n))
+    r = n / med
+    far = (r > MIXED_UNITS_FACTOR) | (r < 1.0 / MIXED_UNITS_FACTOR)
+    share = float(np.mean(far))
+    if share <= MIXED_UNITS_SHARE:
+        return None
+    typical = float(np.median(r[far]))
+    return (f"{what}: {int(far.sum())} of {n.size} rows ({100 * share:.0f} %) differ from the median magnitude "
+            f"by a factor of about {typical:.3g}: the file mixes units (or columns); one calibration cannot hold "
+            f"for both, so fix the file (one unit per column) and give {option}")
+
+
+def field_tilt_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
+    """Angle between the field and the vertical (either way), degrees; NaN where undefined.
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, g.
+    mag : numpy.ndarray, shape (N, 3)
+        Field, Gauss.
+    """
+    d = np.asarray(down, float)
+    m = np.asarray(mag, float)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        c = np.abs(np.einsum("ij,ij->i", d, m)) / (np.linalg.norm(d, axis=1) * np.linalg.norm(m, axis=1))
+    return np.degrees(np.arccos(np.clip(c, 0.0, 1.0)))
+
+
+#: Body +x within 90 - this of the vertical (|pitch| beyond it) has an ill-defined, noisy heading.
+X_VERTICAL_PITCH_DEG = 60.0
+#: Warn when more than this share of the rows is so.
+X_VERTICAL_SHARE = 0.5
+
+
+def x_vertical_warning(rows_x_vertical: int, rows: int) -> str | None:
+    """A warning when body +x is near vertical for most rows (None otherwise).
+
+    Parameters
+    ----------
+    rows_x_vertical : int
+        Rows with |pitch| beyond :data:`X_VERTICAL_PITCH_DEG`.
+    rows : int
+        All rows.
+    """
+    if rows == 0 or rows_x_vertical <= X_VERTICAL_SHARE * rows:
+        return None
+    return (f"body +x is within {90 - X_VERTICAL_PITCH_DEG:.0f} deg of the vertical in {rows_x_vertical} of {rows} "
+            f"rows ({100 * rows_x_vertical / rows:.0f} %): the heading of +x is ill-defined and noisy there. For a "
+            "board mounted upright, make the forward axis body x with the axis maps (README: 'Forward axis'), "
+            "for example --accel-axes z,y,-x with the magnetometer map turned alike")

@@ -354,6 +354,10 @@ def compute_heading(norm: Normalised, cal: Calibration | None = None) -> Heading
     # The kernel already gives NaN for every row valid_rows rejects (zero or
     # non-finite gravity or field) and a NaN roll where gravity is not finite.
     h, roll, pitch = attitude_deg(norm.down, mag, norm.conventions.frame)
+    from .physical import MIN_FIELD_TILT_DEG, field_tilt_deg
+
+    # A field (nearly) along gravity has no horizontal part to point north: no heading, not noise.
+    h[field_tilt_deg(norm.down, mag) < MIN_FIELD_TILT_DEG] = np.nan
     return HeadingResult(norm.t, roll, pitch, h, int(np.count_nonzero(np.isnan(h))))
 
 

@@ -16,6 +16,8 @@ from .apply import apply_calibration
 from .coverage import coverage_pct
 from .heading import horizontal_field
 
+#: Quasi-static tilts (95th percentile, degrees) below which data count as planar (as the fit's).
+PLANAR_TILT_DEG = 12.0
 #: Below this percentage of the 100 regions, coverage is called partial.
 PARTIAL_COVERAGE_PCT = 40.0
 #: Degrees of rotation about a horizontal axis below which it is "no rotation".
@@ -106,7 +108,9 @@ def rotation_coverage(down: np.ndarray, mag_cal: np.ndarray, static: np.ndarray 
                          mag_cal if static is None or np.count_nonzero(static) < 10 else mag_cal[static])
     rz = angle_coverage_deg(np.arctan2(h[:, 1], h[:, 0]))
     names = ["xyz"[int(np.argmax(np.abs(u[k])))] for k in range(3)]
-    return {"x": rx, "y": ry, "vertical": rz, "axis_names": names}
+    used_static = not (static is None or np.count_nonzero(static) < 10)
+    return {"x": rx, "y": ry, "vertical": rz, "axis_names": names, "samples": int(len(d)),
+            "counted": f"{len(d)} quasi-static samples" if used_static else f"all {len(d)} samples"}
 
 
 def motion_hints(rot: dict, three_d: bool = True) -> list:
@@ -122,7 +126,7 @@ def motion_hints(rot: dict, three_d: bool = True) -> list:
             out.append(f"little rotation about the {axis} axis ({deg:.0f} deg): {MOTION[key]} further")
     if rot["vertical"] < FULL_TURN_DEG:
         out.append(f"the heading turned through only {rot['vertical']:.0f} of 360 deg (azimuth of the horizontal "
-                   f"field swept, quasi-static samples): {MOTION['vertical']}")
+                   f"field swept, {rot.get('counted', 'quasi-static samples')}): {MOTION['vertical']}")
     return out
 
 
@@ -210,11 +214,24 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
 
     # --- coverage
     if two_d:
-        add("planar", f"planar data: tilts within {det.get('tilt95_deg', float('nan')):.0f} deg of level "
-                      "(95th percentile); the 2d model is right near level only", "info")
+        tilt95 = det.get("tilt95_deg")
+        if tilt95 is None:
+            from .fit.planar import level_rotation, tilt_deg
+
+            dq = down[qs] if np.count_nonzero(qs) >= 10 else down
+            tilt95 = float(np.percentile(tilt_deg(dq, level_rotation(dq)), 95)) if len(dq) else float("nan")
+        counted = f"{np.count_nonzero(qs)} quasi-static samples" if np.count_nonzero(qs) >= 10 else "all samples"
+        if np.isfinite(tilt95) and tilt95 >= PLANAR_TILT_DEG:
+            add("planar", f"not planar: tilts reach {tilt95:.0f} deg from level (95th percentile of {counted}), "
+                          f"but the {res.model} model assumes level turns: headings off level are wrong; use "
+                          "--model auto for 3-D data")
+        else:
+            add("planar", f"planar data: tilts within {tilt95:.0f} deg of level (95th percentile of {counted}); "
+                          "the 2d model is right near level only", "info")
         if rot["vertical"] < FULL_TURN_DEG:
             add("coverage", f"coverage: incomplete azimuth coverage: the heading turned through "
-                            f"{rot['vertical']:.0f} of 360 deg: {MOTION['vertical']}")
+                            f"{rot['vertical']:.0f} of 360 deg (azimuth of the calibrated horizontal field, "
+                            f"{rot.get('counted', 'quasi-static samples')}): {MOTION['vertical']}")
         zmode = det.get("z_offset")
         zs = det.get("z_heading_deg_per_0.01G_at_30deg")
         if res.model == "note-2d":
@@ -256,7 +273,8 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
     # --- disturbances
     if q["rejected_pct"] > 1.0:
         sev = "warning" if q["rejected_pct"] > 10 else "info"
-        add("disturbed", f"disturbances: {res.rejected} samples ({q['rejected_pct']:.1f} %) rejected: their "
+        add("disturbed", f"disturbances: {res.rejected} sample{'' if res.rejected == 1 else 's'} "
+                         f"({q['rejected_pct']:.1f} %) rejected: their "
                          "field magnitude is off by more than 4.5 standard deviations (a magnet, motor "
                          "current or steel nearby)", sev)
     if res.residual_pct > HIGH_RESIDUAL_PCT:
@@ -318,7 +336,8 @@ def report_lines(q: dict, res) -> list:
     lines.append(f"expected heading error from the calibration: {_fmt(e['level'])} deg level, "
                  f"{_fmt(e['tilt30'])} deg at 30 deg tilt (parameter uncertainty); the field scatter left "
                  f"per sample is worth about {_fmt(e['per_sample_noise'], '{:.1f}')} deg more")
-    lines.append(f"rejected: {q['rejected']} samples ({q['rejected_pct']:.1f} %) as disturbed")
+    lines.append(f"rejected: {q['rejected']} sample{'' if q['rejected'] == 1 else 's'} "
+                 f"({q['rejected_pct']:.1f} %) as disturbed")
     for s in q.get("segment_lines", []):
         lines.append("segments: " + s)
     for s in q["selection"]:
@@ -351,7 +370,9 @@ def refusal_reasons(down: np.ndarray, mag: np.ndarray, static: np.ndarray, plana
         rot["vertical"] = max(rot["vertical"], raw["vertical"])
     out = []
     if planar:
-        within = "" if tilt95_deg is None else f" (within {tilt95_deg:.1f} deg, 95th percentile)"
+        n_static = int(np.count_nonzero(static))
+        counted = f"{n_static} quasi-static samples" if n_static >= 10 else "all samples"
+        within = "" if tilt95_deg is None else f" (within {tilt95_deg:.1f} deg, 95th percentile of {counted})"
         out.append(f"coverage: the tilts stay near level{within}, so no 3-D calibration is determined, and "
                    "a 2-D calibration needs turns about the vertical")
     else:

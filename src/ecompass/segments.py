@@ -72,7 +72,8 @@ class Segment:
 
     def describe(self, k: int) -> str:
         o = "" if self.offset is None else " sphere centre [" + ", ".join(f"{x:+.3f}" for x in self.offset) + "] G"
-        return (f"segment {k}: {self.t_start:.1f}-{self.t_end:.1f} s, {self.samples} samples, "
+        n = f"{self.samples} sample{'' if self.samples == 1 else 's'}"
+        return (f"segment {k}: {self.t_start:.1f}-{self.t_end:.1f} s, {n}, "
                 f"state {'ABCDEFGH'[self.state]}{o}")
 
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from . import io
 from .normalise import Normalised, normalise
 
@@ -127,6 +129,9 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         for rec in chunks:
             yield normalise(rec, inclination_deg=inclination_deg, **fixed)
 
+    from .physical import X_VERTICAL_PITCH_DEG
+
+    x_up = 0
     with stream_writer(output, inputs) as write:
         for part in pieces():
             res = pipeline.compute_heading(part, cal)
@@ -140,5 +145,13 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
             out.rows += len(res.t)
             out.unusable += res.unusable
             out.chunks += 1
+            x_up += int(np.count_nonzero(np.abs(res.pitch_deg) > X_VERTICAL_PITCH_DEG))
             del part, res, columns        # before the next chunk is read
+    from .physical import x_vertical_warning
+
+    w = x_vertical_warning(x_up, out.rows)
+    if w:
+        out.warnings.append(w)
+        if say is not None:
+            say("warning: " + w)
     return out
