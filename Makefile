@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed bench-live fuzz clean chromium
+.PHONY: demo test test-python test-c bench bench-c bench-memory bench-speed bench-live bench-fusion fuzz clean chromium
 .PHONY: bench-readers
 
 # The first run installs for about a minute: say so, step by step, instead of staying silent.
@@ -42,6 +42,11 @@ test-c:
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[bench]'
 	$(PY) bench/accuracy.py
+
+# Heading under motion on BROAD: ecompass fused against VQF, imufusion and the per-sample heading.
+bench-fusion: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[bench]'
+	$(PY) bench/fusion.py
 
 # Peak memory of the fit against the sample count (tracemalloc).
 bench-memory: $(STAMP)

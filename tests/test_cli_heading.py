@@ -51,7 +51,7 @@ def test_heading_without_cal_to_stdout_and_nan_rows(tmp_path):
     r = run_cli("heading", str(p), "--accel-convention", "specific-force", "--mag-units", "gauss", "-o", "-")
     assert r.returncode == 0, r.stderr
     lines = r.stdout.strip().splitlines()
-    assert lines[0] == "t,roll_deg,pitch_deg,heading_deg"
+    assert lines[0] == "t,roll_deg,pitch_deg,heading_deg,qw,qx,qy,qz,mag_disturbed"
     vals = [ln.split(",")[3] for ln in lines[1:]]
     assert float(vals[0]) == pytest.approx(0.0) and vals[1] == "nan" and vals[2] == "nan"
     assert float(vals[3]) == pytest.approx(90.0)

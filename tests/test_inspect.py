@@ -94,7 +94,8 @@ def test_suggested_command_reproduces_the_original_heading(tmp_path, broad, caps
     assert words[:3] == ["ecompass", "calibrate", chip]
     flags = words[3:words.index("-o")]
     assert main(["heading", str(orig), "-o", str(tmp_path / "h0.csv")]) == 0
-    assert main(["heading", chip, *flags, "-o", str(tmp_path / "h1.csv")]) == 0
+    # orig has no gyro: compare the per-sample headings (the chip file's gyro would be fused).
+    assert main(["heading", chip, *flags, "--fusion", "off", "-o", str(tmp_path / "h1.csv")]) == 0
     capsys.readouterr()
     h0 = np.genfromtxt(tmp_path / "h0.csv", delimiter=",", names=True)
     h1 = np.genfromtxt(tmp_path / "h1.csv", delimiter=",", names=True)

@@ -54,6 +54,9 @@ class Calibration:
         Quality report (free-form, JSON-serialisable).
     extra : dict
         Model details (for example the 2-D ``theta`` and ``scale_factor``).
+    segments : dict or None
+        Per-segment calibrations of a log with step changes, with their time
+        spans in that log (see :mod:`ecompass.segment_calibration`).
     """
 
     offset: np.ndarray
@@ -67,9 +70,10 @@ class Calibration:
     extra: dict = field(default_factory=dict)
     created: str = ""
     tool: str = ""
+    segments: dict | None = None
 
     def to_dict(self) -> dict:
-        return {
+        d = {
             "format": FORMAT,
             "version": VERSION,
             "model": self.model,
@@ -86,6 +90,9 @@ class Calibration:
             "created": self.created or datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "tool": self.tool or f"ecompass {__version__}",
         }
+        if self.segments:
+            d["segments"] = _jsonable(self.segments)
+        return d
 
 
 def _jsonable(obj):
@@ -265,7 +272,34 @@ def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
     return Calibration(offset=offset, matrix=matrix, model=str(model), conventions=conv,
                        field_strength=fs, residual_pct=rp, samples=n,
                        quality=d.get("quality") or {}, extra=d.get("details") or {},
-                       created=str(d.get("created", "")), tool=str(d.get("tool", "")))
+                       created=str(d.get("created", "")), tool=str(d.get("tool", "")),
+                       segments=_segments(d.get("segments"), path))
+
+
+def _segments(seg, path):
+    """Validate the optional ``segments`` field (per-segment calibrations and their time spans)."""
+    if seg is None:
+        return None
+    where = f"{path}: field 'segments'"
+    if not isinstance(seg, dict) or not isinstance(seg.get("spans"), list):
+        raise UserError(f"{where} must be an object with a 'spans' list; re-create the file with ecompass calibrate")
+    for key in ("source_rows", "source_duration_s"):
+        if not isinstance(seg.get(key), (int, float)) or isinstance(seg.get(key), bool):
+            raise UserError(f"{where}: '{key}' must be a number")
+    for i, sp in enumerate(seg["spans"]):
+        at = f"{where}: span {i + 1}"
+        if not isinstance(sp, dict):
+            raise UserError(f"{at} must be an object")
+        try:
+            t0, t1 = float(sp["t_start"]), float(sp["t_end"])
+        except (KeyError, TypeError, ValueError):
+            raise UserError(f"{at}: 't_start' and 't_end' must be numbers of seconds") from None
+        if not (math.isfinite(t0) and math.isfinite(t1) and t0 <= t1):
+            raise UserError(f"{at}: 't_start' {t0} must not be after 't_end' {t1}")
+        if sp.get("calibrated"):
+            sp["offset"] = _need(sp, "offset", at, "vec3").tolist()
+            sp["matrix"] = _need(sp, "matrix", at, "mat3").tolist()
+    return seg
 
 
 def _refuse_constant(name: str):

@@ -213,8 +213,13 @@ def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_pa
             "both sensors alike, or calibrate again with these maps")
     q = qa
     conv = dataclasses.replace(cc, accel_axes=format_axes(pa), mag_axes=format_axes(pm), detected={})
+    segs = cal.segments
+    if segs:
+        segs = dict(segs, spans=[dict(s, offset=(q @ np.asarray(s["offset"], float)).tolist(),
+                                      matrix=(q @ np.asarray(s["matrix"], float) @ q.T).tolist())
+                                 if s.get("calibrated") else s for s in segs["spans"]])
     new = dataclasses.replace(cal, offset=q @ np.asarray(cal.offset, float),
-                              matrix=q @ np.asarray(cal.matrix, float) @ q.T, conventions=conv)
+                              matrix=q @ np.asarray(cal.matrix, float) @ q.T, conventions=conv, segments=segs)
     note = (f"{cal_path} was fitted with --accel-axes {cc.accel_axes} --mag-axes {cc.mag_axes}; it is turned "
             f"exactly into --accel-axes {format_axes(pa)} --mag-axes {format_axes(pm)} "
             f"(b' = Q b, M' = Q M Q^T with Q = {format_axes(q)})")

@@ -144,9 +144,12 @@ def check_calibration(norm: Normalised, cal: Calibration, source: str, cal_path:
     """
     from .consistency import check_applied
 
-    mag = apply_calibration(norm.mag, cal.offset, cal.matrix)
-    return check_applied(norm.down, mag, cal, norm.conventions.mag_units, source, cal_path,
-                         mag_raw=norm.mag)
+    from .segment_calibration import calibrated_field
+
+    # Each distortion segment with its own calibration (where the file carries them for this recording).
+    mag, usable, _ = calibrated_field(norm, cal)
+    return check_applied(norm.down[usable], mag[usable], cal, norm.conventions.mag_units, source, cal_path,
+                         mag_raw=norm.mag[usable])
 
 
 @dataclass
@@ -266,6 +269,12 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                       quality=dict(q, residual_before_pct=res.residual_before_pct, rejected=res.rejected),
                       extra=res.details)
     usable_or_refused(cal)
+    from .segment_calibration import describe, fit_segments
+
+    cal.segments = fit_segments(norm, idx, segs, chosen, res, model)
+    if cal.segments:
+        cal.quality["report_lines"] = list(q["report_lines"]) + ["segment calibrations (applied by heading to their own time "
+                                                       "spans): " + line for line in describe(cal.segments)]
     return CalibrationRun(cal, res.residual_before_pct, list(messages or norm.messages), norm, segs, rows, res)
 
 
@@ -400,3 +409,46 @@ def note_figures(norm: Normalised, out_dir: str, rows=None) -> list:
     flip = np.diag([1.0, -1.0, -1.0]) if norm.conventions.frame == "z-up" else np.eye(3)
     data = np.hstack([norm.down[ok] @ flip, norm.mag[ok] @ flip])
     return write_note_figures(data, data, out_dir)
+
+
+def sidecar_gyro(rec, path: str | None, fusion: str = "auto", say=None):
+    """The gyro of ``--gyro FILE`` for the rows of ``rec`` (file units and axes), or None.
+
+    Without ``--gyro``, a ``<name>_gyr.csv`` beside a file with no gyro of
+    its own is named in a note (via ``say``), not used.
+    """
+    from .io.gyro_sidecar import find_sidecar, read_gyro_sidecar
+
+    if path:
+        if rec.gyro is not None and say is not None:
+            say(f"note: --gyro {path} replaces the gyro inside {rec.source}")
+        return read_gyro_sidecar(path, rec.t, rec.has_time)
+    if rec.gyro is None and say is not None and fusion != "off" and rec.source:
+        side = find_sidecar(rec.source)
+        if side:
+            say(f"note: gyro table {side} seen but not used; pass --gyro {side} to fuse it "
+                "(the heading is per sample without it)")
+    return None
+
+
+def sidecar_note(path: str, say) -> None:
+    """Name a ``<name>_gyr.csv`` beside ``path`` that was not given with ``--gyro``."""
+    from .io.gyro_sidecar import find_sidecar
+
+    side = find_sidecar(path)
+    if side:
+        say(f"note: gyro table {side} seen but not used; pass --gyro {side} to fuse it "
+            "(the heading is per sample without it)")
+
+
+def parse_gyro_offset(value):
+    """``--gyro-offset``: ``auto``, ``off`` or seconds."""
+    if value in (None, "auto", "off"):
+        return value or "auto"
+    try:
+        v = float(value)
+    except ValueError:
+        raise UserError(f"--gyro-offset {value!r}: give seconds (for example 0.012), auto or off") from None
+    if not np.isfinite(v) or abs(v) > 5.0:
+        raise UserError(f"--gyro-offset {value!r}: give a finite offset within +-5 s")
+    return v

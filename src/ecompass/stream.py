@@ -53,7 +53,8 @@ class HeadingStream:
 
 def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibration",
                    inclination_deg: float | None = None, declination_deg: float | None = None,
-                   rows: int = CHUNK_ROWS, say=None, inputs: tuple = (), **options) -> HeadingStream:
+                   rows: int = CHUNK_ROWS, say=None, inputs: tuple = (), earth: str = "ned", fusion: str = "auto",
+                   **options) -> HeadingStream:
     """Write roll, pitch and heading for every row of ``path`` to ``output``, chunk by chunk.
 
     Parameters
@@ -76,6 +77,10 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         Called with each note line as soon as it is known (before the long write).
     inputs : tuple of str
         Input paths the output must not overwrite.
+    earth : {"ned", "enu"}
+        Earth frame of the quaternion columns.
+    fusion : {"auto", "off"}
+        Only worded into the notes: this path is the per-sample heading.
     **options
         Convention and reader options (``None`` = not given).
 
@@ -120,6 +125,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
 
     # Hold no chunk longer than its turn: memory is one chunk at a time.
     pending = [norm] + ([] if second is None else [second])
+    several = second is not None
     del first, norm, second
 
     def pieces():
@@ -129,13 +135,21 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         for rec in chunks:
             yield normalise(rec, inclination_deg=inclination_deg, **fixed)
 
+    from .heading_run import run_heading
     from .physical import X_VERTICAL_PITCH_DEG
 
     x_up = 0
-    with stream_writer(output, inputs) as write:
+    refs = None
+    with stream_writer(output, inputs, {"mag_disturbed": 0}) as write:
         for part in pieces():
-            res = pipeline.compute_heading(part, cal)
+            # The disturbance test's references come from the first chunk and are held, like the conventions.
+            res = run_heading(part, None, cal, fusion="off" if fusion == "off" else "auto", earth=earth,
+                              inclination_deg=inclination_deg, references=refs)
             res.time_name = time_name
+            refs = (res.field_ref_g, res.inclination_ref_deg)
+            if out.chunks == 0 and say is not None:
+                for m in res.messages:
+                    say("note: " + m + (" (first chunk)" if several else ""))
             columns = res.columns()
             if declination_deg is not None:
                 from .wmm import true_heading_deg

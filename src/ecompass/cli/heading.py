@@ -1,21 +1,41 @@
-"""``ecompass heading FILE [--cal CAL.json] [--location LAT,LON[,ALT_KM] [--date D]] -o OUT.csv``."""
+"""``ecompass heading FILE [--cal CAL.json] [--fusion auto|vqf|off] [--gyro FILE] [--location ...] -o OUT.csv``."""
 from __future__ import annotations
 
-from .. import calfile, report_pages
+from .. import calfile, heading_run, pipeline, report_pages, wmm
 from ..atomic import check_output
 from ..errors import UserError
 from ..stream import stream_heading
+from ..write_columns import stream_writer
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
 
 def register(sub) -> None:
-    p = sub.add_parser("heading", help="compute roll, pitch and tilt-compensated heading per row",
-                       description="Write t, roll_deg, pitch_deg and heading_deg (compass heading of body +x, "
-                                   "degrees clockwise from magnetic north, [0, 360)) for every row.")
+    p = sub.add_parser("heading", help="compute orientation and tilt-compensated heading per row",
+                       description="Write t, roll_deg, pitch_deg, heading_deg (compass heading of body +x, "
+                                   "degrees clockwise from magnetic north, [0, 360)), qw, qx, qy, qz (body-to-earth "
+                                   "quaternion, Hamilton, scalar first) and mag_disturbed (0/1) for every row. "
+                                   "With a gyro the orientation is fused (VQF); without one it is per sample.")
     p.add_argument("file", help="data file")
     p.add_argument("--cal", metavar="CAL.json", help="calibration file (without it the field is used as it is)")
     p.add_argument("-o", "--output", default="-", metavar="OUT.csv",
                    help="output CSV (default: - for stdout); OUT.parquet writes typed float64 columns instead")
+    f = p.add_argument_group("fusion (gyro-aided orientation)")
+    f.add_argument("--fusion", choices=heading_run.FUSION_CHOICES, default="auto",
+                   help="auto (default): fuse when there is a gyro; vqf: fuse, refuse without a gyro; "
+                        "off: per-sample heading from the accelerometer and magnetometer")
+    f.add_argument("--gyro", metavar="FILE", help="gyro table with the same rows as FILE (header gx,gy,gz, "
+                                                  "optionally t), for example BROAD's <name>_gyr.csv")
+    f.add_argument("--gyro-units", choices=["auto", "rad/s", "deg/s"],
+                   help="gyro units (default: the format's, else detected from the rotation)")
+    f.add_argument("--gyro-axes", metavar="MAP", help="remap gyro columns onto body axes (default: the "
+                                                      "accelerometer's map)")
+    f.add_argument("--gyro-offset", default="auto", metavar="SECONDS|auto|off",
+                   help="gyro time offset to the other sensors, seconds, positive when the gyro lags "
+                        "(default auto: estimated, applied when significant)")
+    f.add_argument("--earth", choices=["ned", "enu"], default="ned", help="earth frame of the quaternion "
+                                                                         "(default ned)")
+    f.add_argument("--filter-mode", choices=["offline", "online"], default="offline",
+                   help="offline (default): VQF forward and backward over the file; online: causal, as live")
     add_location_options(p, "where the data were recorded (degrees, km above the WGS-84 ellipsoid): adds "
                             "true_heading_deg = heading_deg + declination from the World Magnetic Model, and "
                             "resolves --accel-convention auto in the southern hemisphere")
@@ -31,8 +51,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    check_output(args.output, inputs=(args.file, args.cal))
-    check_output(args.report, inputs=(args.file, args.cal, args.output))
+    check_output(args.output, inputs=(args.file, args.cal, args.gyro))
+    check_output(args.report, inputs=(args.file, args.cal, args.output, args.gyro))
     if args.reference and not (args.report or args.plot):
         raise UserError(f"--reference {args.reference}: the reference is drawn in the report; add --report "
                         "REPORT.html or --plot DIR")
@@ -43,14 +63,51 @@ def run(args) -> int:
         say(f"declination {site.declination_deg:+.2f} deg, inclination {site.inclination_deg:+.2f} deg "
             f"at {args.location} on {site.date.isoformat()}, from {site.model}")
     incl = site.inclination_deg if site else None
-    # Chunk by chunk (ecompass.stream): bounded memory for a log of any length.
-    res = stream_heading(args.file, args.output, cal, args.cal or "the calibration", inclination_deg=incl,
-                         declination_deg=site.declination_deg if site else None, say=say,
-                         inputs=(args.file, args.cal), **opts)
-    say(f"{res.rows} rows, {res.unusable} unusable (NaN)" +
-        ("" if args.output == "-" else f"; wrote {args.output}"))
+    decl = site.declination_deg if site else None
+    run = fused_norm = None
+    if heading_run.wants_fusion(args.file, args.fusion, args.gyro, opts):
+        run, fused_norm = _fused(args, cal, opts, incl, decl)
+    else:
+        # Per sample, chunk by chunk (ecompass.stream): bounded memory for a log of any length.
+        if args.fusion != "off":
+            pipeline.sidecar_note(args.file, say)
+        res = stream_heading(args.file, args.output, cal, args.cal or "the calibration", inclination_deg=incl,
+                             declination_deg=decl, say=say, inputs=(args.file, args.cal), earth=args.earth,
+                             fusion=args.fusion, **opts)
+        say(f"{res.rows} rows, {res.unusable} unusable (NaN)" +
+            ("" if args.output == "-" else f"; wrote {args.output}"))
     if args.report or args.plot:
         for line in report_pages.heading_report(args.file, cal, args.cal, opts, incl, args.reference, args.report,
-                                                args.plot, inputs=(args.file, args.cal, args.output)):
+                                                args.plot, inputs=(args.file, args.cal, args.output),
+                                                result=run, norm=fused_norm):
             say(line)
     return 0
+
+
+def _fused(args, cal, opts, incl, decl):
+    """The whole recording at once: the fusion filter runs forward and backward over it."""
+    if cal is None:
+        norm, rec = pipeline.load_normalised(args.file, inclination_deg=incl, **opts)
+        notes, warnings = [], []
+    else:
+        norm, rec, cal, notes = pipeline.load_for_heading(args.file, cal, args.cal, inclination_deg=incl, **opts)
+        warnings = pipeline.check_calibration(norm, cal, args.file, args.cal)
+    for m in norm.messages + notes:
+        say("note: " + m)
+    for w in warnings:
+        say("warning: " + w)
+    gyro = pipeline.sidecar_gyro(rec, args.gyro, args.fusion, say)
+    res = heading_run.run_heading(norm, rec, cal, fusion=args.fusion, earth=args.earth, mode=args.filter_mode,
+                                  gyro=gyro, gyro_units=args.gyro_units, gyro_axes=args.gyro_axes,
+                                  gyro_offset=pipeline.parse_gyro_offset(args.gyro_offset), inclination_deg=incl)
+    for m in res.messages:
+        say("note: " + m)
+    res.time_name = pipeline.time_column(rec)
+    columns = res.columns()
+    if decl is not None:
+        columns["true_heading_deg"] = wmm.true_heading_deg(res.heading_deg, decl)
+    with stream_writer(args.output, (args.file, args.cal, args.gyro), {"mag_disturbed": 0}) as write:
+        write(columns)
+    say(f"{len(res.t)} rows, {res.unusable} unusable (NaN)" +
+        ("" if args.output == "-" else f"; wrote {args.output}"))
+    return res, norm

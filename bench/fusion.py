@@ -1,0 +1,227 @@
+"""Heading under motion: ecompass fused against VQF, imufusion and the per-sample heading.
+
+A script, not a test: ``make bench-fusion`` (or ``python bench/fusion.py``).
+It needs the ``fusion`` extra (``vqf``) and the ``bench`` extra (``imufusion``).
+
+For each BROAD trial in ``../shared/data/broad`` (01: undisturbed; 32: a
+magnet attached 1 cm from the sensor from 38 to 95 s) it scores, side by
+side in one run:
+
+- ecompass fused: ``ecompass calibrate`` on the trial, then ``heading`` with
+  the gyro sidecar (what a user runs: the library calls behind the CLI);
+- offline VQF (``vqf.offlineVQF``) and online VQF (``vqf.VQF``, defaults) on
+  the magnetometer as recorded (or as distorted);
+- x-io Fusion (``imufusion.Ahrs``, README defaults);
+- the per-sample tilt heading (accelerometer + calibrated magnetometer).
+
+Each is scored with BROAD's metric (:mod:`ecompass.orientation_error`): RMS
+heading and total error of the earth-frame error quaternion over the
+``movement`` mask of ``<trial>_truth.csv``. The per-sample heading has only
+a heading (no full orientation from a moving accelerometer that means
+anything), so it is scored as the TRIAD quaternion.
+
+"distorted" adds a seeded hard iron (0.1-0.4 G) and soft iron (10-25 %) to
+the trial's magnetometer, the uncalibrated sensor of every hobby IMU; the
+same distortion is used for every method.
+
+Time: the fusion stage (:func:`ecompass.fuse` on normalised arrays) against
+``vqf.offlineVQF`` on the same samples, best of 3, in the same run; and
+``ecompass heading`` end to end on 10^6 synthetic rows.
+
+Output: a Markdown table on stdout and in ``build/bench/fusion.md``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+DATA = Path(os.environ.get("ECOMPASS_SHARED_DATA", ROOT.parent / "shared" / "data"))
+
+from ecompass import heading_run, pipeline  # noqa: E402
+from ecompass import quaternion as quat  # noqa: E402
+from ecompass.fit import CalibrationRefused  # noqa: E402
+from ecompass.fusion import fuse  # noqa: E402
+from ecompass.normalise import normalise  # noqa: E402
+from ecompass.orientation_error import orientation_error  # noqa: E402
+from ecompass.recording import Recording  # noqa: E402
+
+TRIALS = ["01_undisturbed_slow_rotation_A", "32_disturbed_attached_magnet_1cm"]
+G0 = 9.80665
+
+
+def distortion(seed: int):
+    """Seeded hard iron (Gauss) and soft iron matrix: 0.1-0.4 G offset, 10-25 % scale/shear."""
+    rng = np.random.default_rng(seed)
+    direction = rng.normal(size=3)
+    b = direction / np.linalg.norm(direction) * rng.uniform(0.1, 0.4)
+    a = np.eye(3) + np.diag(rng.uniform(-0.25, 0.25, 3))
+    off = rng.uniform(-0.1, 0.1, (3, 3))
+    a = a + (off + off.T) / 2 * (1 - np.eye(3))
+    return b, a
+
+
+def load(name: str):
+    base = DATA / "broad" / name
+    tab = np.loadtxt(f"{base}.csv", delimiter=",", skiprows=1)
+    gyr = np.loadtxt(f"{base}_gyr.csv", delimiter=",", skiprows=1)[:, 1:]
+    truth = np.loadtxt(f"{base}_truth.csv", delimiter=",", skiprows=1)
+    return tab[:, 0], tab[:, 1:4], tab[:, 4:7], gyr, truth[:, 4:8], truth[:, 9] > 0
+
+
+def ecompass_fused(t, acc, mag, gyr, mode="offline"):
+    """calibrate + heading, as the CLI does them, on arrays."""
+    rec = Recording(t, acc, mag, gyr, source="bench", format="csv")
+    norm = normalise(rec)
+    try:
+        cal = pipeline.calibrate(norm).calibration
+    except CalibrationRefused:
+        cal = None
+    run = heading_run.run_heading(norm, rec, cal, earth="enu", mode=mode)
+    static = heading_run.run_heading(norm, rec, cal, fusion="off", earth="enu")
+    return run, static, cal
+
+
+def imufusion_quat(t, acc, mag, gyr):
+    """x-io Fusion with its README's example settings (gain 0.5, 2000 deg/s, rejections 10 deg, 5 s), to ENU.
+
+    Its earth frame is NWU (the settings' convention did not change the output of 1.3.3 here), turned
+    into ENU by +90 deg about the vertical.
+    """
+    import imufusion
+
+    rate = 1.0 / float(np.median(np.diff(t)))
+    ahrs = imufusion.Ahrs()
+    ahrs.set_settings(imufusion.AhrsSettings(sample_rate=rate, convention=imufusion.CONVENTION_NWU, gain=0.5,
+                                             gyroscope_range=2000.0, acceleration_rejection=10.0,
+                                             magnetic_rejection=10.0, rejection_timeout=5.0))
+    ahrs.set_sample_period(1.0 / rate)
+    q = np.empty((len(t), 4))
+    gd = np.ascontiguousarray(np.degrees(gyr))   # imufusion wants deg/s, g, any field unit
+    a = np.ascontiguousarray(acc)
+    m = np.ascontiguousarray(mag)
+    for k in range(len(t)):
+        ahrs.update(gd[k], a[k], m[k])
+        q[k] = ahrs.get_quaternion()
+    return quat.multiply(quat.from_axis_angle([0, 0, 1], np.pi / 2), q)
+
+
+def score(q, ref, mv):
+    e = orientation_error(q, ref, mv)
+    return e.heading_rms_deg, e.total_rms_deg
+
+
+def run_trial(name, distort_seed=None, with_imufusion=True):
+    import vqf
+
+    t, acc, mag, gyr, ref, mv = load(name)
+    if distort_seed is not None:
+        b, a = distortion(distort_seed)
+        mag = (mag - 0) @ a.T + b
+    ts = float(np.median(np.diff(t)))
+    acc_ms = np.ascontiguousarray(acc * G0)
+    g = np.ascontiguousarray(gyr)
+    m = np.ascontiguousarray(mag)
+    rows = {}
+    run, static, cal = ecompass_fused(t, acc, mag, gyr)
+    rows["ecompass fused (offline VQF core)"] = score(run.q, ref, mv) + (100 * np.mean(run.mag_disturbed),)
+    run_on, _, _ = ecompass_fused(t, acc, mag, gyr, mode="online")
+    rows["ecompass fused (online VQF core)"] = score(run_on.q, ref, mv) + (100 * np.mean(run_on.mag_disturbed),)
+    o = vqf.offlineVQF(g, acc_ms, m, ts)
+    rows["offline VQF"] = score(o["quat9D"], ref, mv) + (100 * np.mean(o["magDistDetected"]),)
+    on = vqf.VQF(ts).updateBatch(g, acc_ms, m)
+    rows["online VQF"] = score(on["quat9D"], ref, mv) + (100 * np.mean(on["magDistDetected"]),)
+    if with_imufusion:
+        rows["imufusion (README defaults)"] = score(imufusion_quat(t, acc, mag, gyr), ref, mv) + (float("nan"),)
+    rows["per-sample tilt heading"] = score(static.q, ref, mv) + (100 * np.mean(static.mag_disturbed),)
+    segs = len((cal.quality or {}).get("segments", [])) if cal is not None else 0
+    return rows, segs
+
+
+def timing(name):
+    import vqf
+
+    t, acc, mag, gyr, _, _ = load(name)
+    rec = Recording(t, acc, mag, gyr, source="bench", format="csv")
+    norm = normalise(rec)
+    ts = float(np.median(np.diff(t)))
+    best_e, best_v = np.inf, np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        fuse(norm.t, norm.down, norm.mag, norm.gyro, earth="ned")
+        t1 = time.perf_counter()
+        vqf.offlineVQF(np.ascontiguousarray(gyr), np.ascontiguousarray(acc * G0), np.ascontiguousarray(mag), ts)
+        t2 = time.perf_counter()
+        best_e, best_v = min(best_e, t1 - t0), min(best_v, t2 - t1)
+    return len(t), best_e, best_v
+
+
+def end_to_end(n=1_000_000):
+    """``ecompass heading`` on n synthetic rows with a gyro column (seconds, wall clock)."""
+    out = ROOT / "build" / "bench"
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "fusion_1e6.csv"
+    if not path.exists():
+        rng = np.random.default_rng(1)
+        t = np.arange(n) * 0.004
+        yaw = 0.5 * t
+        acc = np.column_stack([np.zeros(n), np.zeros(n), np.ones(n)]) + rng.normal(0, 0.002, (n, 3))
+        mag = np.column_stack([0.2 * np.sin(yaw), 0.2 * np.cos(yaw), -0.4 * np.ones(n)]) + rng.normal(0, 0.001, (n, 3))
+        gyr = np.column_stack([np.zeros(n), np.zeros(n), -0.5 * np.ones(n)]) + rng.normal(0, 0.002, (n, 3))
+        np.savetxt(path, np.column_stack([t, acc, mag, gyr]), delimiter=",", fmt="%.6f",
+                   header="t,ax,ay,az,mx,my,mz,gx,gy,gz", comments="")
+    exe = Path(sys.executable).parent / "ecompass"
+    t0 = time.perf_counter()
+    subprocess.run([str(exe), "heading", str(path), "-o", str(out / "fusion_1e6_heading.csv")], check=True,
+                   stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=7, help="seed of the added hard and soft iron")
+    ap.add_argument("--no-imufusion", action="store_true", help="skip imufusion (slow Python loop)")
+    ap.add_argument("--no-e2e", action="store_true", help="skip the 10^6-row end-to-end run")
+    args = ap.parse_args(argv)
+    lines = ["| trial | magnetometer | method | heading RMSE (deg) | total RMSE (deg) | flagged disturbed % |",
+             "|---|---|---|---|---|---|"]
+    summary = {}
+    for k, name in enumerate(TRIALS):
+        for form, seed in (("as recorded", None), ("distorted", args.seed + k)):
+            rows, segs = run_trial(name, seed, not args.no_imufusion)
+            for method, (h, tot, dist) in rows.items():
+                lines.append(f"| {name[:2]} | {form} | {method} | {h:.2f} | {tot:.2f} | "
+                             f"{'' if not np.isfinite(dist) else f'{dist:.1f}'} |")
+                summary[(name, form, method)] = h
+            print(f"{name} {form}: done (calibration segments: {segs})", file=sys.stderr)
+    lines.append("")
+    lines.append("| trial | ecompass / offline VQF (as recorded) | ecompass distorted / as recorded |")
+    lines.append("|---|---|---|")
+    for name in TRIALS:
+        e = summary[(name, "as recorded", "ecompass fused (offline VQF core)")]
+        v = summary[(name, "as recorded", "offline VQF")]
+        d = summary[(name, "distorted", "ecompass fused (offline VQF core)")]
+        lines.append(f"| {name[:2]} | {e / v:.2f} | {d / e:.2f} |")
+    lines.append("")
+    n, te, tv = timing(TRIALS[0])
+    lines.append(f"fusion stage on {n} samples (best of 3): ecompass.fuse {1000 * te:.1f} ms, "
+                 f"vqf.offlineVQF {1000 * tv:.1f} ms, ratio {te / tv:.2f}")
+    if not args.no_e2e:
+        lines.append(f"ecompass heading end to end, 10^6 rows with a gyro column (CSV in, CSV out): "
+                     f"{end_to_end():.1f} s")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    out = ROOT / "build" / "bench"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "fusion.md").write_text(text)
+
+
+if __name__ == "__main__":
+    main()

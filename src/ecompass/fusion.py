@@ -1,0 +1,359 @@
+"""Gyro-aided orientation: VQF fed with ecompass's normalised, calibrated sensors.
+
+VQF (Laidig and Seel, *Information Fusion* 91:187-204, 2023; the ``vqf``
+package, MIT) is the filter. What this module adds is what VQF assumes:
+body axes, units and signs already normalised, a calibrated magnetometer
+(per distortion segment, done by the caller), magnetometer samples given
+only where they are new (mixed-rate logs run at the IMU rate), samples
+without a usable calibration withheld, and disturbance flags from the
+calibration's own field strength and inclination next to VQF's rejection.
+
+``offline`` (the default for files) runs ``vqf.offlineVQF``, forward and
+backward over the whole recording; ``online`` runs the causal ``vqf.VQF``
+(what a stream needs, see :class:`OnlineFusion`).
+
+Outputs are body-to-earth Hamilton quaternions, scalar first
+(:mod:`ecompass.quaternion`), in NED or ENU.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import quaternion as quat
+from .conventions import STANDARD_GRAVITY
+from .errors import UserError
+from .heading import heading_deg as static_heading_deg
+from .heading import roll_pitch_deg
+
+#: A magnetometer sample is disturbed when ``|m|`` is this fraction away from the
+#: calibration's field strength (the same default as VQF's ``magNormTh``) ...
+NORM_TOLERANCE = 0.10
+#: ... or its dip angle this far (degrees) from the inclination (VQF's ``magDipTh``).
+DIP_TOLERANCE_DEG = 10.0
+#: Shortest disturbed span reported on its own, seconds (shorter gaps are merged).
+MERGE_GAP_S = 0.25
+MODES = ("offline", "online")
+
+
+def _vqf():
+    try:
+        import vqf
+    except ImportError:
+        raise UserError("--fusion vqf needs the vqf package; pip install 'ecompass[fusion]' "
+                        "(or use --fusion off for the per-sample heading)") from None
+    return vqf
+
+
+@dataclass
+class FusionResult:
+    """Fused orientation at the recording's rows.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    roll_deg, pitch_deg, heading_deg : numpy.ndarray, shape (N,)
+        Degrees; heading of body +x clockwise from magnetic north, [0, 360).
+    q : numpy.ndarray, shape (N, 4)
+        Body-to-earth quaternion, Hamilton, scalar first, in ``earth``.
+    mag_disturbed : numpy.ndarray of bool, shape (N,)
+        Magnetometer judged disturbed: ``own_disturbed | vqf_disturbed | ~mag_usable``.
+    own_disturbed : numpy.ndarray of bool
+        ``|m|`` or the dip angle outside the tolerances around the reference field.
+    vqf_disturbed : numpy.ndarray of bool
+        VQF's magnetic disturbance detection state.
+    mag_usable : numpy.ndarray of bool
+        Samples whose magnetometer had a calibration and was given to the filter.
+    static_heading_deg : numpy.ndarray, shape (N,)
+        The per-sample (accelerometer + magnetometer) heading of the same
+        calibrated samples, for comparison.
+    field_ref_g, inclination_ref_deg : float
+        Reference field strength (Gauss) and inclination (degrees, down positive)
+        the own disturbance test used, and where each came from (``references``).
+    earth : str
+    method : str
+        ``vqf-offline`` or ``vqf-online``.
+    rate_hz : float
+        Rate the filter ran at.
+    gyro_bias : numpy.ndarray, shape (N, 3)
+        VQF's gyro bias estimate, rad/s.
+    messages : list of str
+    """
+
+    t: np.ndarray
+    roll_deg: np.ndarray
+    pitch_deg: np.ndarray
+    heading_deg: np.ndarray
+    q: np.ndarray
+    mag_disturbed: np.ndarray
+    own_disturbed: np.ndarray
+    vqf_disturbed: np.ndarray
+    mag_usable: np.ndarray
+    static_heading_deg: np.ndarray
+    field_ref_g: float
+    inclination_ref_deg: float
+    earth: str
+    method: str
+    rate_hz: float
+    gyro_bias: np.ndarray
+    references: dict = field(default_factory=dict)
+    messages: list = field(default_factory=list)
+
+    @property
+    def unusable(self) -> int:
+        """Rows without a heading (NaN)."""
+        return int((~np.isfinite(self.heading_deg)).sum())
+
+    @property
+    def disturbed_fraction(self) -> float:
+        return float(np.mean(self.mag_disturbed)) if len(self.t) else 0.0
+
+    def disturbed_spans(self) -> list:
+        """``[(t_start, t_end), ...]`` seconds of the disturbed runs (gaps < MERGE_GAP_S merged)."""
+        return spans(self.t, self.mag_disturbed)
+
+    def columns(self) -> dict:
+        """The ``heading`` output columns, in order."""
+        return {"t": self.t, "roll_deg": self.roll_deg, "pitch_deg": self.pitch_deg,
+                "heading_deg": self.heading_deg, "qw": self.q[:, 0], "qx": self.q[:, 1],
+                "qy": self.q[:, 2], "qz": self.q[:, 3], "mag_disturbed": self.mag_disturbed.astype(float)}
+
+
+def spans(t: np.ndarray, flag: np.ndarray, merge_gap_s: float = MERGE_GAP_S) -> list:
+    """Time spans ``[(t0, t1), ...]`` (seconds) where ``flag`` is true, merging gaps shorter than ``merge_gap_s``."""
+    flag = np.asarray(flag, bool)
+    if not flag.any():
+        return []
+    d = np.diff(np.concatenate([[0], flag.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
+    out = []
+    for a, b in zip(starts, stops):
+        if out and t[a] - out[-1][1] < merge_gap_s:
+            out[-1][1] = float(t[b])
+        else:
+            out.append([float(t[a]), float(t[b])])
+    return [tuple(s) for s in out]
+
+
+def dip_deg(down_unit: np.ndarray, mag: np.ndarray) -> np.ndarray:
+    """Dip angle of the field below the horizontal, degrees (positive down).
+
+    Parameters
+    ----------
+    down_unit : numpy.ndarray, shape (N, 3)
+        Unit gravity direction, body axes.
+    mag : numpy.ndarray, shape (N, 3)
+        Field, body axes, any unit.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.einsum("ij,ij->i", down_unit, mag) / np.linalg.norm(mag, axis=1)
+    return np.degrees(np.arcsin(np.clip(s, -1.0, 1.0)))
+
+
+def sample_time(t: np.ndarray, what: str = "the data") -> float:
+    """The sampling interval of ``t`` (median step, seconds); refuses non-increasing time."""
+    dt = np.diff(np.asarray(t, float))
+    dt = dt[np.isfinite(dt)]
+    if dt.size == 0 or not np.median(dt) > 0:
+        raise UserError(f"{what}: the time column does not increase; fusion needs time stamps "
+                        "(seconds) on every row")
+    return float(np.median(dt))
+
+
+def _clean(x: np.ndarray) -> np.ndarray:
+    # VQF skips an all-zero accelerometer or magnetometer sample; NaN would poison its state.
+    x = np.array(x, float)
+    x[~np.all(np.isfinite(x), axis=1)] = 0.0
+    return np.ascontiguousarray(x)
+
+
+def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame: str = "z-down",
+         field_strength: float | None = None, inclination_deg: float | None = None,
+         mag_usable=None, imu=None, params: dict | None = None) -> FusionResult:
+    """Fuse gyro, accelerometer and calibrated magnetometer with VQF.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Times of the magnetometer rows, seconds.
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction in body axes (the accelerometer with its sign made
+        "down"), g.
+    mag : numpy.ndarray, shape (N, 3)
+        *Calibrated* field in body axes, Gauss.
+    gyro : numpy.ndarray, shape (N, 3) or None
+        Body rates in rad/s, same rows (ignored when ``imu`` is given).
+    earth : {"ned", "enu"}
+        Earth frame of the output quaternion.
+    mode : {"offline", "online"}
+        ``vqf.offlineVQF`` (forward and backward) or the causal ``vqf.VQF``.
+    frame : {"z-down", "z-up"}
+        Which way body z points when level (roll and pitch only).
+    field_strength : float, optional
+        Reference field strength, Gauss (the calibration's); default the
+        median ``|m|`` of the usable samples.
+    inclination_deg : float, optional
+        Reference inclination, degrees, positive down; default the median dip.
+    mag_usable : numpy.ndarray of bool, shape (N,), optional
+        False where the magnetometer has no usable calibration: those samples
+        are flagged disturbed; the online filter does not get them, the
+        offline one gets them as given (pass the raw field there) for its own
+        disturbance rejection, since ``offlineVQF`` has no way to skip a sample.
+    imu : tuple (t_imu, down_imu, gyro_imu), optional
+        The IMU at its own rate (seconds; g, gravity direction; rad/s), body
+        axes. The filter then runs at this rate and gets each magnetometer
+        sample once, at the first IMU sample not before it.
+    params : dict, optional
+        VQF parameters to override (``tauMag`` is in seconds of magnetometer time).
+
+    Returns
+    -------
+    FusionResult
+    """
+    if earth not in quat.EARTH_FRAMES:
+        raise UserError(f"--earth {earth!r}: use ned or enu")
+    if mode not in MODES:
+        raise ValueError(f"mode {mode!r}: use offline or online")
+    vqf = _vqf()
+    t = np.asarray(t, float)
+    down = np.asarray(down, float)
+    mag = np.asarray(mag, float)
+    n = len(t)
+    usable = np.ones(n, bool) if mag_usable is None else np.asarray(mag_usable, bool).copy()
+    with np.errstate(invalid="ignore"):
+        usable &= np.all(np.isfinite(mag), axis=1) & (np.linalg.norm(mag, axis=1) > 0)
+    params = dict(params or {})
+    messages = []
+
+    finite = np.all(np.isfinite(mag), axis=1)
+    if imu is not None:
+        t_f, down_f, gyro_f = (np.asarray(x, float) for x in imu)
+        ts = sample_time(t_f, "the IMU stream")
+        ts_mag = sample_time(t, "the magnetometer")
+        messages.append(f"fusion: ran at the IMU rate, {1 / ts:.0f} Hz, with the magnetometer's "
+                        f"{1 / ts_mag:.0f} Hz samples " + ("held until the next one" if mode == "offline"
+                                                           else "given as they arrive"))
+    else:
+        if gyro is None:
+            raise UserError("fusion needs a gyro; give --gyro FILE or use --fusion off")
+        t_f, down_f, gyro_f = t, down, np.asarray(gyro, float)
+        ts = ts_mag = sample_time(t)
+    if mode == "online":
+        # The online filter skips an all-zero sample: each magnetometer sample goes in once, at the
+        # first IMU sample at or after it; withheld samples are not given at all.
+        k = np.searchsorted(t_f, t, side="left")
+        give = (k < len(t_f)) & usable
+        mag_f = np.zeros((len(t_f), 3))
+        mag_f[k[give]] = mag[give]
+    else:
+        # offlineVQF does not skip zeros (they pull the heading to the gyro-only one): hold the last
+        # finite sample instead. Samples without a calibration go in as they are (the caller passes the
+        # raw field there), for VQF's own rejection, and are flagged below.
+        src = np.flatnonzero(finite)
+        if src.size == 0:
+            mag_f = np.zeros((len(t_f), 3))
+        else:
+            j = np.clip(np.searchsorted(t[src], t_f, side="right") - 1, 0, src.size - 1)
+            mag_f = mag[src[j]]
+    acc_f = _clean(-down_f * STANDARD_GRAVITY)   # VQF wants specific force, m/s^2
+    gyr_f = np.array(gyro_f, float)
+    gyr_f[~np.all(np.isfinite(gyr_f), axis=1)] = 0.0
+    gyr_f = np.ascontiguousarray(gyr_f)
+    mag_f = _clean(mag_f)
+
+    if mode == "offline":
+        out = vqf.offlineVQF(gyr_f, acc_f, mag_f, ts, params)
+    else:
+        out = vqf.VQF(ts, -1.0, ts_mag, **params).updateBatch(gyr_f, acc_f, mag_f)
+    q_enu = quat.normalise(out["quat9D"])
+    dist_f = np.asarray(out["magDistDetected"], bool)
+    bias_f = np.asarray(out["bias"], float)
+    if imu is not None:
+        q_enu = quat.interpolate(t_f, q_enu, t)
+        idx = np.clip(np.searchsorted(t_f, t, side="left"), 0, len(t_f) - 1)
+        dist, bias = dist_f[idx], bias_f[idx]
+    else:
+        dist, bias = dist_f, bias_f
+    q = quat.to_earth(q_enu, earth)
+
+    d_body = quat.down_in_body(q, earth)
+    roll, pitch = roll_pitch_deg(d_body, frame)
+    head = quat.heading_deg(q, earth)
+
+    # Own disturbance test: the calibrated field against the calibration's field and inclination.
+    refs = {}
+    norm_m = np.linalg.norm(mag, axis=1)
+    dips = dip_deg(d_body, mag)
+    if field_strength is not None and np.isfinite(field_strength) and field_strength > 0:
+        f_ref, refs["field"] = float(field_strength), "calibration"
+    else:
+        f_ref, refs["field"] = float(np.median(norm_m[usable])) if usable.any() else float("nan"), "median |m|"
+    if inclination_deg is not None and np.isfinite(inclination_deg):
+        i_ref, refs["inclination"] = float(inclination_deg), "given"
+    else:
+        i_ref = float(np.median(dips[usable])) if usable.any() else float("nan")
+        refs["inclination"] = "median dip of the fused data"
+    with np.errstate(invalid="ignore"):
+        own = (np.abs(norm_m / f_ref - 1.0) > NORM_TOLERANCE) | (np.abs(dips - i_ref) > DIP_TOLERANCE_DEG)
+    own &= usable
+    if dist.mean() > 0.95 and own.mean() < 0.05:
+        # VQF flags everything until it accepts a field reference, which needs fast turns
+        # (magNewMinGyr, 20 deg/s, for magNewTime, 20 s): its state then says nothing.
+        messages.append(f"VQF's disturbance state is set on {100 * dist.mean():.0f} % of samples: it never "
+                        "accepted a field reference (the recording does not turn fast enough for long enough); "
+                        "mag_disturbed uses the calibration's field and dip test alone")
+        dist = np.zeros_like(dist)
+    disturbed = own | dist | ~usable
+
+    static = static_heading_deg(down, mag)
+    return FusionResult(t, roll, pitch, head, q, disturbed, own, dist, usable, static, f_ref, i_ref, earth,
+                        "vqf-" + mode, 1.0 / ts, bias, refs, messages)
+
+
+class OnlineFusion:
+    """Causal fusion, one sample at a time (for live streams).
+
+    Parameters
+    ----------
+    ts : float
+        Gyro (and accelerometer) sampling interval, seconds.
+    ts_mag : float, optional
+        Magnetometer sampling interval, seconds (default ``ts``).
+    earth : {"ned", "enu"}
+    frame : {"z-down", "z-up"}
+
+    Notes
+    -----
+    Give :meth:`update` the normalised body-frame sensors (gravity direction
+    in g, rad/s, calibrated Gauss); pass ``mag=None`` when there is no new
+    magnetometer sample.
+    """
+
+    def __init__(self, ts: float, ts_mag: float | None = None, earth: str = "ned", frame: str = "z-down",
+                 **params):
+        vqf = _vqf()
+        if earth not in quat.EARTH_FRAMES:
+            raise UserError(f"--earth {earth!r}: use ned or enu")
+        self.earth, self.frame = earth, frame
+        self._f = vqf.VQF(ts, -1.0, ts_mag if ts_mag else -1.0, **params)
+
+    def update(self, down, gyro, mag=None):
+        """Feed one sample; returns ``(q, heading_deg, mag_disturbed)`` (q body-to-earth, scalar first).
+
+        Parameters
+        ----------
+        down : array_like, shape (3,)
+            Gravity direction, body axes, g.
+        gyro : array_like, shape (3,)
+            Body rates, rad/s.
+        mag : array_like, shape (3,), optional
+            Calibrated field, body axes, Gauss; None when there is no new sample.
+        """
+        self._f.updateGyr(np.ascontiguousarray(gyro, float))
+        self._f.updateAcc(np.ascontiguousarray(-np.asarray(down, float) * STANDARD_GRAVITY))
+        if mag is not None and np.all(np.isfinite(mag)):
+            self._f.updateMag(np.ascontiguousarray(mag, float))
+        q = quat.to_earth(np.asarray(self._f.getQuat9D()), self.earth)
+        return q, float(quat.heading_deg(q[None], self.earth)[0]), bool(self._f.getMagDistDetected())

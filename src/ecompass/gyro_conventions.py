@@ -1,0 +1,327 @@
+"""Gyro conventions: units, axes and handedness, and the time offset, from the data.
+
+The accelerometer and the calibrated magnetometer give the orientation
+sample by sample (the static compass, :func:`ecompass.quaternion.from_triad`).
+Between two samples ``L`` apart its change is a rotation whose vector, in
+body axes, equals the integrated body rate ``∫ω dt``. Comparing the two:
+
+- the ratio of their lengths is the gyro's unit (1 for rad/s, pi/180 for deg/s);
+- the best signed permutation taking one onto the other is the gyro's axis
+  map relative to the accelerometer (a reflection means the handedness differs);
+- the lag that best aligns the rate series is the gyro's time offset.
+
+Only windows where the accelerometer reads about 1 g at both ends are used
+(linear acceleration corrupts the static orientation), with a clear rotation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import permutations, product
+
+import numpy as np
+
+from .quaternion import from_triad
+
+UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
+#: Window between the two static orientations compared, seconds.
+WINDOW_S = 0.5
+#: Accelerometer magnitude tolerance for a usable end of a window, g.
+ACCEL_TOL_G = 0.1
+#: Field strength tolerance (fraction of the median) for a usable end of a window.
+MAG_TOL = 0.1
+#: Rotation of a window (degrees) to be used: big enough above noise, small enough for the rotation vector.
+MIN_TURN_DEG, MAX_TURN_DEG = 15.0, 90.0
+MIN_WINDOWS = 30
+#: Window of the static rate compared with the gyro for the offset, seconds.
+OFFSET_WINDOW_S = 0.1
+#: Lags searched for the gyro time offset, seconds.
+MAX_OFFSET_S = 0.25
+#: Offsets smaller than this (seconds, and than two samples) are not applied: on BROAD, with
+#: synchronised sensors, the estimate scatters by about 10 ms.
+SIGNIFICANT_OFFSET_S = 0.02
+
+
+@dataclass
+class GyroConventions:
+    """What was found (or given) about the gyro.
+
+    Attributes
+    ----------
+    units : str
+        ``rad/s`` or ``deg/s``.
+    scale_observed : float or None
+        Median ratio of static rotation to integrated gyro, radians per file unit.
+    axes_found : str or None
+        Signed permutation taking the gyro (as mapped) onto the static
+        rotation; ``x,y,z`` when they agree.
+    handedness_ok : bool or None
+    offset_s : float or None
+        Estimated gyro time offset, seconds (positive: the gyro lags).
+    offset_applied : bool
+    windows : int
+        Windows compared.
+    messages : list of str
+    """
+
+    units: str
+    scale_observed: float | None = None
+    axes_found: str | None = None
+    handedness_ok: bool | None = None
+    offset_s: float | None = None
+    offset_applied: bool = False
+    windows: int = 0
+    messages: list = field(default_factory=list)
+
+
+def _rotvec(r: np.ndarray) -> np.ndarray:
+    """Rotation vectors (radians) of rotation matrices (M, 3, 3)."""
+    c = np.clip((np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    ang = np.arccos(c)
+    v = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], 1) / 2.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        k = np.where(ang > 1e-9, ang / np.sin(np.maximum(ang, 1e-12)), 1.0)
+    return v * k[:, None]
+
+
+def _matrices(down, mag):
+    from .quaternion import rotate
+
+    q = from_triad(down, mag, "ned")
+    # earth-from-body matrix: columns are the body axes in earth coordinates.
+    eye = np.eye(3)
+    return np.stack([rotate(q, eye[j]) for j in range(3)], axis=2)
+
+
+def _steady(r, down, mag):
+    """Samples whose static orientation can be trusted: about 1 g, and the field near its usual strength."""
+    norm_m = np.linalg.norm(mag, axis=1)
+    fin = np.isfinite(norm_m)
+    med = float(np.median(norm_m[fin])) if fin.any() else np.nan
+    with np.errstate(invalid="ignore"):
+        return (np.all(np.isfinite(r), axis=(1, 2)) & (np.abs(np.linalg.norm(down, axis=1) - 1.0) < ACCEL_TOL_G)
+                & (np.abs(norm_m / med - 1.0) < MAG_TOL))
+
+
+def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S):
+    """Pairs (static rotation vector, integrated gyro) over windows, body axes.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, g.
+    mag : numpy.ndarray, shape (N, 3)
+        Calibrated field, Gauss.
+    gyro : numpy.ndarray, shape (N, 3)
+        Body rates in the file's units.
+
+    Returns
+    -------
+    theta, gint : numpy.ndarray, shape (M, 3)
+        Radians, and file units times seconds.
+    """
+    t = np.asarray(t, float)
+    n = len(t)
+    ts = float(np.median(np.diff(t))) if n > 1 else 0.0
+    if n < 3 or not ts > 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    lag = max(1, int(round(window_s / ts)))
+    r = _matrices(down, mag)
+    ok = _steady(r, down, mag)
+    a = np.arange(0, n - lag, max(1, lag // 2))
+    b = a + lag
+    a, b = a[ok[a] & ok[b]], b[ok[a] & ok[b]]
+    rel = np.einsum("mji,mjk->mik", r[a], r[b])      # R_a^T R_b: body_a from body_b
+    theta = _rotvec(rel)
+    g = np.nan_to_num(np.asarray(gyro, float))
+    # Trapezoidal integral of the rate over each window.
+    cum = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(t)[:, None], axis=0)])
+    gint = cum[b] - cum[a]
+    turn = np.degrees(np.linalg.norm(theta, axis=1))
+    keep = (turn > MIN_TURN_DEG) & (turn < MAX_TURN_DEG) & (np.linalg.norm(gint, axis=1) > 0)
+    return theta[keep], gint[keep]
+
+
+def _signed_perms():
+    for perm in permutations(range(3)):
+        for signs in product((1.0, -1.0), repeat=3):
+            p = np.zeros((3, 3))
+            p[range(3), perm] = signs
+            yield p
+
+
+def axes_string(p: np.ndarray) -> str:
+    """A signed permutation matrix as an axis map such as ``y,x,-z`` (body = P @ file)."""
+    out = []
+    for i in range(3):
+        j = int(np.argmax(np.abs(p[i])))
+        out.append(("-" if p[i, j] < 0 else "") + "xyz"[j])
+    return ",".join(out)
+
+
+def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str = "x,y,z",
+                 offset: str | float | None = "auto") -> tuple[np.ndarray, GyroConventions]:
+    """Units, axes check and time offset of a body-axis gyro; returns it in rad/s.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, body axes, g.
+    mag : numpy.ndarray, shape (N, 3)
+        Calibrated field, body axes, Gauss.
+    gyro : numpy.ndarray, shape (N, 3)
+        Gyro after its axis map, in the file's units.
+    units : {"auto", "rad/s", "deg/s"} or None
+        Given units (``None``/``"auto"``: detect).
+    axes_map : str
+        The gyro axis map in use (named in messages).
+    offset : "auto", "off" or float
+        Gyro time offset in seconds (positive: the gyro lags), ``auto`` to
+        estimate and apply when significant, ``off`` to leave the gyro as it is.
+
+    Returns
+    -------
+    gyro_rad_s : numpy.ndarray, shape (N, 3)
+    conventions : GyroConventions
+    """
+    from .errors import UserError
+
+    gyro = np.asarray(gyro, float)
+    theta, gint = static_rotations(t, down, mag, gyro)
+    m = len(theta)
+    info = GyroConventions(units="rad/s", windows=m)
+    enough = m >= MIN_WINDOWS
+    if enough:
+        s = float(np.median(np.linalg.norm(theta, axis=1) / np.linalg.norm(gint, axis=1)))
+        info.scale_observed = s
+    if units in (None, "auto"):
+        if enough:
+            best = min(UNITS, key=lambda u: abs(np.log(info.scale_observed / UNITS[u])))
+            info.units = best
+            far = abs(np.log(info.scale_observed / UNITS[best])) > np.log(1.5)
+            info.messages.append(
+                f"gyro-units: detected {best} (the integrated rate times {info.scale_observed:.4g} matches the "
+                f"accelerometer/magnetometer rotation over {m} windows"
+                + ("; that is not close to either unit: check the gyro scale" if far else "")
+                + "); override with --gyro-units rad/s|deg/s")
+        else:
+            p99 = float(np.nanpercentile(np.linalg.norm(gyro, axis=1), 99)) if len(gyro) else 0.0
+            info.units = "deg/s" if p99 > 20.0 else "rad/s"
+            info.messages.append(f"gyro-units: assumed {info.units} from the magnitude only (99th percentile "
+                                 f"{p99:.3g}); the data turn too little to compare with the accelerometer and "
+                                 "magnetometer; override with --gyro-units rad/s|deg/s")
+    else:
+        if units not in UNITS:
+            raise UserError(f"--gyro-units {units!r}: use rad/s or deg/s")
+        info.units = units
+        if enough and abs(np.log(info.scale_observed / UNITS[units])) > np.log(3.0):
+            other = min(UNITS, key=lambda u: abs(np.log(info.scale_observed / UNITS[u])))
+            info.messages.append(f"warning: --gyro-units {units} disagrees with the data: the rotation seen by "
+                                 f"the accelerometer and magnetometer fits {other}")
+    k = UNITS[info.units]
+    g = gyro * k
+
+    if enough:
+        a, *_ = np.linalg.lstsq(gint * k, theta, rcond=None)   # theta ≈ gint @ A, A ≈ I when the axes agree
+        scores = [(float(np.trace(p.T @ a.T)), p) for p in _signed_perms()]
+        score, p = max(scores, key=lambda sp: sp[0])
+        info.axes_found = axes_string(p)
+        info.handedness_ok = bool(np.linalg.det(p) > 0)
+        ident = float(np.trace(a))
+        if info.axes_found != "x,y,z" and score > 2.0 and ident < 0.5 * score:
+            from .conventions import parse_axes
+
+            suggest = axes_string(p @ parse_axes(axes_map))
+            why = ("a reflection: the gyro's frame has the other handedness" if not info.handedness_ok
+                   else "a rotation of the axes")
+            raise UserError(f"--gyro-axes {axes_map}: the gyro disagrees with the accelerometer and magnetometer: "
+                            f"their rotation matches the gyro mapped by {info.axes_found} ({why}, "
+                            f"over {m} windows); pass --gyro-axes {suggest}")
+        info.messages.append(f"gyro-axes: {axes_map} (checked: the gyro turns as the accelerometer and "
+                             f"magnetometer do, right-handed, over {m} windows)")
+
+    if offset not in (None, "off"):
+        if offset == "auto":
+            if enough:
+                tau = estimate_offset(t, down, mag, g)
+                info.offset_s = tau
+                ts = float(np.median(np.diff(t)))
+                info.offset_applied = tau is not None and abs(tau) >= max(SIGNIFICANT_OFFSET_S, 2 * ts)
+                if tau is not None:
+                    info.messages.append(f"gyro time offset: {tau * 1000:+.1f} ms estimated from the rate series "
+                                         + ("(applied)" if info.offset_applied else
+                                            f"(below {max(SIGNIFICANT_OFFSET_S, 2 * ts) * 1000:.0f} ms: not applied)")
+                                         + "; override with --gyro-offset SECONDS|off")
+        else:
+            info.offset_s = float(offset)
+            info.offset_applied = info.offset_s != 0.0
+        if info.offset_applied:
+            g = shift(t, g, info.offset_s)
+    return g, info
+
+
+def shift(t, x, tau):
+    """``x`` resampled at ``t + tau`` (seconds), by linear interpolation, ends held."""
+    return np.stack([np.interp(np.asarray(t) + tau, t, x[:, j]) for j in range(x.shape[1])], axis=1)
+
+
+def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S) -> float | None:
+    """Gyro time offset (seconds, positive: the gyro lags) that best aligns it with the static rotation rate.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    down, mag : numpy.ndarray, shape (N, 3)
+        Gravity direction (g) and calibrated field (Gauss), body axes.
+    gyro_rad_s : numpy.ndarray, shape (N, 3)
+        Body rates, rad/s.
+    max_offset_s : float
+        Largest offset searched, seconds.
+
+    Returns
+    -------
+    float or None
+        None when the data do not turn enough to tell.
+    """
+    t = np.asarray(t, float)
+    ts = float(np.median(np.diff(t)))
+    h = max(1, int(round(0.5 * OFFSET_WINDOW_S / ts)))
+    r = _matrices(down, mag)
+    n = len(t)
+    ok = _steady(r, down, mag)
+    c = np.arange(h, n - h)
+    good = ok[c - h] & ok[c + h]
+    c = c[good]
+    w_obs = _rotvec(np.einsum("mji,mjk->mik", r[c - h], r[c + h])) / (t[c + h] - t[c - h])[:, None]
+    speed = np.linalg.norm(w_obs, axis=1)
+    sel = speed > np.radians(5.0)
+    if sel.sum() < 200:
+        return None
+    c, w_obs = c[sel], w_obs[sel]
+    step = max(1, len(c) // 20000)
+    c, w_obs = c[::step], w_obs[::step]
+    # The static rate at c is a mean over [c-h, c+h]: compare with the same mean of the gyro.
+    g = np.nan_to_num(gyro_rad_s)
+    cum = np.concatenate([np.zeros((1, 3)), np.cumsum(g, axis=0)])
+    kmax = int(round(max_offset_s / ts))
+    lags = np.arange(-kmax, kmax + 1)
+    cost = np.full(len(lags), np.inf)
+    for i, L in enumerate(lags):
+        lo, hi = c - h + L, c + h + 1 + L
+        inside = (lo >= 0) & (hi <= n)
+        if inside.sum() < 0.5 * len(c):
+            continue
+        mean_g = (cum[hi[inside]] - cum[lo[inside]]) / (2 * h + 1)
+        cost[i] = float(np.mean(np.sum((mean_g - w_obs[inside]) ** 2, axis=1)))
+    i = int(np.argmin(cost))
+    if not np.isfinite(cost[i]):
+        return None
+    frac = 0.0
+    if 0 < i < len(lags) - 1 and np.all(np.isfinite(cost[i - 1:i + 2])):
+        den = cost[i - 1] - 2 * cost[i] + cost[i + 1]
+        frac = 0.5 * (cost[i - 1] - cost[i + 1]) / den if den > 0 else 0.0
+    return float((lags[i] + frac) * ts)

@@ -1,0 +1,218 @@
+"""The ``heading`` flow: calibrated field, then fused or per-sample orientation.
+
+With a gyro (``fusion="auto"`` or ``"vqf"``) the orientation comes from
+:func:`ecompass.fusion.fuse` at the IMU rate; without one it is the
+per-sample (static) compass, and the notes say how much of the recording
+is not quasi-static and so has a wrong tilt and heading.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import quaternion as quat
+from .conventions import STANDARD_GRAVITY, AccelConvention, AccelUnits, parse_axes
+from .errors import UserError
+from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, fuse, spans
+from .normalise import Normalised
+from .segment_calibration import calibrated_field
+
+FUSION_CHOICES = ("auto", "vqf", "off")
+#: |a| further than this from 1 g (g) is not quasi-static: the accelerometer's tilt is wrong there.
+QUASI_STATIC_TOL_G = 0.05
+
+
+@dataclass
+class HeadingRun:
+    """What ``heading`` computed, for writing and for reports.
+
+    Attributes
+    ----------
+    t, roll_deg, pitch_deg, heading_deg : numpy.ndarray, shape (N,)
+        Seconds and degrees (heading of body +x, clockwise from magnetic north).
+    q : numpy.ndarray, shape (N, 4)
+        Body-to-earth quaternion, Hamilton, scalar first, in ``earth``.
+    mag_disturbed : numpy.ndarray of bool, shape (N,)
+    static_heading_deg : numpy.ndarray, shape (N,)
+        Per-sample heading from the accelerometer and calibrated magnetometer.
+    earth : str
+    method : str
+        ``vqf-offline``, ``vqf-online`` or ``per-sample``.
+    fusion : FusionResult or None
+    gyro : ecompass.gyro_conventions.GyroConventions or None
+    quasi_static_fraction : float
+        Share of samples with ``|a|`` within :data:`QUASI_STATIC_TOL_G` of 1 g.
+    messages : list of str
+    """
+
+    t: np.ndarray
+    roll_deg: np.ndarray
+    pitch_deg: np.ndarray
+    heading_deg: np.ndarray
+    q: np.ndarray
+    mag_disturbed: np.ndarray
+    static_heading_deg: np.ndarray
+    earth: str
+    method: str
+    fusion: FusionResult | None = None
+    gyro: object = None
+    quasi_static_fraction: float = float("nan")
+    messages: list = field(default_factory=list)
+    field_ref_g: float = float("nan")
+    inclination_ref_deg: float = float("nan")
+    time_name: str = "t"
+
+    @property
+    def unusable(self) -> int:
+        return int((~np.isfinite(self.heading_deg)).sum())
+
+    def disturbed_spans(self) -> list:
+        """``[(t_start, t_end), ...]`` seconds where the magnetometer is flagged disturbed."""
+        return spans(self.t, self.mag_disturbed)
+
+    def columns(self) -> dict:
+        return {self.time_name: self.t, "roll_deg": self.roll_deg, "pitch_deg": self.pitch_deg,
+                "heading_deg": self.heading_deg, "qw": self.q[:, 0], "qx": self.q[:, 1],
+                "qy": self.q[:, 2], "qz": self.q[:, 3], "mag_disturbed": self.mag_disturbed.astype(float)}
+
+
+def imu_body(rec, norm: Normalised):
+    """The recording's full-rate IMU stream in body axes: ``(t, down_g, gyro_file_units)`` or None."""
+    imu = getattr(rec, "imu", None)
+    if imu is None or imu.gyro is None or len(imu.t) < 2:
+        return None
+    c = norm.conventions
+    pa = parse_axes(c.accel_axes)
+    acc = imu.accel @ pa.T
+    if c.accel_units == AccelUnits.MPS2.value:
+        acc = acc / STANDARD_GRAVITY
+    down = acc if c.accel_convention == AccelConvention.GRAVITY.value else -acc
+    return imu.t, down, imu.gyro
+
+
+def _describe_disturbance(t, flag, what="magnetometer flagged disturbed") -> str:
+    sp = spans(t, flag)
+    shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:6]) + (f" and {len(sp) - 6} more" if len(sp) > 6 else "")
+    return f"{what}: {100 * np.mean(flag):.1f} % of samples" + (f" ({shown})" if sp else "")
+
+
+def wants_fusion(path: str, fusion: str, gyro_path: str | None, options: dict) -> bool:
+    """Whether ``heading`` takes the fused (whole-file) path: a gyro is given or in the file, and fusion is on."""
+    if fusion == "off":
+        return False
+    if gyro_path or fusion == "vqf":
+        return True
+    from . import io, pipeline
+
+    _, rd = pipeline.split_options(options)
+    first = next(io.iter_chunks(path, rows=2000, **rd), None)
+    return first is not None and first.gyro is not None
+
+
+def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: str = "ned", mode: str = "offline",
+                gyro=None, gyro_units: str | None = None, gyro_axes: str | None = None,
+                gyro_offset="auto", inclination_deg: float | None = None,
+                references: tuple | None = None) -> HeadingRun:
+    """Orientation and heading for every row of a normalised recording.
+
+    Parameters
+    ----------
+    norm : Normalised
+    rec : ecompass.recording.Recording or None
+        The raw recording (its gyro, and its full-rate IMU stream when it has
+        one); None for the per-sample heading of a chunk.
+    cal : Calibration, optional
+    fusion : {"auto", "vqf", "off"}
+        ``auto`` fuses when there is a gyro.
+    earth : {"ned", "enu"}
+    mode : {"offline", "online"}
+    gyro : numpy.ndarray, shape (N, 3), optional
+        A gyro for the same rows from elsewhere (``--gyro FILE``), file axes and units.
+    gyro_units : {"auto", "rad/s", "deg/s"}, optional
+    gyro_axes : str, optional
+        Axis map of the gyro (default: the accelerometer's).
+    gyro_offset : "auto", "off" or float
+        Seconds.
+    inclination_deg : float, optional
+        Reference inclination for the disturbance test (degrees, down positive).
+    references : tuple (field_g, inclination_deg), optional
+        Per-sample path: the disturbance test's references to hold (a later
+        chunk of a file uses the first chunk's).
+    """
+    from .gyro_conventions import resolve_gyro
+
+    if fusion not in FUSION_CHOICES:
+        raise UserError(f"--fusion {fusion!r}: use one of {'|'.join(FUSION_CHOICES)}")
+    if earth not in quat.EARTH_FRAMES:
+        raise UserError(f"--earth {earth!r}: use ned or enu")
+    msgs = []
+    mag, usable, seg_msgs = calibrated_field(norm, cal)
+    msgs += seg_msgs
+    raw_gyro = gyro if gyro is not None else (None if rec is None else rec.gyro)
+    qs = np.abs(np.linalg.norm(norm.down, axis=1) - 1.0) <= QUASI_STATIC_TOL_G
+    qs_frac = float(np.mean(qs)) if len(qs) else float("nan")
+    f_ref = cal.field_strength if cal is not None else None
+    incl = inclination_deg
+    if incl is None and cal is not None:
+        incl = (cal.quality or {}).get("dip_deg")
+
+    if fusion == "vqf" and raw_gyro is None:
+        raise UserError(f"{getattr(rec, 'source', 'the data')}: --fusion vqf: the file has no gyro; give --gyro FILE or use --fusion off")
+    if fusion != "off" and raw_gyro is not None:
+        amap = gyro_axes or norm.conventions.accel_axes
+        pg = parse_axes(amap, "--gyro-axes")
+        units = gyro_units or rec.conventions.get("gyro_units") or "auto"
+        g_body, ginfo = resolve_gyro(norm.t, norm.down, mag, np.asarray(raw_gyro, float) @ pg.T,
+                                     units=units, axes_map=amap, offset=gyro_offset)
+        msgs += ginfo.messages
+        imu = imu_body(rec, norm)
+        if imu is not None:
+            t_i, d_i, g_i = imu
+            g_i = (g_i @ pg.T) * (np.pi / 180.0 if ginfo.units == "deg/s" else 1.0)
+            if ginfo.offset_applied:
+                from .gyro_conventions import shift
+
+                g_i = shift(t_i, g_i, ginfo.offset_s)
+            imu = (t_i, d_i, g_i)
+        res = fuse(norm.t, norm.down, mag, g_body, earth=earth, mode=mode, frame=norm.conventions.frame,
+                   field_strength=f_ref, inclination_deg=incl, mag_usable=usable, imu=imu)
+        msgs += res.messages
+        msgs.append(f"heading: fused with VQF ({res.method}, gyro + accelerometer + calibrated magnetometer, "
+                    f"{res.rate_hz:.0f} Hz); --fusion off gives the per-sample heading")
+        msgs.append(_describe_disturbance(res.t, res.mag_disturbed)
+                    + f" (|m| more than {100 * NORM_TOLERANCE:.0f} % from {res.field_ref_g:.3f} G "
+                      f"({res.references['field']}), dip more than {DIP_TOLERANCE_DEG:.0f} deg from "
+                      f"{res.inclination_ref_deg:.1f} deg ({res.references['inclination']}), or VQF's rejection: "
+                      f"{100 * np.mean(res.vqf_disturbed):.1f} %)")
+        return HeadingRun(res.t, res.roll_deg, res.pitch_deg, res.heading_deg, res.q, res.mag_disturbed,
+                          res.static_heading_deg, earth, res.method, res, ginfo, qs_frac, msgs, res.field_ref_g,
+                          res.inclination_ref_deg)
+
+    import dataclasses
+
+    from .pipeline import compute_heading
+
+    # The per-sample kernel and its refusals (field along gravity), on the segment-calibrated field.
+    hr = compute_heading(dataclasses.replace(norm, mag=mag), None)
+    roll, pitch = hr.roll_deg, hr.pitch_deg
+    h = np.where(usable, hr.heading_deg, np.nan)
+    q = quat.from_triad(norm.down, mag, earth)
+    q[~usable] = np.nan
+    norm_m = np.linalg.norm(mag, axis=1)
+    dips = dip_deg(norm.down / np.linalg.norm(norm.down, axis=1, keepdims=True), mag)
+    ok = usable & np.isfinite(norm_m)
+    f0 = f_ref if f_ref else (float(np.median(norm_m[ok])) if ok.any() else np.nan)
+    i0 = incl if incl is not None else (float(np.median(dips[ok & qs])) if (ok & qs).any() else np.nan)
+    if references is not None:
+        f0, i0 = references
+    with np.errstate(invalid="ignore"):
+        dist = (np.abs(norm_m / f0 - 1.0) > NORM_TOLERANCE) | (np.abs(dips - i0) > DIP_TOLERANCE_DEG) | ~usable
+    why = "fusion off (--fusion off)" if fusion == "off" else "no gyro in the file"
+    msgs.append(f"heading: per sample from the accelerometer and magnetometer ({why}); "
+                f"{100 * (1 - qs_frac):.1f} % of samples are not quasi-static (|a| more than "
+                f"{QUASI_STATIC_TOL_G} g from 1 g), so their tilt and heading are wrong"
+                + ("; record the gyro and fuse it (--gyro FILE) for a heading that holds while moving"
+                   if fusion != "off" else ""))
+    msgs.append(_describe_disturbance(norm.t, dist))
+    return HeadingRun(norm.t, roll, pitch, h, q, dist, h, earth, "per-sample", None, None, qs_frac, msgs, f0, i0)
