@@ -128,27 +128,11 @@ def csv_table(n: int, repeats: int, folder: str) -> list[tuple]:
 def _dataflash_copy(folder: str) -> str | None:
     """The PX4 sample's sensor_combined written as an ArduPilot DataFlash log (as in the tests)."""
     try:
-        from dataflash_writer import IMU, MAG, PARM, DataFlashWriter
-        from pyulog import ULog
+        import pyulog  # noqa: F401
+        from dataflash_writer import px4_sample_as_dataflash
     except ImportError:
         return None
-    d = ULog(str(DATA / "px4/sample.ulg"), message_name_filter_list=["sensor_combined"]).get_dataset(
-        "sensor_combined").data
-    ts = d["timestamp"].astype(np.int64)
-    tm = ts + d["magnetometer_timestamp_relative"].astype(np.int64)
-    new = np.r_[True, np.diff(tm) != 0]
-    acc = np.column_stack([d[f"accelerometer_m_s2[{i}]"] for i in range(3)])
-    gyr = np.column_stack([d[f"gyro_rad[{i}]"] for i in range(3)])
-    mag = np.round(np.column_stack([d[f"magnetometer_ga[{i}]"] for i in range(3)]) * 1000).astype(int)
-    w = DataFlashWriter()
-    for spec in (PARM, IMU, MAG):
-        w.define(*spec)
-    events = sorted([(int(t), 0, i) for i, t in enumerate(ts)] + [(int(tm[i]), 1, i) for i in np.nonzero(new)[0]])
-    for t, kind, i in events:
-        if kind == 0:
-            w.write("IMU", t, 0, *map(float, gyr[i]), *map(float, acc[i]), 0, 0, 25.0, 1, 1, 1000, 1000)
-        else:
-            w.write("MAG", t, 0, *mag[i], 0, 0, 0, 0, 0, 0, 1, t)
+    w = px4_sample_as_dataflash(DATA / "px4/sample.ulg")[0]
     return w.save(os.path.join(folder, "px4like.bin"))
 
 

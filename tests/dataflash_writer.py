@@ -99,3 +99,54 @@ class DataFlashWriter:
             with open(path, "wb") as f:
                 f.write(self.binary())
         return path
+
+
+def imu_row(t, g, a, healthy=1):
+    """Fields of one ``IMU`` message after its name: time (us), instance 0, gyro (rad/s), accel (m/s^2)."""
+    return (int(t), 0, *map(float, g), *map(float, a), 0, 0, 25.0, 1, healthy, 1000, 1000)
+
+
+def px4_sample_as_dataflash(ulog_path, ofs=None):
+    """The PX4 sample's ``sensor_combined`` as an ArduPilot DataFlash log.
+
+    Parameters
+    ----------
+    ulog_path : str
+        The PX4 sample log (``px4/sample.ulg``).
+    ofs : tuple of 3 int, optional
+        Onboard offsets, mG, as ArduPilot logs them: added to the field, logged in ``MAG.Ofs*`` and
+        as ``PARM COMPASS_OFS_X``. None: no offsets and no PARM row.
+
+    Returns
+    -------
+    writer : DataFlashWriter
+    mag_mg : numpy.ndarray, shape (N, 3)
+        Every row's magnetometer, mG, without the offsets.
+    t_mag_us : numpy.ndarray, shape (N,)
+        Magnetometer timestamps, us.
+    new : numpy.ndarray of bool, shape (N,)
+        Rows that carry a new magnetometer sample (the ones written as MAG).
+    """
+    import numpy as np
+    from pyulog import ULog
+
+    d = ULog(str(ulog_path), message_name_filter_list=["sensor_combined"]).get_dataset("sensor_combined").data
+    ts = d["timestamp"].astype(np.int64)
+    tm = ts + d["magnetometer_timestamp_relative"].astype(np.int64)
+    new = np.r_[True, np.diff(tm) != 0]
+    acc = np.column_stack([d[f"accelerometer_m_s2[{i}]"] for i in range(3)])
+    gyr = np.column_stack([d[f"gyro_rad[{i}]"] for i in range(3)])
+    mag_mg = np.round(np.column_stack([d[f"magnetometer_ga[{i}]"] for i in range(3)]) * 1000).astype(int)
+    w = DataFlashWriter()
+    for spec in (PARM, IMU, MAG):
+        w.define(*spec)
+    if ofs is not None:
+        w.write("PARM", 0, "COMPASS_OFS_X", float(ofs[0]), 0.0)
+    o = (0, 0, 0) if ofs is None else tuple(ofs)
+    events = sorted([(int(t), 0, i) for i, t in enumerate(ts)] + [(int(tm[i]), 1, i) for i in np.nonzero(new)[0]])
+    for t, kind, i in events:
+        if kind == 0:
+            w.write("IMU", *imu_row(t, gyr[i], acc[i]))
+        else:
+            w.write("MAG", t, 0, *(mag_mg[i] + np.asarray(o)), *o, 0, 0, 0, 1, t)
+    return w, mag_mg, tm, new

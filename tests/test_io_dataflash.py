@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import shared
-from dataflash_writer import IMU, MAG, MAG_OLD, PARM, DataFlashWriter
+from dataflash_writer import IMU, MAG, MAG_OLD, PARM, DataFlashWriter, imu_row, px4_sample_as_dataflash
 
 from ecompass import io
 from ecompass.cli import main
@@ -22,33 +22,10 @@ from pymavlink import DFReader  # noqa: E402
 OFS = (-120, 35, 60)      # mG, as ArduPilot logs them (it adds them to the raw field)
 
 
-def _imu_row(t, g, a, healthy=1):
-    return (int(t), 0, *map(float, g), *map(float, a), 0, 0, 25.0, 1, healthy, 1000, 1000)
-
-
 @pytest.fixture(scope="module")
 def px4_like(tmp_path_factory):
     """The PX4 sample's IMU and magnetometer as an ArduPilot log (binary and text)."""
-    from pyulog import ULog
-
-    d = ULog(shared("px4/sample.ulg"), message_name_filter_list=["sensor_combined"]).get_dataset(
-        "sensor_combined").data
-    ts = d["timestamp"].astype(np.int64)
-    tm = ts + d["magnetometer_timestamp_relative"].astype(np.int64)
-    new = np.r_[True, np.diff(tm) != 0]
-    acc = np.column_stack([d[f"accelerometer_m_s2[{i}]"] for i in range(3)])
-    gyr = np.column_stack([d[f"gyro_rad[{i}]"] for i in range(3)])
-    mag_mg = np.round(np.column_stack([d[f"magnetometer_ga[{i}]"] for i in range(3)]) * 1000).astype(int)
-    w = DataFlashWriter()
-    for spec in (PARM, IMU, MAG):
-        w.define(*spec)
-    w.write("PARM", 0, "COMPASS_OFS_X", float(OFS[0]), 0.0)
-    events = sorted([(int(t), 0, i) for i, t in enumerate(ts)] + [(int(tm[i]), 1, i) for i in np.nonzero(new)[0]])
-    for t, kind, i in events:
-        if kind == 0:
-            w.write("IMU", *_imu_row(t, gyr[i], acc[i]))
-        else:
-            w.write("MAG", t, 0, *(mag_mg[i] + np.asarray(OFS)), *OFS, 0, 0, 0, 1, t)
+    w, mag_mg, tm, new = px4_sample_as_dataflash(shared("px4/sample.ulg"), OFS)
     base = tmp_path_factory.mktemp("df")
     return {"bin": w.save(str(base / "px4like.bin")), "log": w.save(str(base / "px4like.log"), text=True),
             "writer": w, "mag_mg": mag_mg[new], "t_mag_us": tm[new]}
@@ -122,7 +99,7 @@ def _synthetic(path, n=200, old_names=False, params=(), healthy=None, mot=(0, 0,
     if raw is None:
         raw = np.column_stack([200 + 50 * np.sin(np.arange(n) / 9), 50 * np.cos(np.arange(n) / 9), 400 + 0 * np.arange(n)])
     for k in range(4 * n + 8):
-        w.write("IMU", *_imu_row(1000 + 2500 * k, [0, 0, 0.1], [0.3, -0.2, -9.8]))
+        w.write("IMU", *imu_row(1000 + 2500 * k, [0, 0, 0.1], [0.3, -0.2, -9.8]))
     for k in range(n):
         t = 5000 + 10000 * k
         v = [int(round(x)) for x in raw[k]]
