@@ -7,8 +7,11 @@ For each BROAD trial in ``../shared/data/broad`` (01: undisturbed; 32: a
 magnet attached 1 cm from the sensor from 38 to 95 s) it scores, side by
 side in one run:
 
-- ecompass fused: ``ecompass calibrate`` on the trial, then ``heading`` with
-  the gyro sidecar (what a user runs: the library calls behind the CLI);
+- ecompass fused: ``ecompass calibrate`` on the trial, then ``heading --cal
+  --gyro`` with the gyro sidecar, through the very calls the CLI makes
+  (:func:`ecompass.pipeline.load_for_calibration`, :func:`ecompass.pipeline.calibrate`,
+  the calibration file, :func:`ecompass.heading_run.heading_of_file`); the
+  distorted form is written to ``build/bench/fusion/`` and run the same way;
 - offline VQF (``vqf.offlineVQF``) and online VQF (``vqf.VQF``, defaults) on
   the magnetometer as recorded (or as distorted);
 - x-io Fusion (``imufusion.Ahrs``, README defaults);
@@ -45,7 +48,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 DATA = Path(os.environ.get("ECOMPASS_SHARED_DATA", ROOT.parent / "shared" / "data"))
 
-from ecompass import heading_run, pipeline  # noqa: E402
+from ecompass import calfile, heading_run, pipeline  # noqa: E402
 from ecompass import quaternion as quat  # noqa: E402
 from ecompass.fit import CalibrationRefused  # noqa: E402
 from ecompass.fusion import fuse  # noqa: E402
@@ -68,25 +71,51 @@ def distortion(seed: int):
     return b, a
 
 
-def load(name: str):
+def load(name: str, distort_seed=None):
+    """Arrays of a trial: t (s), accelerometer (g), magnetometer (G, distorted when seeded), gyro (rad/s), truth."""
     base = DATA / "broad" / name
     tab = np.loadtxt(f"{base}.csv", delimiter=",", skiprows=1)
     gyr = np.loadtxt(f"{base}_gyr.csv", delimiter=",", skiprows=1)[:, 1:]
     truth = np.loadtxt(f"{base}_truth.csv", delimiter=",", skiprows=1)
-    return tab[:, 0], tab[:, 1:4], tab[:, 4:7], gyr, truth[:, 4:8], truth[:, 9] > 0
+    mag = tab[:, 4:7]
+    if distort_seed is not None:
+        b, a = distortion(distort_seed)
+        mag = mag @ a.T + b
+    return tab[:, 0], tab[:, 1:4], mag, gyr, truth[:, 4:8], truth[:, 9] > 0
 
 
-def ecompass_fused(t, acc, mag, gyr, mode="offline"):
-    """calibrate + heading, as the CLI does them, on arrays."""
-    rec = Recording(t, acc, mag, gyr, source="bench", format="csv")
-    norm = normalise(rec)
+def trial_files(name: str, distort_seed=None):
+    """The trial's data and gyro files: as recorded (in place), or distorted copies under build/bench."""
+    base = DATA / "broad" / name
+    if distort_seed is None:
+        return str(base) + ".csv", str(base) + "_gyr.csv"
+    out = ROOT / "build" / "bench" / "fusion"
+    out.mkdir(parents=True, exist_ok=True)
+    path, gpath = out / f"{name}_distorted{distort_seed}.csv", out / f"{name}_distorted{distort_seed}_gyr.csv"
+    t, acc, mag, gyr, _, _ = load(name, distort_seed)
+    np.savetxt(path, np.column_stack([t, acc, mag]), delimiter=",", fmt="%.6f", header="t,ax,ay,az,mx,my,mz",
+               comments="")
+    np.savetxt(gpath, np.column_stack([t, gyr]), delimiter=",", fmt="%.6f", header="t,gx,gy,gz", comments="")
+    return str(path), str(gpath)
+
+
+def ecompass_calibrate(path: str):
+    """``ecompass calibrate PATH -o CAL.json``, through the calls the CLI makes; None when it refuses."""
+    norm, _ = pipeline.load_for_calibration(path)
     try:
-        cal = pipeline.calibrate(norm).calibration
-    except CalibrationRefused:
-        cal = None
-    run = heading_run.run_heading(norm, rec, cal, earth="enu", mode=mode)
-    static = heading_run.run_heading(norm, rec, cal, fusion="off", earth="enu")
-    return run, static, cal
+        result = pipeline.calibrate(norm)
+    except CalibrationRefused as e:
+        return None, e.summary
+    cal_path = ROOT / "build" / "bench" / "fusion" / (Path(path).stem + "_cal.json")
+    cal_path.parent.mkdir(parents=True, exist_ok=True)
+    calfile.save(result.calibration, str(cal_path))
+    return calfile.load(str(cal_path)), str(cal_path)
+
+
+def ecompass_heading(path, gpath, cal, cal_path, mode="offline", fusion="auto"):
+    """``ecompass heading PATH --cal CAL.json --gyro GYR.csv --earth enu``, through the CLI's calls."""
+    run, _, lines = heading_run.heading_of_file(path, cal, cal_path, gpath, fusion=fusion, earth="enu", mode=mode)
+    return run, lines
 
 
 def imufusion_quat(t, acc, mag, gyr):
@@ -121,18 +150,20 @@ def score(q, ref, mv):
 def run_trial(name, distort_seed=None, with_imufusion=True):
     import vqf
 
-    t, acc, mag, gyr, ref, mv = load(name)
-    if distort_seed is not None:
-        b, a = distortion(distort_seed)
-        mag = (mag - 0) @ a.T + b
+    t, acc, mag, gyr, ref, mv = load(name, distort_seed)
+    path, gpath = trial_files(name, distort_seed)
     ts = float(np.median(np.diff(t)))
     acc_ms = np.ascontiguousarray(acc * G0)
     g = np.ascontiguousarray(gyr)
     m = np.ascontiguousarray(mag)
     rows = {}
-    run, static, cal = ecompass_fused(t, acc, mag, gyr)
+    cal, cal_path = ecompass_calibrate(path)
+    if cal is None:
+        print(f"{name}: ecompass calibrate refused ({cal_path}); heading runs without --cal", file=sys.stderr)
+        cal_path = None
+    run, lines = ecompass_heading(path, gpath, cal, cal_path)
     rows["ecompass fused (offline VQF core)"] = score(run.q, ref, mv) + (100 * np.mean(run.mag_disturbed),)
-    run_on, _, _ = ecompass_fused(t, acc, mag, gyr, mode="online")
+    run_on, _ = ecompass_heading(path, gpath, cal, cal_path, mode="online")
     rows["ecompass fused (online VQF core)"] = score(run_on.q, ref, mv) + (100 * np.mean(run_on.mag_disturbed),)
     o = vqf.offlineVQF(g, acc_ms, m, ts)
     rows["offline VQF"] = score(o["quat9D"], ref, mv) + (100 * np.mean(o["magDistDetected"]),)
@@ -140,9 +171,12 @@ def run_trial(name, distort_seed=None, with_imufusion=True):
     rows["online VQF"] = score(on["quat9D"], ref, mv) + (100 * np.mean(on["magDistDetected"]),)
     if with_imufusion:
         rows["imufusion (README defaults)"] = score(imufusion_quat(t, acc, mag, gyr), ref, mv) + (float("nan"),)
+    static, _ = ecompass_heading(path, gpath, cal, cal_path, fusion="off")
     rows["per-sample tilt heading"] = score(static.q, ref, mv) + (100 * np.mean(static.mag_disturbed),)
-    segs = len((cal.quality or {}).get("segments", [])) if cal is not None else 0
-    return rows, segs
+    segs = len(cal.segments["spans"]) if cal is not None and getattr(cal, "segments", None) else 0
+    what = ("refused" if cal is None else f"model {cal.model}, {segs} segment calibrations")
+    applied = [ln for ln in lines if "calibration" in ln and ("applied" in ln or "not applied" in ln)]
+    return rows, what, applied
 
 
 def timing(name):
@@ -193,14 +227,18 @@ def main(argv=None):
     lines = ["| trial | magnetometer | method | heading RMSE (deg) | total RMSE (deg) | flagged disturbed % |",
              "|---|---|---|---|---|---|"]
     summary = {}
+    calib_lines = []
     for k, name in enumerate(TRIALS):
         for form, seed in (("as recorded", None), ("distorted", args.seed + k)):
-            rows, segs = run_trial(name, seed, not args.no_imufusion)
+            rows, what, applied = run_trial(name, seed, not args.no_imufusion)
             for method, (h, tot, dist) in rows.items():
                 lines.append(f"| {name[:2]} | {form} | {method} | {h:.2f} | {tot:.2f} | "
                              f"{'' if not np.isfinite(dist) else f'{dist:.1f}'} |")
                 summary[(name, form, method)] = h
-            print(f"{name} {form}: done (calibration segments: {segs})", file=sys.stderr)
+            print(f"{name} {form}: done (calibration: {what})", file=sys.stderr)
+            calib_lines.append(f"- {name[:2]} {form}: calibration {what}" + "".join("; " + a for a in applied))
+    lines.append("")
+    lines += calib_lines
     lines.append("")
     lines.append("| trial | ecompass / offline VQF (as recorded) | ecompass distorted / as recorded |")
     lines.append("|---|---|---|")

@@ -134,3 +134,35 @@ def test_no_gyro_says_share_not_quasi_static():
     run = heading_run.run_heading(norm, rec)
     assert run.method == "per-sample"
     assert any("20.0 % of samples are not quasi-static" in m and "record the gyro" in m for m in run.messages)
+
+
+def test_auto_without_the_vqf_package_falls_back_to_per_sample(monkeypatch):
+    from ecompass.normalise import normalise
+    from ecompass.recording import Recording
+
+    monkeypatch.setattr(heading_run, "fusion_available", lambda: False)
+    n = 400
+    rng = np.random.default_rng(1)
+    rec = Recording(np.arange(n) * 0.01, np.tile([0, 0, 1.0], (n, 1)),
+                    np.tile([0.2, 0, -0.4], (n, 1)) + rng.normal(0, 1e-4, (n, 3)), rng.normal(0, 1e-3, (n, 3)))
+    norm = normalise(rec, accel_convention="specific-force", mag_units="gauss", accel_units="g")
+    run = heading_run.run_heading(norm, rec, fusion="auto")
+    assert run.method == "per-sample" and np.isfinite(run.heading_deg).all()
+    assert any("vqf package is not installed" in m and "ecompass[fusion]" in m for m in run.messages)
+    assert not any("record the gyro" in m for m in run.messages)
+
+
+def test_disturbance_note_names_where_the_inclination_came_from(tmp_path):
+    from ecompass import calfile
+
+    base = shared("broad/32_disturbed_attached_magnet_1cm.csv")[:-4]
+    norm, _ = pipeline.load_for_calibration(base + ".csv")
+    calfile.save(pipeline.calibrate(norm).calibration, str(tmp_path / "c.json"))
+    cal = calfile.load(str(tmp_path / "c.json"))
+    run, _, lines = heading_run.heading_of_file(base + ".csv", cal, "c.json", base + "_gyr.csv")
+    (note,) = [ln for ln in lines if "magnetometer flagged disturbed" in ln]
+    assert "deg (calibration)" in note and "(given)" not in note
+    run, _, lines = heading_run.heading_of_file(base + ".csv", cal, "c.json", base + "_gyr.csv",
+                                                inclination_deg=68.0)
+    (note,) = [ln for ln in lines if "magnetometer flagged disturbed" in ln]
+    assert "68.0 deg (World Magnetic Model at --location)" in note

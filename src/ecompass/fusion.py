@@ -171,7 +171,8 @@ def _clean(x: np.ndarray) -> np.ndarray:
 
 def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame: str = "z-down",
          field_strength: float | None = None, inclination_deg: float | None = None,
-         mag_usable=None, imu=None, params: dict | None = None) -> FusionResult:
+         mag_usable=None, imu=None, params: dict | None = None,
+         inclination_source: str = "given") -> FusionResult:
     """Fuse gyro, accelerometer and calibrated magnetometer with VQF.
 
     Parameters
@@ -196,6 +197,9 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         median ``|m|`` of the usable samples.
     inclination_deg : float, optional
         Reference inclination, degrees, positive down; default the median dip.
+    inclination_source : str
+        Where ``inclination_deg`` came from, for the notes (``calibration``,
+        ``World Magnetic Model at --location``).
     mag_usable : numpy.ndarray of bool, shape (N,), optional
         False where the magnetometer has no usable calibration: those samples
         are flagged disturbed; the online filter does not get them, the
@@ -291,7 +295,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     else:
         f_ref, refs["field"] = float(np.median(norm_m[usable])) if usable.any() else float("nan"), "median |m|"
     if inclination_deg is not None and np.isfinite(inclination_deg):
-        i_ref, refs["inclination"] = float(inclination_deg), "given"
+        i_ref, refs["inclination"] = float(inclination_deg), inclination_source
     else:
         i_ref = float(np.median(dips[usable])) if usable.any() else float("nan")
         refs["inclination"] = "median dip of the fused data"

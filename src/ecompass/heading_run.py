@@ -77,6 +77,13 @@ class HeadingRun:
                 "qy": self.q[:, 2], "qz": self.q[:, 3], "mag_disturbed": self.mag_disturbed.astype(float)}
 
 
+def fusion_available() -> bool:
+    """Whether the fusion filter (the ``vqf`` package, the ``fusion`` extra) can be imported."""
+    import importlib.util
+
+    return importlib.util.find_spec("vqf") is not None
+
+
 def imu_body(rec, norm: Normalised):
     """The recording's full-rate IMU stream in body axes: ``(t, down_g, gyro_file_units)`` or None."""
     imu = getattr(rec, "imu", None)
@@ -113,7 +120,7 @@ def wants_fusion(path: str, fusion: str, gyro_path: str | None, options: dict) -
 def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: str = "ned", mode: str = "offline",
                 gyro=None, gyro_units: str | None = None, gyro_axes: str | None = None,
                 gyro_offset="auto", inclination_deg: float | None = None,
-                references: tuple | None = None) -> HeadingRun:
+                references: tuple | None = None, apply_cal: str = "auto") -> HeadingRun:
     """Orientation and heading for every row of a normalised recording.
 
     Parameters
@@ -139,6 +146,10 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     references : tuple (field_g, inclination_deg), optional
         Per-sample path: the disturbance test's references to hold (a later
         chunk of a file uses the first chunk's).
+    apply_cal : {"auto", "always"}
+        Fused path: ``auto`` applies the calibration in each calibrated span
+        only where it makes the field agree better with the gyro
+        (:mod:`ecompass.calibration_gyro_check`); ``always`` applies it throughout.
     """
     from .gyro_conventions import resolve_gyro
 
@@ -146,6 +157,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
         raise UserError(f"--fusion {fusion!r}: use one of {'|'.join(FUSION_CHOICES)}")
     if earth not in quat.EARTH_FRAMES:
         raise UserError(f"--earth {earth!r}: use ned or enu")
+    if apply_cal not in ("auto", "always"):
+        raise UserError(f"--apply-cal {apply_cal!r}: use auto or always")
     msgs = []
     mag, usable, seg_msgs = calibrated_field(norm, cal)
     msgs += seg_msgs
@@ -153,13 +166,17 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     qs = np.abs(np.linalg.norm(norm.down, axis=1) - 1.0) <= QUASI_STATIC_TOL_G
     qs_frac = float(np.mean(qs)) if len(qs) else float("nan")
     f_ref = cal.field_strength if cal is not None else None
-    incl = inclination_deg
+    incl, incl_source = inclination_deg, "World Magnetic Model at --location"
     if incl is None and cal is not None:
-        incl = (cal.quality or {}).get("dip_deg")
+        incl, incl_source = (cal.quality or {}).get("dip_deg"), "calibration"
 
     if fusion == "vqf" and raw_gyro is None:
         raise UserError(f"{getattr(rec, 'source', 'the data')}: --fusion vqf: the file has no gyro; give --gyro FILE or use --fusion off")
-    if fusion != "off" and raw_gyro is not None:
+    no_vqf = fusion == "auto" and raw_gyro is not None and not fusion_available()
+    if no_vqf:
+        msgs.append("fusion: the data have a gyro, but the vqf package is not installed, so the heading is per "
+                    "sample; pip install 'ecompass[fusion]' to fuse the gyro (--fusion vqf refuses without it)")
+    if fusion != "off" and raw_gyro is not None and not no_vqf:
         amap = gyro_axes or norm.conventions.accel_axes
         pg = parse_axes(amap, "--gyro-axes")
         units = gyro_units or rec.conventions.get("gyro_units") or "auto"
@@ -175,8 +192,18 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
 
                 g_i = shift(t_i, g_i, ginfo.offset_s)
             imu = (t_i, d_i, g_i)
+        if cal is not None and apply_cal == "auto":
+            chk = _gyro_checked_field(norm, cal, mag, usable, g_body, imu)
+            mag, usable = chk.mag, chk.usable
+            msgs += chk.messages
+            if chk.spans and not chk.applied_anywhere:
+                # The recorded field is fused: the disturbance test takes its own strength and dip.
+                f_ref = None
+                if incl_source == "calibration":
+                    incl = None
         res = fuse(norm.t, norm.down, mag, g_body, earth=earth, mode=mode, frame=norm.conventions.frame,
-                   field_strength=f_ref, inclination_deg=incl, mag_usable=usable, imu=imu)
+                   field_strength=f_ref, inclination_deg=incl, mag_usable=usable, imu=imu,
+                   inclination_source=incl_source)
         msgs += res.messages
         msgs.append(f"heading: fused with VQF ({res.method}, gyro + accelerometer + calibrated magnetometer, "
                     f"{res.rate_hz:.0f} Hz); --fusion off gives the per-sample heading")
@@ -208,11 +235,89 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
         f0, i0 = references
     with np.errstate(invalid="ignore"):
         dist = (np.abs(norm_m / f0 - 1.0) > NORM_TOLERANCE) | (np.abs(dips - i0) > DIP_TOLERANCE_DEG) | ~usable
-    why = "fusion off (--fusion off)" if fusion == "off" else "no gyro in the file"
+    why = ("fusion off (--fusion off)" if fusion == "off" else "the vqf package is not installed" if no_vqf
+           else "no gyro in the file")
     msgs.append(f"heading: per sample from the accelerometer and magnetometer ({why}); "
                 f"{100 * (1 - qs_frac):.1f} % of samples are not quasi-static (|a| more than "
                 f"{QUASI_STATIC_TOL_G} g from 1 g), so their tilt and heading are wrong"
                 + ("; record the gyro and fuse it (--gyro FILE) for a heading that holds while moving"
-                   if fusion != "off" else ""))
+                   if fusion != "off" and not no_vqf else ""))
     msgs.append(_describe_disturbance(norm.t, dist))
     return HeadingRun(norm.t, roll, pitch, h, q, dist, h, earth, "per-sample", None, None, qs_frac, msgs, f0, i0)
+
+
+def _gyro_checked_field(norm, cal, mag, usable, gyro, imu):
+    """The calibrated field, kept only in the spans where it agrees better with the gyro than the raw one."""
+    from .calibration_gyro_check import check_calibration_with_gyro, gyro_orientation
+    from .segment_calibration import matches_source
+
+    segs = getattr(cal, "segments", None)
+    spans = None
+    if segs and matches_source(segs, norm.t):
+        spans = [(s["t_start"], s["t_end"], f"segment {s['segment']} (state {s['state']})")
+                 for s in segs["spans"] if s["calibrated"]]
+    q6 = gyro_orientation(norm.t, norm.down, gyro, imu)
+    return check_calibration_with_gyro(norm.t, q6, norm.mag, mag, usable, spans)
+
+
+def heading_of_file(path: str, cal=None, cal_path: str | None = None, gyro_path: str | None = None,
+                    fusion: str = "auto", earth: str = "ned", mode: str = "offline", gyro_units: str | None = None,
+                    gyro_axes: str | None = None, gyro_offset="auto", inclination_deg: float | None = None,
+                    options: dict | None = None, say=None, apply_cal: str = "auto"):
+    """``ecompass heading`` on a whole file (the fused path): read, check the calibration, fuse.
+
+    The command line and ``bench/fusion.py`` both call this, so a script gets
+    the CLI's numbers.
+
+    Parameters
+    ----------
+    path : str
+        Data file.
+    cal : ecompass.calfile.Calibration, optional
+    cal_path : str, optional
+        The calibration's file name, for messages.
+    gyro_path : str, optional
+        ``--gyro FILE``: a gyro table with the same rows as ``path``.
+    fusion, earth, mode, gyro_units, gyro_axes, gyro_offset, inclination_deg, apply_cal
+        As for :func:`run_heading` (``gyro_offset`` in seconds, ``auto`` or ``off``).
+    options : dict, optional
+        Convention and reader options, as for :func:`ecompass.pipeline.load_normalised`.
+    say : callable, optional
+        Takes each note and warning line as it is found (``note: ...``, ``warning: ...``).
+
+    Returns
+    -------
+    run : HeadingRun
+    norm : ecompass.normalise.Normalised
+    lines : list of str
+        Every note and warning line, in order (also given to ``say``).
+    """
+    from . import pipeline
+
+    lines = []
+
+    def tell(line):
+        lines.append(line)
+        if say is not None:
+            say(line)
+
+    options = options or {}
+    if cal is None:
+        norm, rec = pipeline.load_normalised(path, inclination_deg=inclination_deg, **options)
+        notes, warnings = [], []
+    else:
+        norm, rec, cal, notes = pipeline.load_for_heading(path, cal, cal_path or "the calibration",
+                                                          inclination_deg=inclination_deg, **options)
+        warnings = pipeline.check_calibration(norm, cal, path, cal_path or "the calibration")
+    for m in norm.messages + notes:
+        tell("note: " + m)
+    for w in warnings:
+        tell("warning: " + w)
+    gyro = pipeline.sidecar_gyro(rec, gyro_path, fusion, tell)
+    run = run_heading(norm, rec, cal, fusion=fusion, earth=earth, mode=mode, gyro=gyro, gyro_units=gyro_units,
+                      gyro_axes=gyro_axes, gyro_offset=pipeline.parse_gyro_offset(gyro_offset),
+                      inclination_deg=inclination_deg, apply_cal=apply_cal)
+    for m in run.messages:
+        tell("note: " + m)
+    run.time_name = pipeline.time_column(rec)
+    return run, norm, lines

@@ -34,6 +34,10 @@ def register(sub) -> None:
                         "(default auto: estimated, applied when significant)")
     f.add_argument("--earth", choices=["ned", "enu"], default="ned", help="earth frame of the quaternion "
                                                                          "(default ned)")
+    f.add_argument("--apply-cal", choices=["auto", "always"], default="auto",
+                   help="auto (default): apply --cal in each calibrated span only where it makes the field agree "
+                        "better with the gyro's rotation than the field as recorded (the notes give both "
+                        "figures); always: apply it throughout")
     f.add_argument("--filter-mode", choices=["offline", "online"], default="offline",
                    help="offline (default): VQF forward and backward over the file; online: causal, as live")
     add_location_options(p, "where the data were recorded (degrees, km above the WGS-84 ellipsoid): adds "
@@ -65,8 +69,9 @@ def run(args) -> int:
     incl = site.inclination_deg if site else None
     decl = site.declination_deg if site else None
     run = fused_norm = None
+    lines = []
     if heading_run.wants_fusion(args.file, args.fusion, args.gyro, opts):
-        run, fused_norm = _fused(args, cal, opts, incl, decl)
+        run, fused_norm, lines = _fused(args, cal, opts, incl, decl)
     else:
         # Per sample, chunk by chunk (ecompass.stream): bounded memory for a log of any length.
         if args.fusion != "off":
@@ -79,30 +84,17 @@ def run(args) -> int:
     if args.report or args.plot:
         for line in report_pages.heading_report(args.file, cal, args.cal, opts, incl, args.reference, args.report,
                                                 args.plot, inputs=(args.file, args.cal, args.output),
-                                                result=run, norm=fused_norm):
+                                                result=run, norm=fused_norm, lines=lines):
             say(line)
     return 0
 
 
 def _fused(args, cal, opts, incl, decl):
     """The whole recording at once: the fusion filter runs forward and backward over it."""
-    if cal is None:
-        norm, rec = pipeline.load_normalised(args.file, inclination_deg=incl, **opts)
-        notes, warnings = [], []
-    else:
-        norm, rec, cal, notes = pipeline.load_for_heading(args.file, cal, args.cal, inclination_deg=incl, **opts)
-        warnings = pipeline.check_calibration(norm, cal, args.file, args.cal)
-    for m in norm.messages + notes:
-        say("note: " + m)
-    for w in warnings:
-        say("warning: " + w)
-    gyro = pipeline.sidecar_gyro(rec, args.gyro, args.fusion, say)
-    res = heading_run.run_heading(norm, rec, cal, fusion=args.fusion, earth=args.earth, mode=args.filter_mode,
-                                  gyro=gyro, gyro_units=args.gyro_units, gyro_axes=args.gyro_axes,
-                                  gyro_offset=pipeline.parse_gyro_offset(args.gyro_offset), inclination_deg=incl)
-    for m in res.messages:
-        say("note: " + m)
-    res.time_name = pipeline.time_column(rec)
+    res, norm, lines = heading_run.heading_of_file(
+        args.file, cal, args.cal, args.gyro, fusion=args.fusion, earth=args.earth, mode=args.filter_mode,
+        gyro_units=args.gyro_units, gyro_axes=args.gyro_axes, gyro_offset=args.gyro_offset,
+        inclination_deg=incl, options=opts, say=say, apply_cal=args.apply_cal)
     columns = res.columns()
     if decl is not None:
         columns["true_heading_deg"] = wmm.true_heading_deg(res.heading_deg, decl)
@@ -110,4 +102,4 @@ def _fused(args, cal, opts, incl, decl):
         write(columns)
     say(f"{len(res.t)} rows, {res.unusable} unusable (NaN)" +
         ("" if args.output == "-" else f"; wrote {args.output}"))
-    return res, norm
+    return res, norm, lines

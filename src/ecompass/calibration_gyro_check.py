@@ -1,0 +1,203 @@
+"""Does the calibration make the field agree with the gyro? Apply it only where it does.
+
+A calibration is fitted to make ``|m|`` constant and the dip angle steady.
+Both can improve while the *heading* gets worse: on BROAD trial 01 (a
+factory-calibrated magnetometer, an indoor field whose strength changes by
+a few percent from place to place) the full soft-iron model lowers the
+held-out ``|m|`` spread from 3.5 % to 2.8 % (fitted on one half of the
+recording, scored on the other) and turns the field's direction by up to
+2 deg with the orientation: the fused heading error grows from 3.4 to 5.3 deg.
+
+The gyro is a witness the fit never saw. Rotated into the earth frame by
+the gyro and accelerometer alone (VQF's 6-D orientation), a correctly
+calibrated field keeps its horizontal direction while the sensor turns; a
+wrong calibration makes it swing with the orientation. Over windows short
+enough for the 6-D heading drift to stay far below a degree
+(:data:`WINDOW_S`), the RMS of the field's earth-frame azimuth about its
+window mean measures exactly the heading error a calibration causes or
+removes. Each calibrated time span (the whole recording, or each
+distortion segment) gets its calibration only when that scatter is clearly
+lower with it than with the field as recorded (:data:`MIN_IMPROVEMENT`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import quaternion as quat
+from .conventions import STANDARD_GRAVITY
+
+#: Window of the azimuth mean, seconds: many orientations inside, little 6-D heading drift.
+WINDOW_S = 10.0
+#: The calibration is applied in a span when it lowers the azimuth scatter to below this fraction of
+#: the scatter of the field as recorded (ties and noise keep the recorded field: "none" is the simpler model).
+MIN_IMPROVEMENT = 0.95
+#: Spans with fewer usable rows than this are not judged (the calibration is kept there).
+MIN_ROWS = 200
+CHOICES = ("auto", "always")
+
+
+@dataclass
+class SpanVerdict:
+    """The check of one calibrated span: azimuth scatter (degrees RMS) with and without the calibration."""
+
+    t_start: float
+    t_end: float
+    rows: int
+    scatter_cal_deg: float
+    scatter_raw_deg: float
+    applied: bool
+    label: str = ""
+
+
+@dataclass
+class GyroCheck:
+    """What :func:`check_calibration_with_gyro` decided.
+
+    Attributes
+    ----------
+    mag : numpy.ndarray, shape (N, 3)
+        The field to fuse, Gauss: calibrated where the calibration was kept, as recorded elsewhere.
+    usable : numpy.ndarray of bool, shape (N,)
+    spans : list of SpanVerdict
+    messages : list of str
+    """
+
+    mag: np.ndarray
+    usable: np.ndarray
+    spans: list = field(default_factory=list)
+    messages: list = field(default_factory=list)
+
+    @property
+    def applied_anywhere(self) -> bool:
+        return any(s.applied for s in self.spans)
+
+
+def gyro_orientation(t, down, gyro, imu=None) -> np.ndarray:
+    """VQF's 6-D (gyro + accelerometer) orientation at the rows ``t``, ENU, scalar first.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, body axes, g.
+    gyro : numpy.ndarray, shape (N, 3)
+        Body rates, rad/s (ignored when ``imu`` is given).
+    imu : tuple (t_imu, down_imu, gyro_imu), optional
+        The IMU at its own rate (seconds, g, rad/s); the result is interpolated onto ``t``.
+    """
+    import vqf
+
+    from .fusion import sample_time
+
+    tf, df, gf = (t, down, gyro) if imu is None else imu
+    acc = np.array(df, float) * -STANDARD_GRAVITY
+    acc[~np.all(np.isfinite(acc), axis=1)] = 0.0
+    g = np.array(gf, float)
+    g[~np.all(np.isfinite(g), axis=1)] = 0.0
+    # The causal filter is enough here (a quarter of the offline filter's time): only its heading
+    # change over WINDOW_S matters, and its bias estimate keeps that drift small.
+    q = vqf.VQF(sample_time(tf, "the IMU stream")).updateBatch(np.ascontiguousarray(g),
+                                                             np.ascontiguousarray(acc))["quat6D"]
+    q = quat.normalise(np.asarray(q, float))
+    return q if imu is None else quat.interpolate(np.asarray(tf, float), q, np.asarray(t, float))
+
+
+def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
+    """Earth-frame azimuth of the field about its moving mean, degrees (NaN where not valid).
+
+    Parameters
+    ----------
+    q6 : numpy.ndarray, shape (N, 4)
+        Body-to-earth orientation (ENU) from the gyro and accelerometer.
+    mag : numpy.ndarray, shape (N, 3)
+        Field, body axes, any unit.
+    valid : numpy.ndarray of bool, shape (N,)
+    window : int
+        Rows in the moving mean.
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    e = quat.rotate(q6, np.where(valid[:, None], mag, 0.0))
+    z = e[:, 0] + 1j * e[:, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = np.where(valid & (np.abs(z) > 0), z / np.abs(z), 0.0)
+    z = np.nan_to_num(z)
+    # Rows left out add zero: they do not move the mean direction.
+    zbar = uniform_filter1d(z.real, window, mode="nearest") + 1j * uniform_filter1d(z.imag, window, mode="nearest")
+    r = np.degrees(np.angle(z * np.conj(zbar)))
+    return np.where(valid & (np.abs(zbar) > 0), r, np.nan)
+
+
+def _rms(x):
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x ** 2))) if x.size else float("nan")
+
+
+def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_s: float = WINDOW_S,
+                                mode: str = "auto") -> GyroCheck:
+    """Keep the calibration in each span only where it makes the field agree better with the gyro.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    q6 : numpy.ndarray, shape (N, 4)
+        Gyro + accelerometer orientation (:func:`gyro_orientation`).
+    raw : numpy.ndarray, shape (N, 3)
+        The field as recorded (normalised axes and units), Gauss.
+    cal_mag : numpy.ndarray, shape (N, 3)
+        The calibrated field (per segment), Gauss.
+    usable : numpy.ndarray of bool, shape (N,)
+        Rows of ``cal_mag`` with a calibration.
+    spans : list of (t_start, t_end, label), optional
+        The calibrated spans (default: the whole recording).
+    window_s : float
+        Seconds.
+    mode : {"auto", "always"}
+        ``always`` measures and reports but keeps the calibration everywhere.
+
+    Returns
+    -------
+    GyroCheck
+    """
+    t = np.asarray(t, float)
+    n = len(t)
+    ts = float(np.median(np.diff(t))) if n > 1 else 1.0
+    window = max(3, int(round(window_s / ts)))
+    finite = np.all(np.isfinite(raw), axis=1)
+    r_cal = azimuth_residual_deg(q6, cal_mag, usable, window)
+    r_raw = azimuth_residual_deg(q6, raw, finite, window)
+    if not spans:
+        spans = [(float(t[0]), float(t[-1]), "the whole recording")] if n else []
+    mag, use = np.array(cal_mag, float), np.array(usable, bool)
+    out = GyroCheck(mag, use)
+    for a, b, label in spans:
+        inside = (t >= a) & (t <= b) & usable
+        k = int(inside.sum())
+        if k and np.allclose(cal_mag[inside], raw[inside], rtol=0, atol=1e-12):
+            continue            # an identity calibration (model none): nothing to decide
+        sc, sr = _rms(r_cal[inside]), _rms(r_raw[inside])
+        judged = k >= MIN_ROWS and np.isfinite(sc) and np.isfinite(sr)
+        keep = mode == "always" or not judged or sc < MIN_IMPROVEMENT * sr
+        out.spans.append(SpanVerdict(a, b, k, sc, sr, keep, label))
+        if not keep:
+            mag[inside] = raw[inside]
+    for s in out.spans:
+        if not np.isfinite(s.scatter_cal_deg) or s.rows < MIN_ROWS:
+            continue
+        what = (f"calibration on {s.label} ({s.t_start:.1f}-{s.t_end:.1f} s): the field's earth-frame direction, "
+                f"held against the gyro's rotation, scatters {s.scatter_cal_deg:.2f} deg RMS with it and "
+                f"{s.scatter_raw_deg:.2f} deg as recorded ({window_s:.0f} s windows)")
+        if s.applied and mode == "always" and not s.scatter_cal_deg < MIN_IMPROVEMENT * s.scatter_raw_deg:
+            out.messages.append(what + ": applied (--apply-cal always) although it does not agree better")
+        elif s.applied:
+            out.messages.append(what + ": applied")
+        else:
+            out.messages.append(what + ": NOT applied, the field as recorded is used there (the calibration does "
+                                       f"not lower the scatter below {100 * MIN_IMPROVEMENT:.0f} % of the "
+                                       "recorded field's: it fits something other than the sensor's distortion, "
+                                       "or the sensor is already calibrated); --apply-cal always applies it")
+    return out
