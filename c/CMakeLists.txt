@@ -44,6 +44,18 @@ if(ECOMPASS_LIBM)
   target_link_libraries(ecompass PUBLIC ${ECOMPASS_LIBM})
 endif()
 
+# The float64 column kernels that the Python package builds at install (setup.py,
+# loaded with ctypes); not part of the firmware library. Built here only so that
+# `make test-c` keeps them warning-free under the same flags.
+if(ECOMPASS_TOP_LEVEL)
+  add_library(ecompass_columns STATIC host/columns.c)
+  target_include_directories(ecompass_columns PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_compile_options(ecompass_columns PRIVATE ${ECOMPASS_WARNINGS})
+  if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(ecompass_columns PRIVATE -fno-math-errno -ffp-contract=off)
+  endif()
+endif()
+
 if(ECOMPASS_BUILD_TESTS)
   enable_testing()
   add_executable(ecompass_tests tests/test_vectors.c)

@@ -167,3 +167,104 @@ def test_compute_heading_marks_the_rows_valid_rows_rejects():
     assert res.unusable == int(np.isnan(want).sum())
     assert_same(res.roll_deg, np.where(np.all(np.isfinite(d), axis=1), want_r, np.nan))
     assert_same(res.pitch_deg, want_p)
+
+
+# ------------------------------------------------------------ compiled kernels
+
+import os  # noqa: E402
+
+from ecompass import compiled  # noqa: E402
+
+
+@pytest.fixture
+def numpy_only(monkeypatch):
+    """Run the numpy blocks: what a build without a C compiler runs."""
+    def run(fn, *args):
+        monkeypatch.setattr(compiled, "_lib", None)
+        try:
+            return fn(*args)
+        finally:
+            monkeypatch.undo()
+    return run
+
+
+def test_compiled_kernels_are_built():
+    # `make test` installs with a C compiler: a missing build is a packaging bug there.
+    if os.environ.get("ECOMPASS_NO_COMPILED", "") not in ("", "0"):
+        pytest.skip("ECOMPASS_NO_COMPILED is set")
+    assert compiled.library_path() is not None, "c/host/columns.c was not built at install (no C compiler?)"
+    assert compiled.columns() is not None
+
+
+def assert_bits(a, b):
+    assert a.dtype == b.dtype and a.shape == b.shape
+    assert np.array_equal(a, b, equal_nan=True), np.flatnonzero(~((a == b) | (np.isnan(a) & np.isnan(b))))[:10]
+    # -0.0 and 0.0 compare equal: the signs must agree too.
+    assert np.array_equal(np.signbit(a), np.signbit(b))
+
+
+def strided_inputs():
+    rng = np.random.default_rng(11)
+    n = 2 * CHUNK + 5
+    d = rng.normal(size=(n, 3)) * rng.uniform(0.01, 10, (n, 1))
+    m = rng.normal(size=(n, 3)) * 0.5
+    ed, em = edge_cases()
+    d[3:3 + len(ed)], m[3:3 + len(em)] = ed, em
+    wide = np.empty((n, 7))
+    wide[:, 2:5] = m
+    return {
+        "contiguous": (d, m),
+        "fortran order": (np.asfortranarray(d), np.asfortranarray(m)),
+        "rows of a wider table": (d, wide[:, 2:5]),
+        "every other row": (d[::2], m[::2]),
+        "reversed": (d[::-1], m[::-1]),
+        "one down vector": (np.array([0.1, -0.2, 0.97]), m),
+        "one field vector": (d, np.array([0.2, 0.05, 0.4])),
+        "float32": (d.astype(np.float32), m.astype(np.float32)),
+        "one row": (d[:1], m[:1]),
+        "empty": (d[:0], m[:0]),
+    }
+
+
+@pytest.mark.skipif(compiled.columns() is None, reason="compiled kernels not built")
+@pytest.mark.parametrize("layout", list(strided_inputs()))
+@pytest.mark.parametrize("frame", ["z-down", "z-up"])
+def test_compiled_kernels_give_the_numpy_bits(layout, frame, numpy_only):
+    d, m = strided_inputs()[layout]
+    for got, want in zip(attitude_deg(d, m, frame), numpy_only(attitude_deg, d, m, frame)):
+        assert_bits(got, want)
+    assert_bits(heading_deg(d, m), numpy_only(heading_deg, d, m))
+
+
+@pytest.mark.skipif(compiled.columns() is None, reason="compiled kernels not built")
+@settings(max_examples=200, deadline=None)
+@given(arrays(float, (33, 6), elements=st.floats(allow_nan=True, allow_infinity=True)))
+def test_compiled_kernels_give_the_numpy_bits_on_any_floats(a):
+    # Any doubles at all, subnormals, overflowing products and NaN included.
+    d, m = a[:, :3], a[:, 3:]
+    saved = compiled._lib
+    try:
+        compiled._lib = None
+        want = attitude_deg(d, m, "z-up"), heading_deg(d, m)
+    finally:
+        compiled._lib = saved
+    got = attitude_deg(d, m, "z-up"), heading_deg(d, m)
+    for g, w in zip((*got[0], got[1]), (*want[0], want[1])):
+        assert_bits(g, w)
+
+
+@pytest.mark.parametrize("use_c", [True, False])
+def test_a_row_gets_the_same_answer_in_any_block(use_c, monkeypatch):
+    # Products that overflow (1e160) or squares that underflow: refused or kept
+    # by the same test whether the block's other rows are clean or not.
+    if not use_c:
+        monkeypatch.setattr(compiled, "_lib", None)
+    d = np.tile([0.0, 0.3, 1.0], (4, 1))
+    m = np.tile([0.2, 0.1, 0.4], (4, 1))
+    m[1] *= 1e160
+    m[2] *= 1e-160
+    alone = heading_deg(d, m)
+    m[3] = np.nan                               # a bad row elsewhere in the block
+    together = heading_deg(d, m)
+    assert_bits(alone[:3], together[:3])
+    assert np.isnan(alone[1]) and np.isfinite(alone[2])

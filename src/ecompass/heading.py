@@ -19,11 +19,19 @@ with ``s = dy² + dz²``,
 (the common positive factor ``|E'| |d|`` drops out of the atan2), which is
 a few multiply-adds, one square root and one atan2 per sample. They work on
 blocks of :data:`CHUNK` samples so the intermediates stay in cache.
+
+Where the package's compiled kernels are built (:mod:`ecompass.compiled`,
+``c/host/columns.c``) the algebra of a block is one fused C pass that writes
+the atan2 arguments, numpy's vectorised ``arctan2``/``arcsin`` take them, and
+a second C pass turns radians into degrees: the same operations in the same
+order as the numpy blocks below, so the same numbers, in about a third of the
+time. Without the build the numpy blocks run.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from . import compiled
 from .conventions import Frame
 
 #: Shortest horizontal projection of unit +x that still has a heading.
@@ -102,6 +110,15 @@ def _heading_block(d: np.ndarray, m: np.ndarray, out: np.ndarray, w: np.ndarray,
         np.arctan2(ey, p, out=out)
         out *= _DEG
         out += 180.0
+        # No heading: +x within MIN_HORIZONTAL of vertical (also zero or non-finite
+        # gravity), field parallel to gravity or zero (E' = 0), non-finite field or
+        # products out of range. Every row gets the same test, whatever its block.
+        d2 *= _H2
+        ok = s > d2
+        np.multiply(ey, ey, out=t)
+        np.multiply(p, p, out=d2)
+        t += d2
+        ok &= (t > 0) & (t < np.inf)
         if pitch is not None:
             np.divide(dx, r, out=t)
             np.negative(t, out=t)
@@ -113,33 +130,69 @@ def _heading_block(d: np.ndarray, m: np.ndarray, out: np.ndarray, w: np.ndarray,
                 np.negative(dz, out=dz)
             np.arctan2(dy, dz, out=roll)
             roll *= _DEG
-        # No heading: +x within MIN_HORIZONTAL of vertical (also zero or non-finite
-        # gravity), field parallel to gravity or zero (E' = 0), non-finite field.
-        d2 *= _H2
-        ok = s > d2
-        if not (ok.all() and np.count_nonzero(ey) == len(ey) and np.isfinite(m).all()
-                and not (out >= 360.0).any()):
-            np.multiply(ey, ey, out=t)
-            np.multiply(p, p, out=d2)
-            t += d2
-            ok &= (t > 0) & (t < np.inf)
-            out[out >= 360.0] = 0.0       # atan2 gave +pi: a heading a hair below 360
+        wrap = out >= 360.0               # atan2 gave +pi: a heading a hair below 360
+        if wrap.any():
+            out[wrap] = 0.0
+        if not ok.all():
             out[~ok] = np.nan
             if roll is not None:
                 roll[~(np.isfinite(r) & (r > 0))] = np.nan
 
 
+def _rows(a: np.ndarray) -> np.ndarray:
+    """``a`` as rows of 3 adjacent float64 values (what the C kernels read)."""
+    if a.strides[1] != 8 or a.strides[0] % 8:
+        return np.ascontiguousarray(a)
+    return a
+
+
+def _compiled_blocks(lib, d, m, out, roll, pitch, z_sign: float) -> None:
+    """The blocks of :func:`_heading_block` through the C kernels (same numbers)."""
+    d, m = _rows(d), _rows(m)
+    n = len(d)
+    k0 = min(n, CHUNK)
+    w = np.empty((2 if roll is None else 5, k0))
+    wa, step = compiled.address(w), 8 * k0
+    da, ma, oa = compiled.address(d), compiled.address(m), compiled.address(out)
+    ds, ms = d.strides[0], m.strides[0]
+    if roll is None:
+        args, finish = lib.ecompass_heading_args, lib.ecompass_heading_finish
+        y, x = w
+        for i in range(0, n, CHUNK):
+            k = min(CHUNK, n - i)
+            args(k, da + i * ds, ds // 8, ma + i * ms, ms // 8, _H2, wa, wa + step)
+            np.arctan2(y[:k], x[:k], out=out[i:i + k])
+            finish(k, _DEG, oa + 8 * i)
+        return
+    args, finish = lib.ecompass_attitude_args, lib.ecompass_attitude_finish
+    ra, pa = compiled.address(roll), compiled.address(pitch)
+    y, x, asin_arg, ry, rx = w
+    for i in range(0, n, CHUNK):
+        k = min(CHUNK, n - i)
+        args(k, da + i * ds, ds // 8, ma + i * ms, ms // 8, _H2, z_sign,
+             wa, wa + step, wa + 2 * step, wa + 3 * step, wa + 4 * step)
+        np.arctan2(y[:k], x[:k], out=out[i:i + k])
+        np.arcsin(asin_arg[:k], out=pitch[i:i + k])
+        np.arctan2(ry[:k], rx[:k], out=roll[i:i + k])
+        finish(k, _DEG, oa + 8 * i, ra + 8 * i, pa + 8 * i)
+
+
 def _blocks(down, mag, with_attitude: bool, frame: str = Frame.Z_DOWN.value):
-    d = np.atleast_2d(np.asarray(down, float))
-    m = np.atleast_2d(np.asarray(mag, float))
-    d, m = np.broadcast_arrays(d, m)
-    if d.shape[-1] != 3:
+    d = np.asarray(down, float)
+    m = np.asarray(mag, float)
+    if d.ndim != 2 or d.shape != m.shape:
+        d, m = np.broadcast_arrays(np.atleast_2d(d), np.atleast_2d(m))
+    if d.shape[-1] != 3 or d.ndim != 2:
         raise ValueError(f"down and mag need 3 components per row, got shape {d.shape}")
     n = len(d)
     out = np.empty(n)
     roll = np.empty(n) if with_attitude else None
     pitch = np.empty(n) if with_attitude else None
     z_sign = 1.0 if Frame(frame) == Frame.Z_DOWN else -1.0
+    lib = compiled.columns()
+    if lib is not None and n:
+        _compiled_blocks(lib, d, m, out, roll, pitch, z_sign)
+        return out, roll, pitch
     w = _Work(n, 12)
     for i in range(0, n, CHUNK):
         j = min(n, i + CHUNK)

@@ -1,0 +1,133 @@
+/*
+ * Float64 column kernels for hosts (see include/ecompass_columns.h).
+ *
+ * The operations and their order are those of ecompass.heading's numpy
+ * blocks: build with -ffp-contract=off (no fused multiply-add) to keep them.
+ * The loops are branch-free so that the compiler vectorises them; on x86-64
+ * with GCC or Clang each is also built for AVX2 and AVX-512 and the best one
+ * for the running CPU is chosen at load time (same bits: IEEE operations).
+ */
+#include <math.h>
+
+#include "ecompass_columns.h"
+
+/* NAN is a float; the loops need a double. */
+#define NAN_D ((double)NAN)
+
+#if defined(__x86_64__) && defined(__linux__) && (defined(__GNUC__) || defined(__clang__)) && \
+    !defined(ECOMPASS_NO_CLONES)
+#define ECOMPASS_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define ECOMPASS_CLONES
+#endif
+
+#define ECOMPASS_HEADING_ROW(dx, dy, dz, mx, my, mz)                         \
+    const double s = dy * dy + dz * dz;                                      \
+    const double d2 = dx * dx + s;                                           \
+    const double r = sqrt(d2);                                               \
+    const double ey = (dz * my - dy * mz) * r;                               \
+    const double p = (dy * my + dz * mz) * dx - mx * s;                      \
+    const double q = ey * ey + p * p;                                        \
+    /* Written so that NaN anywhere fails the test. */                       \
+    const int ok = (s > d2 * h2) & (q > 0.0) & (q < HUGE_VAL)
+
+ECOMPASS_CLONES
+static void heading_rows(size_t n, const double *restrict d, const double *restrict m, double h2,
+                         double *restrict y, double *restrict x)
+{
+    for (size_t i = 0; i < n; i++) {
+        const double dx = d[3 * i], dy = d[3 * i + 1], dz = d[3 * i + 2];
+        const double mx = m[3 * i], my = m[3 * i + 1], mz = m[3 * i + 2];
+        ECOMPASS_HEADING_ROW(dx, dy, dz, mx, my, mz);
+        y[i] = ok ? ey : NAN_D;
+        x[i] = ok ? p : NAN_D;
+    }
+}
+
+ECOMPASS_CLONES
+static void attitude_rows(size_t n, const double *restrict d, const double *restrict m, double h2,
+                          double z_sign, double *restrict y, double *restrict x, double *restrict pa,
+                          double *restrict ry, double *restrict rx)
+{
+    for (size_t i = 0; i < n; i++) {
+        const double dx = d[3 * i], dy = d[3 * i + 1], dz = d[3 * i + 2];
+        const double mx = m[3 * i], my = m[3 * i + 1], mz = m[3 * i + 2];
+        ECOMPASS_HEADING_ROW(dx, dy, dz, mx, my, mz);
+        y[i] = ok ? ey : NAN_D;
+        x[i] = ok ? p : NAN_D;
+        const double t = -(dx / r);
+        /* Clipped like np.clip: NaN stays NaN. */
+        pa[i] = t < -1.0 ? -1.0 : (t > 1.0 ? 1.0 : t);
+        const int has_roll = (r > 0.0) & (r < HUGE_VAL);
+        ry[i] = has_roll ? z_sign * dy : NAN_D;
+        rx[i] = has_roll ? z_sign * dz : NAN_D;
+    }
+}
+
+/* Rows `stride` doubles apart (a broadcast vector, a strided view): copied
+ * into blocks of contiguous rows for the loops above. */
+#define ECOMPASS_BLOCK 256
+
+static void gather(size_t k, const double *v, ptrdiff_t stride, double *out)
+{
+    for (size_t i = 0; i < k; i++) {
+        out[3 * i] = v[0];
+        out[3 * i + 1] = v[1];
+        out[3 * i + 2] = v[2];
+        v += stride;
+    }
+}
+
+void ecompass_heading_args(size_t n, const double *down, ptrdiff_t down_stride,
+                           const double *mag, ptrdiff_t mag_stride, double h2,
+                           double *y, double *x)
+{
+    if (down_stride == 3 && mag_stride == 3) {
+        heading_rows(n, down, mag, h2, y, x);
+        return;
+    }
+    double db[3 * ECOMPASS_BLOCK], mb[3 * ECOMPASS_BLOCK];
+    for (size_t i = 0; i < n; i += ECOMPASS_BLOCK) {
+        const size_t k = n - i < ECOMPASS_BLOCK ? n - i : ECOMPASS_BLOCK;
+        gather(k, down + (ptrdiff_t)i * down_stride, down_stride, db);
+        gather(k, mag + (ptrdiff_t)i * mag_stride, mag_stride, mb);
+        heading_rows(k, db, mb, h2, y + i, x + i);
+    }
+}
+
+void ecompass_attitude_args(size_t n, const double *down, ptrdiff_t down_stride,
+                            const double *mag, ptrdiff_t mag_stride, double h2, double z_sign,
+                            double *y, double *x, double *pa, double *ry, double *rx)
+{
+    if (down_stride == 3 && mag_stride == 3) {
+        attitude_rows(n, down, mag, h2, z_sign, y, x, pa, ry, rx);
+        return;
+    }
+    double db[3 * ECOMPASS_BLOCK], mb[3 * ECOMPASS_BLOCK];
+    for (size_t i = 0; i < n; i += ECOMPASS_BLOCK) {
+        const size_t k = n - i < ECOMPASS_BLOCK ? n - i : ECOMPASS_BLOCK;
+        gather(k, down + (ptrdiff_t)i * down_stride, down_stride, db);
+        gather(k, mag + (ptrdiff_t)i * mag_stride, mag_stride, mb);
+        attitude_rows(k, db, mb, h2, z_sign, y + i, x + i, pa + i, ry + i, rx + i);
+    }
+}
+
+ECOMPASS_CLONES
+void ecompass_heading_finish(size_t n, double deg, double *h)
+{
+    for (size_t i = 0; i < n; i++) {
+        const double v = h[i] * deg + 180.0;
+        h[i] = v >= 360.0 ? 0.0 : v;
+    }
+}
+
+ECOMPASS_CLONES
+void ecompass_attitude_finish(size_t n, double deg, double *h, double *roll, double *pitch)
+{
+    for (size_t i = 0; i < n; i++) {
+        const double v = h[i] * deg + 180.0;
+        h[i] = v >= 360.0 ? 0.0 : v;
+        roll[i] *= deg;
+        pitch[i] *= deg;
+    }
+}

@@ -1,0 +1,52 @@
+/*
+ * ecompass column kernels: float64 loops over whole arrays for hosts (the
+ * Python package loads them through ctypes). Not part of the firmware
+ * library (ecompass.h, float32): they exist so that the package's heading
+ * runs in one fused pass per block instead of a dozen numpy passes.
+ *
+ * Each kernel repeats the numpy formula's operations in the same order, so
+ * a build without floating-point contraction (-ffp-contract=off) gives the
+ * numpy path's bits. The transcendental functions stay with the caller
+ * (numpy's vectorised atan2 and asin): a kernel writes their arguments, and
+ * a finishing kernel turns the radians into the reported degrees.
+ *
+ * Arrays of 3-vectors are rows of 3 contiguous doubles, `stride` doubles
+ * apart (3 for an (N, 3) C-ordered array, 0 for one vector broadcast).
+ */
+#ifndef ECOMPASS_COLUMNS_H
+#define ECOMPASS_COLUMNS_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Heading arguments: heading = atan2(y, x) * 180/pi + 180 degrees, with
+ *   s = dy^2 + dz^2,  r = |d|,
+ *   y = (dz my - dy mz) r,  x = (dy my + dz mz) dx - mx s.
+ * Both are NaN where there is no heading: s <= h2 |d|^2 (body +x within
+ * sqrt(h2) of vertical; also zero or non-finite gravity), or y^2 + x^2 zero
+ * (field parallel to gravity, zero field) or not finite. */
+void ecompass_heading_args(size_t n, const double *down, ptrdiff_t down_stride,
+                           const double *mag, ptrdiff_t mag_stride, double h2,
+                           double *y, double *x);
+
+/* As ecompass_heading_args, plus the pitch argument pa = clip(-dx / r, -1, 1)
+ * (pitch = asin(pa)) and the roll arguments ry = z_sign dy, rx = z_sign dz
+ * (roll = atan2(ry, rx)), NaN where r is zero or not finite. */
+void ecompass_attitude_args(size_t n, const double *down, ptrdiff_t down_stride,
+                            const double *mag, ptrdiff_t mag_stride, double h2, double z_sign,
+                            double *y, double *x, double *pa, double *ry, double *rx);
+
+/* In place: h = h deg + 180, then 0 where that rounds to 360 (atan2 gave +pi). */
+void ecompass_heading_finish(size_t n, double deg, double *h);
+
+/* In place: ecompass_heading_finish on h, and roll, pitch *= deg. */
+void ecompass_attitude_finish(size_t n, double deg, double *h, double *roll, double *pitch);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* ECOMPASS_COLUMNS_H */

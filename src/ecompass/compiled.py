@@ -1,0 +1,68 @@
+"""The compiled column kernels (``c/host/columns.c``), loaded with ctypes.
+
+They are built at install into the package as the file ``_columns`` plus the
+interpreter's extension suffix (``setup.py``; a plain C library, not a Python
+module). Where there was no C compiler the build is skipped, :func:`columns`
+returns None and the callers run their numpy code, which gives the same
+numbers. ``ECOMPASS_NO_COMPILED=1`` in the environment forces the numpy code.
+"""
+from __future__ import annotations
+
+import ctypes
+import importlib.machinery
+import os
+from pathlib import Path
+
+_P = ctypes.c_void_p
+_N = ctypes.c_size_t
+_S = ctypes.c_ssize_t
+_D = ctypes.c_double
+
+_SIGNATURES = {
+    "ecompass_heading_args": [_N, _P, _S, _P, _S, _D, _P, _P],
+    "ecompass_attitude_args": [_N, _P, _S, _P, _S, _D, _D, _P, _P, _P, _P, _P],
+    "ecompass_heading_finish": [_N, _D, _P],
+    "ecompass_attitude_finish": [_N, _D, _P, _P, _P],
+}
+
+_lib: ctypes.CDLL | None | bool = False
+
+
+def library_path() -> Path | None:
+    """The built kernel file next to this module, or None when it was not built."""
+    here = Path(__file__).parent
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        p = here / f"_columns{suffix}"
+        if p.is_file():
+            return p
+    return None
+
+
+def _load() -> ctypes.CDLL | None:
+    if os.environ.get("ECOMPASS_NO_COMPILED", "") not in ("", "0"):
+        return None
+    path = library_path()
+    if path is None:
+        return None
+    try:
+        lib = ctypes.CDLL(str(path))
+        for name, argtypes in _SIGNATURES.items():
+            fn = getattr(lib, name)
+            fn.argtypes = argtypes
+            fn.restype = None
+    except (OSError, AttributeError):
+        return None       # a stale or foreign build: the numpy code is as right, only slower
+    return lib
+
+
+def columns() -> ctypes.CDLL | None:
+    """The loaded kernels, or None (numpy fallback); loaded once, on first use."""
+    global _lib
+    if _lib is False:
+        _lib = _load()
+    return _lib
+
+
+def address(a) -> int:
+    """Address of the first element of a numpy array, for a ``c_void_p`` argument."""
+    return a.__array_interface__["data"][0]
