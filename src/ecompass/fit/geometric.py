@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import gauss_newton
 from .robust import REJECT_SIGMA, mad_sigma
 
 _IU = np.triu_indices(3)
@@ -257,6 +258,9 @@ def _param_derivatives(p, spec: Spec):
     These are tiny functions of the parameters only, so differencing them is
     cheap and exact enough; the per-sample part of the Jacobian is analytic.
     """
+    if spec.model in _LINEAR and spec.align:
+        return _aligned_derivatives(p, spec)
+
     def bm(q):
         b, m, _ = unpack(q, spec)
         return np.concatenate([b, m.ravel()])
@@ -265,6 +269,45 @@ def _param_derivatives(p, spec: Spec):
     jmu = np.zeros(len(p))
     jmu[-1] = 1.0
     return j[:3], j[3:], jmu
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """Rotation matrices (K, 3, 3) of rotation vectors ``w`` (K, 3), radians."""
+    th = np.linalg.norm(w, axis=1)
+    k = np.zeros((len(w), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    small = th < 1e-4
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th ** 2 / 6.0, np.sin(ths) / ths)
+    c = np.where(small, 0.5 - th ** 2 / 24.0, (1.0 - np.cos(ths)) / ths ** 2)
+    return np.eye(3) + a[:, None, None] * k + c[:, None, None] * (k @ k)
+
+
+def _aligned_derivatives(p, spec: Spec):
+    """As :func:`_param_derivatives` for ``M = R(w) S`` with a linear ``S``: the ``S`` part exact,
+    the rotation part by central differences of the rotation alone (one batched evaluation)."""
+    base = Spec(spec.model)
+    jb0, js0, jmu0 = _linear_derivatives(base)
+    j = spec.n_params - 3                 # first rotation parameter
+    w = np.asarray(p, float)[j:j + 3]
+    _, sm, _ = unpack(np.concatenate([p[:j], p[-1:]]), base)
+    r = _rodrigues(w[None, :])[0]
+    h = 1e-7 * np.maximum(1.0, np.abs(w))
+    steps = np.concatenate([w + np.diag(h), w - np.diag(h)])
+    rr = _rodrigues(steps)
+    dr = (rr[:3] - rr[3:]) / (2 * h)[:, None, None]           # dR/dw_k
+    n = len(p)
+    jb = np.zeros((3, n))
+    jb[:, :j] = jb0[:, :j]
+    jm = np.zeros((9, n))
+    # d(R S)/ds = R dS/ds; d(R S)/dw_k = dR/dw_k S
+    ds = js0[:, :j].reshape(3, 3, j)
+    jm[:, :j] = np.einsum("ab,bcj->acj", r, ds).reshape(9, j)
+    jm[:, j:j + 3] = np.einsum("kab,bc->ack", dr, sm).reshape(9, 3)
+    jmu = np.zeros(n)
+    jmu[-1] = 1.0
+    return jb, jm, jmu
 
 
 def central_difference(f, p, rel_step: float, diff=None) -> np.ndarray:
@@ -352,6 +395,10 @@ class GeometricFit:
         Parameter covariance (from the Jacobian at the solution, inliers).
     rss : float
         Sum of squared scaled inlier residuals.
+    refits : dict
+        Parameters of the held-out refits, by fold (see
+        :func:`ecompass.fit.select.held_out`), kept so that a model compared
+        twice is refitted once.
     """
 
     p: np.ndarray
@@ -365,6 +412,7 @@ class GeometricFit:
     success: bool = True
     extra: dict = field(default_factory=dict)
     sigma_accel: float = 0.0
+    refits: dict = field(default_factory=dict, repr=False, compare=False)
 
     def calibration(self):
         """``(offset, M, mu)`` with ``|M (m - b)| ~ 1``."""
@@ -387,20 +435,47 @@ def scaled(p, spec: Spec, prob: Problem, s1: float, sa: float, rows1, rows2, wan
 
 
 class _Rows:
-    """The rows of the two residuals, gathered once per solve (not at every evaluation)."""
+    """The rows of the two residuals, gathered once per solve, and the last evaluation's state.
+
+    The solver asks for the Jacobian at the point it has just evaluated, so
+    the calibrated field of that evaluation is kept and reused.
+    """
 
     def __init__(self, prob: Problem, rows1, rows2):
         self.mag1, self.mag2 = prob.mag[rows1], prob.mag[rows2]
         self.down1, self.down2 = prob.down[rows1], prob.down[rows2]
-        self.last = None          # (parameters, r1, r2) of the last evaluation
+        self.last = None          # (parameters, _Eval) of the last evaluation
 
-    def residuals(self, p, spec: Spec):
-        """``r1`` and ``r2`` at ``p``; the solver asks for the Jacobian at the point it just evaluated."""
+    def evaluate(self, p, spec: Spec) -> "_Eval":
         key = np.asarray(p, float).tobytes()
         if self.last is None or self.last[0] != key:
-            self.last = (key, _field_residuals(p, spec, self.mag1),
-                         _field_residuals(p, spec, self.mag2, self.down2))
-        return self.last[1], self.last[2]
+            self.last = (key, _Eval(p, spec, self))
+        return self.last[1]
+
+    def residuals(self, p, spec: Spec):
+        """``r1`` and ``r2`` at ``p``."""
+        e = self.evaluate(p, spec)
+        return e.r1, e.r2
+
+
+class _Eval:
+    """``r1`` and ``r2`` at one parameter vector, with what their Jacobian needs."""
+
+    def __init__(self, p, spec: Spec, rows: _Rows):
+        self.p = np.asarray(p, float)
+        self.b, self.m, _ = unpack(p, spec)
+        self.g = gain(self.m)
+        self.x1 = rows.mag1 - self.b
+        self.c1 = self.x1 @ self.m.T
+        self.n1 = np.sqrt(np.einsum("ij,ij->i", self.c1, self.c1))
+        self.r1 = (self.n1 - 1.0) / self.g
+        self.x2 = rows.mag2 - self.b
+        c2 = self.x2 @ self.m.T
+        n2 = np.sqrt(np.einsum("ij,ij->i", c2, c2))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            xs = np.clip(np.einsum("ij,ij->i", rows.down2, c2) / n2, -_XMAX, _XMAX)
+            self.r2 = np.arcsin(xs) - p[-1]
+        self.c2, self.n2 = c2, n2
 
 
 def _field_residuals(p, spec: Spec, mag, down=None):
@@ -415,23 +490,80 @@ def _field_residuals(p, spec: Spec, mag, down=None):
         return np.arcsin(x) - p[-1]
 
 
+#: ``dM/dp`` of the models whose ``M`` is linear in the parameters: exact constants
+#: (rows: the 9 entries of ``M``; columns: the parameters, ``delta`` last).
+_LINEAR = ("none", "offset", "diagonal", "full")
+
+
+def _linear_derivatives(spec: Spec):
+    k = {"none": 0, "offset": 3, "diagonal": 3, "full": 3}[spec.model]
+    n = spec.n_params + 1
+    jb = np.zeros((3, n))
+    jm = np.zeros((9, n))
+    if k:
+        jb[:, :3] = np.eye(3)
+    if spec.model in ("none", "offset"):
+        jm[[0, 4, 8], k] = 1.0
+    elif spec.model == "diagonal":
+        jm[[0, 4, 8], [3, 4, 5]] = 1.0
+    else:
+        for col, (i, j) in enumerate(zip(*_IU)):
+            jm[3 * i + j, 3 + col] = 1.0
+            jm[3 * j + i, 3 + col] = 1.0
+    jmu = np.zeros(n)
+    jmu[-1] = 1.0
+    return jb, jm, jmu
+
+
+def _chain_linear(spec: Spec, gv, x, m, jb):
+    """``d(gv . M x)/dp`` minus the offset part, for the linear models (no 9-column outer product)."""
+    n = len(x)
+    out = np.zeros((n, jb.shape[1]))
+    if spec.model != "none":
+        out[:, :3] = -(gv @ m)
+    if spec.model in ("none", "offset"):
+        out[:, 0 if spec.model == "none" else 3] = np.einsum("ij,ij->i", gv, x)
+    elif spec.model == "diagonal":
+        out[:, 3:6] = gv * x
+    else:
+        for col, (i, j) in enumerate(zip(*_IU)):
+            out[:, 3 + col] = gv[:, i] * x[:, j] + (gv[:, j] * x[:, i] if i != j else 0.0)
+    return out
+
+
 def _scaled_rows(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool = False):
-    r1, r2 = sub.residuals(p, spec)
-    _, m, _ = unpack(p, spec)
-    w = dip_scale(m, s1, sa)
-    r = np.concatenate([r1 / s1, r2 / w])
+    e = sub.evaluate(p, spec)
+    m, g = e.m, e.g
+    w = float(np.sqrt(sa * sa + (s1 * g) ** 2))        # dip_scale(m, s1, sa)
+    r = np.concatenate([e.r1 / s1, e.r2 / w])
     if not want_jac:
         return r
-    derivs = _param_derivatives(p, spec)
-    j1 = _jacobian_rows(p, spec, sub.mag1, sub.down1, 1, derivs)
-    j2 = _jacobian_rows(p, spec, sub.mag2, sub.down2, 2, derivs)
+    if spec.model in _LINEAR and not spec.align:
+        jb, jm, jmu = _linear_derivatives(spec)
+
+        def chain(gv, x):
+            return _chain_linear(spec, gv, x, m, jb)
+    else:
+        jb, jm, jmu = _param_derivatives(p, spec)
+
+        def chain(gv, x):
+            dm = (gv[:, :, None] * x[:, None, :]).reshape(len(x), 9)
+            return dm @ jm - (gv @ m) @ jb
+    dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)      # d det^(1/3) = g/3 tr(M^-1 dM)
+    n1 = np.where(e.n1 > 0, e.n1, 1.0)
+    j1 = chain(e.c1 / n1[:, None], e.x1) / g - ((n1 - 1.0) / g ** 2)[:, None] * dg[None, :]
+    n2 = np.where(e.n2 > 0, e.n2, 1.0)
+    u2 = e.c2 / n2[:, None]
+    dd = np.clip(np.einsum("ij,ij->i", sub.down2, u2), -_XMAX, _XMAX)
+    g2 = (sub.down2 - dd[:, None] * u2) / (n2 * np.sqrt(1.0 - dd * dd))[:, None]
+    j2 = chain(g2, e.x2) - jmu[None, :]
     # w depends on the gain: d(r2/w) = dr2/w - r2 dw / w^2
-    _, jm, _ = derivs
-    g = gain(m)
-    dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)
     dw = (s1 * s1 * g / w) * dg
-    j2s = j2 / w - (r2 / w ** 2)[:, None] * dw[None, :]
-    return r, np.vstack([j1 / s1, j2s])
+    j2s = j2 / w - (e.r2 / w ** 2)[:, None] * dw[None, :]
+    out = np.empty((len(j1) + len(j2s), j1.shape[1]))
+    out[:len(j1)] = j1 / s1
+    out[len(j1):] = j2s
+    return r, out
 
 
 def _solve(p0, spec, prob, s1, sa, w1, w2, priors, loss, f_scale, max_nfev):
@@ -447,10 +579,14 @@ def _solve(p0, spec, prob, s1, sa, w1, w2, priors, loss, f_scale, max_nfev):
         jp = _prior_jac(p, spec, priors)
         return j if jp is None else np.vstack([j, jp])
 
+    fast = gauss_newton.solve(fun, jac, p0, loss=loss, f_scale=f_scale, max_nfev=max_nfev)
+    if fast is not None:
+        return fast[0], fast[1] > 0
     from scipy.optimize import least_squares
 
-    return least_squares(fun, p0, jac=jac, loss=loss, f_scale=f_scale, method="trf",
-                         x_scale="jac", max_nfev=max_nfev)
+    res = least_squares(fun, p0, jac=jac, loss=loss, f_scale=f_scale, method="trf",
+                        x_scale="jac", max_nfev=max_nfev)
+    return res.x, bool(res.success)
 
 
 def noise_scales(p, spec: Spec, prob: Problem, rows1=None, rows2=None, robust: bool = True):
@@ -514,8 +650,7 @@ def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = No
     s1, sa, s2 = noise_scales(p, spec, prob)
     all1 = np.ones(n, bool)
     if robust:
-        res = _solve(p, spec, prob, s1, sa, all1, use_dip, priors, "huber", 2.0, max_nfev)
-        p = res.x
+        p, _ = _solve(p, spec, prob, s1, sa, all1, use_dip, priors, "huber", 2.0, max_nfev)
         r1, r2 = residual_parts(p, spec, prob)
         s1, sa, s2 = noise_scales(p, spec, prob)
         in1 = np.abs(r1 - np.median(r1)) < REJECT_SIGMA * s1
@@ -524,8 +659,7 @@ def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = No
     else:
         in1 = all1
         in2 = use_dip.copy()
-    res = _solve(p, spec, prob, s1, sa, in1, in2, priors, "linear", 1.0, max_nfev)
-    p = res.x
+    p, success = _solve(p, spec, prob, s1, sa, in1, in2, priors, "linear", 1.0, max_nfev)
     if params_only:
         return p
     rows1, rows2 = np.flatnonzero(in1), np.flatnonzero(in2)
@@ -537,7 +671,7 @@ def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = No
         jtj += jp.T @ jp
     cov = covariance_from_normal(jtj)
     rss = float(np.sum(scaled(p, spec, prob, s1n, san, rows1, rows2) ** 2))
-    return GeometricFit(p, spec, s1n, s2n, in1, in2, cov, rss, bool(res.success), sigma_accel=san)
+    return GeometricFit(p, spec, s1n, s2n, in1, in2, cov, rss, success, sigma_accel=san)
 
 
 def _prior_jac(p, spec: Spec, priors: Priors | None):

@@ -86,14 +86,19 @@ def held_out(prob: Problem, fit: GeometricFit, scale1: float, scale2: float,
     dip_sq = []
     for k in range(folds):
         test = fold == k
-        train = ~test
-        sub = Problem(prob.mag[train], prob.down[train], prob.use_dip[train] & fit.inlier2[train])
-        keep = fit.inlier1[train]
-        sub = Problem(sub.mag[keep], sub.down[keep], sub.use_dip[keep])
-        try:
-            p = refine(sub, fit.spec, fit.p, priors, robust=False, max_nfev=50, params_only=True)
-        except (ValueError, np.linalg.LinAlgError):
-            p = fit.p
+        # The refit does not depend on the scales, so a model compared twice is refitted once.
+        hit = fit.refits.get((folds, k))
+        p = hit[2] if hit is not None and hit[0] is prob and hit[1] is priors else None
+        if p is None:
+            train = ~test
+            sub = Problem(prob.mag[train], prob.down[train], prob.use_dip[train] & fit.inlier2[train])
+            keep = fit.inlier1[train]
+            sub = Problem(sub.mag[keep], sub.down[keep], sub.use_dip[keep])
+            try:
+                p = refine(sub, fit.spec, fit.p, priors, robust=False, max_nfev=50, params_only=True)
+            except (ValueError, np.linalg.LinAlgError):
+                p = fit.p
+            fit.refits[(folds, k)] = (prob, priors, p)
         tp = prob.subset(np.flatnonzero(test))
         r1, r2 = residual_parts(p, fit.spec, tp)
         ok1 = fit.inlier1[test]

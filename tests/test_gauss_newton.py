@@ -1,0 +1,135 @@
+"""The Gauss-Newton fast path stops where scipy's TRF stops, and hands over when it would not."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.optimize import least_squares
+
+from ecompass.fit import gauss_newton, geometric, select
+from ecompass.fit.fit3d import _fit_3d
+from ecompass.fit.geometric import Priors, Problem
+from ecompass.fit.simulate import Truth, attitudes_sphere, samples, soft_iron
+from ecompass.fit.static import static_mask, unit_down
+
+
+def _sphere_problem(seed, n=400, outliers=0.0):
+    """Fit centre and radius of noisy points on a sphere: r_i = |x_i - c| - R."""
+    rng = np.random.default_rng(seed)
+    c = rng.normal(size=3) * 0.2
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    x = c + 0.5 * u + rng.normal(size=(n, 3)) * 0.002
+    bad = rng.random(n) < outliers
+    x[bad] += rng.normal(size=(bad.sum(), 3)) * 0.2
+
+    def fun(p):
+        return (np.linalg.norm(x - p[:3], axis=1) - p[3]) / 0.002
+
+    def jac(p):
+        d = x - p[:3]
+        nn = np.linalg.norm(d, axis=1)
+        return np.column_stack([-d / nn[:, None], -np.ones(n)]) / 0.002
+
+    p0 = np.concatenate([np.median(x, axis=0), [0.45]])
+    return fun, jac, p0
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), robust=st.booleans())
+def test_same_solution_as_scipy(seed, robust):
+    fun, jac, p0 = _sphere_problem(seed, outliers=0.05 if robust else 0.0)
+    loss = "huber" if robust else "linear"
+    ref = least_squares(fun, p0, jac=jac, loss=loss, f_scale=2.0, method="trf", x_scale="jac")
+    fast = gauss_newton.solve(fun, jac, p0, loss=loss, f_scale=2.0)
+    if fast is None:          # scipy left the Gauss-Newton path: the caller runs scipy
+        return
+    x, status = fast
+    assert status == ref.status
+    np.testing.assert_allclose(x, ref.x, rtol=1e-9, atol=1e-12)
+
+
+def test_hands_over_off_the_gauss_newton_path():
+    # A start far outside the trust region scipy would use: its first step is damped.
+    fun, jac, p0 = _sphere_problem(3)
+    assert gauss_newton.solve(fun, jac, p0 + np.array([40.0, -30.0, 25.0, 0.0])) is None
+    # Undetermined parameters (a duplicated column) are left to scipy too.
+    def jac2(p):
+        j = jac(p[:4])
+        return np.column_stack([j, j[:, :1]])
+    assert gauss_newton.solve(lambda p: fun(p[:4]), jac2, np.concatenate([p0, [0.0]])) is None
+    # Non-finite residuals at the start.
+    assert gauss_newton.solve(lambda p: np.full(10, np.nan), lambda p: np.ones((10, 2)), np.zeros(2)) is None
+
+
+def test_huber_loss_known_values():
+    # scipy's documented Huber loss: rho(z) = z for z <= 1, 2 z**0.5 - 1 otherwise, z = (f / f_scale)**2,
+    # the cost being f_scale**2 rho / 2 (and the derivatives with respect to z).
+    f = np.array([-7.0, -2.0, -0.5, 0.0, 0.3, 2.0, 2.5, 40.0])
+    z = (f / 2.0) ** 2
+    out = z > 1
+    rho = np.where(out, 2 * np.sqrt(z) - 1, z)
+    with np.errstate(divide="ignore"):
+        rho1 = np.where(out, 1 / np.sqrt(z), 1.0)
+        rho2 = np.where(out, -0.5 * z ** -1.5, 0.0)
+    mine = gauss_newton._huber(f, 2.0)
+    np.testing.assert_allclose(mine[0], rho * 4.0, rtol=1e-15)
+    np.testing.assert_allclose(mine[1], rho1, rtol=1e-15)
+    np.testing.assert_allclose(mine[2], rho2 / 4.0, rtol=1e-15)
+    assert gauss_newton._huber(f, 2.0, cost_only=True) == pytest.approx(0.5 * 4.0 * np.sum(rho), rel=1e-15)
+
+
+def test_aligned_derivatives_match_central_differences():
+    rng = np.random.default_rng(4)
+    for model in ("none", "offset", "diagonal", "full"):
+        spec = geometric.Spec(model, True)
+        base = geometric.pack(rng.normal(size=3) * 0.1, np.eye(3) + 0.05 * rng.normal(size=(3, 3)), 0.8,
+                              geometric.Spec(model))
+        p = np.concatenate([base[:-1], rng.normal(size=3) * 0.03, base[-1:]])
+        jb, jm, _ = geometric._aligned_derivatives(p, spec)
+
+        def bm(q):
+            b, m, _ = geometric.unpack(q, spec)
+            return np.concatenate([b, m.ravel()])
+        ref = geometric.central_difference(bm, p, 1e-6)
+        np.testing.assert_allclose(np.vstack([jb, jm]), ref, atol=1e-7)
+
+
+def test_held_out_refits_each_fold_once(monkeypatch):
+    rng = np.random.default_rng(5)
+    truth = Truth(np.array([0.08, -0.05, 0.12]), soft_iron(0.05, 5), np.eye(3), 0.5, 60.0)
+    down, raw, _ = samples(attitudes_sphere(1500, rng), truth, rng, 0.002, 0.003)
+    prob = Problem(raw, unit_down(down), static_mask(down, None))
+    log = []
+    fit, _, _ = _fit_3d(raw, prob, ("full",), "off", Priors(), log)
+    calls = []
+    real = select.refine
+    monkeypatch.setattr(select, "refine", lambda *a, **k: calls.append(1) or real(*a, **k))
+    first = select.held_out(prob, fit, fit.sigma1, fit.sigma2)
+    assert len(calls) == select.FOLDS
+    again = select.held_out(prob, fit, 2 * fit.sigma1, fit.sigma2)       # other scales: same refits
+    assert len(calls) == select.FOLDS
+    np.testing.assert_allclose(again.loss2, first.loss2)
+    assert not np.allclose(again.loss1, first.loss1)
+    other = select.held_out(prob.subset(np.arange(len(raw))), fit, fit.sigma1, fit.sigma2)
+    assert len(calls) == 2 * select.FOLDS          # another problem is refitted
+    np.testing.assert_allclose(other.total, first.total)
+
+
+@pytest.mark.parametrize("align", ["off", "on"])
+def test_fit_mostly_takes_the_fast_path(monkeypatch, align):
+    """On ordinary data nearly every solve stays on the Gauss-Newton path (scipy only for the rest)."""
+    outcomes = []
+    real = gauss_newton.solve
+
+    def counted(*a, **k):
+        out = real(*a, **k)
+        outcomes.append(out is not None)
+        return out
+    monkeypatch.setattr(gauss_newton, "solve", counted)
+    rng = np.random.default_rng(6)
+    truth = Truth(np.array([0.08, -0.05, 0.12]), soft_iron(0.05, 6), np.eye(3), 0.5, 60.0)
+    down, raw, _ = samples(attitudes_sphere(2000, rng), truth, rng, 0.002, 0.003, 0.05, (0.05, 1.0))
+    from ecompass.fit import fit_calibration
+    res = fit_calibration(down, raw, align=align)
+    assert res.model == "full"
+    assert len(outcomes) >= 20
+    assert np.mean(outcomes) >= 0.9, outcomes
