@@ -187,15 +187,19 @@ def _all_finite(x) -> bool:
 
 def test_ulog_reader_stops_a_resync_loop(tmp_path):
     # pyulog seeks back over a corrupt message; near a cut end it could loop for ever (a fuzzer input
-    # took > 120 s). The file wrapper stops once the file has been read READ_LIMIT_FACTOR times over.
+    # took > 120 s). The file's seek stops once the file has been read READ_LIMIT_FACTOR times over.
     from ecompass.io import ulog
 
     p = tmp_path / "x.ulg"
     p.write_bytes(b"\x01" * 70000)
-    with open(p, "rb") as f:
-        w = ulog._CutDetector(f)
+    with ulog._SeekGuard(open(p, "rb", buffering=0)) as w:
         with pytest.raises(ValueError, match="no progress"):
             for _ in range(ulog.READ_LIMIT_FACTOR * 2 + 2):
                 w.read(70000)
                 w.seek(0)
-    assert w.bytes_read > ulog.READ_LIMIT_FACTOR * 70000
+        assert w.bytes_read > ulog.READ_LIMIT_FACTOR * 70000
+    # Re-reading it fewer times does not trip it.
+    with ulog._SeekGuard(open(p, "rb", buffering=0)) as w:
+        for _ in range(ulog.READ_LIMIT_FACTOR - 1):
+            assert len(w.read(70000)) == 70000
+            w.seek(0)

@@ -72,7 +72,8 @@ def _open(path: str):
         raise UserError(f"{path}: reading PX4 ULog needs pyulog; pip install 'ecompass[px4]'") from None
     sink = _io.StringIO()
     try:
-        fh = _CutDetector(open(path, "rb"))
+        cut_at = cut_offset(path)
+        fh = _SeekGuard(open(path, "rb", buffering=0))
     except OSError as e:
         raise UserError(f"{path}: cannot read ({e.strerror})") from None
     try:
@@ -85,43 +86,69 @@ def _open(path: str):
         raise UserError(f"{path}: not a readable PX4 ULog file ({msg})") from None
     finally:
         fh.close()
-    ulog.ecompass_cut_at = fh.cut_at
+    ulog.ecompass_cut_at = cut_at
     return ulog, sink.getvalue()
 
 
-#: See :class:`_CutDetector`: reading more than this many times the file size means pyulog is stuck.
+#: See :class:`_SeekGuard`: reading more than this many times the file size means pyulog is stuck.
 READ_LIMIT_FACTOR = 16
 
 
-class _CutDetector:
-    """A file wrapper that notices a log cut in the middle of a message.
+class _SeekGuard(_io.BufferedReader):
+    """pyulog's file, which stops a resync loop that makes no progress.
 
-    pyulog stops silently at a message the file ends inside. A clean end is
-    a 3-byte message-header read that finds no byte at all; any other read
-    that gets fewer bytes than asked for is a cut.
+    pyulog seeks back over a corrupt message to resync; near a cut end it can
+    seek back further than it read and loop for ever (found by the fuzzer).
+    Reading the file :data:`READ_LIMIT_FACTOR` times over is that loop, never
+    a real log. Only ``seek`` is Python code: reads stay the C buffered reads
+    (a wrapper of every read cost more than pyulog's own parsing), and what
+    was read since the last seek is counted at the next seek, where a loop
+    must pass.
     """
 
-    def __init__(self, f):
-        self._f = f
-        self.cut_at = None          # file offset of the cut, bytes
+    def __init__(self, raw):
+        super().__init__(raw, buffer_size=1 << 16)
         self.bytes_read = 0
-        # pyulog seeks back over a corrupt message to resync; near a cut end it can seek back further
-        # than it read and loop for ever (found by the fuzzer). Reading the file this many times over
-        # is that loop, never a real log.
-        self._limit = READ_LIMIT_FACTOR * max(os.fstat(f.fileno()).st_size, 1 << 16)
+        self._mark = 0
+        self._limit = READ_LIMIT_FACTOR * max(os.fstat(raw.fileno()).st_size, 1 << 16)
 
-    def read(self, n=-1):
-        pos = self._f.tell()
-        data = self._f.read(n)
-        self.bytes_read += len(data)
+    def seek(self, offset, whence=0):
+        self.bytes_read += max(self.tell() - self._mark, 0)
         if self.bytes_read > self._limit:
             raise ValueError("the reader keeps re-reading the same damaged part of the file and makes no progress")
-        if n is not None and n >= 0 and len(data) < n and not (n == 3 and not data) and self.cut_at is None:
-            self.cut_at = pos
-        return data
+        self._mark = super().seek(offset, whence)
+        return self._mark
 
-    def __getattr__(self, name):
-        return getattr(self._f, name)
+
+#: ULog file header: magic, version, start timestamp (bytes).
+_FILE_HEADER = 16
+
+
+def cut_offset(path: str) -> int | None:
+    """Byte offset of a message the file ends inside (a log cut short), or None when the last message is whole.
+
+    pyulog stops silently at such a message. Every ULog message after the
+    16-byte file header is framed as ``uint16 size, uint8 type, payload``,
+    so walking the sizes from the header to the end says whether the file
+    ends on a message boundary.
+
+    Parameters
+    ----------
+    path : str
+        ``.ulg`` file.
+    """
+    with open(path, "rb") as f:
+        buf = f.read()
+    size = len(buf)
+    pos = _FILE_HEADER
+    if size <= pos:
+        return None
+    while pos + 3 <= size:
+        nxt = pos + 3 + (buf[pos] | (buf[pos + 1] << 8))
+        if nxt > size:
+            return pos
+        pos = nxt
+    return None if pos == size else pos
 
 
 def _datasets(ulog) -> dict:
@@ -253,7 +280,8 @@ def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = No
     if ulog.file_corruption or "corruption" in printed.lower():
         notes.append("pyulog reported corrupt data in the file; the samples it could decode are used")
     warnings = []
-    if ulog.ecompass_cut_at is not None:
+    if ulog.ecompass_cut_at is not None and not ulog.file_corruption:
+        # (On a corrupt log pyulog resyncs, so the sizes need not frame the file: the note above says it.)
         warnings.append(f"the log ends early: it is cut in the middle of a message at byte {ulog.ecompass_cut_at} "
                         "(truncated file); only the samples before the cut are used")
         notes.append(warnings[-1])
