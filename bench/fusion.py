@@ -27,9 +27,14 @@ anything), so it is scored as the TRIAD quaternion.
 the trial's magnetometer, the uncalibrated sensor of every hobby IMU; the
 same distortion is used for every method.
 
-Time: the fusion stage (:func:`ecompass.fuse` on normalised arrays) against
-``vqf.offlineVQF`` on the same samples, best of 3, in the same run; and
-``ecompass heading`` end to end on 10^6 synthetic rows.
+"distorted" is one sensor: the same seeded distortion for every trial. Where
+a trial's own calibration is refused (32 covers a third of the sphere), its
+heading takes the sensor's calibration from trial 01, as a user would.
+
+Time: the filter stage (:func:`ecompass.fuse` on normalised arrays) and the
+whole heading stage (:func:`ecompass.heading_run.run_heading` with the
+calibration) against ``vqf.offlineVQF`` on the same samples, best of 3, in
+the same run; and ``ecompass heading`` end to end on 10^6 synthetic rows.
 
 Output: a Markdown table on stdout and in ``build/bench/fusion.md``.
 """
@@ -37,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import subprocess
 import sys
 import time
@@ -52,9 +58,7 @@ from ecompass import calfile, heading_run, pipeline  # noqa: E402
 from ecompass import quaternion as quat  # noqa: E402
 from ecompass.fit import CalibrationRefused  # noqa: E402
 from ecompass.fusion import fuse  # noqa: E402
-from ecompass.normalise import normalise  # noqa: E402
-from ecompass.orientation_error import orientation_error  # noqa: E402
-from ecompass.recording import Recording  # noqa: E402
+from ecompass.orientation_error import error_angles_deg, orientation_error  # noqa: E402
 
 TRIALS = ["01_undisturbed_slow_rotation_A", "32_disturbed_attached_magnet_1cm"]
 G0 = 9.80665
@@ -143,11 +147,20 @@ def imufusion_quat(t, acc, mag, gyr):
 
 
 def score(q, ref, mv):
+    """BROAD's heading and total RMS error over the movement mask, and the heading RMS after removing
+    the trial's one constant heading offset (the reference frame is aligned with magnetic north only to
+    within about -2...+3 deg, DATA.md)."""
     e = orientation_error(q, ref, mv)
-    return e.heading_rms_deg, e.total_rms_deg
+    h, _, _ = error_angles_deg(q, ref)
+    h = h[mv & np.isfinite(h)]
+    off = np.degrees(np.angle(np.mean(np.exp(1j * np.radians(h))))) if h.size else np.nan
+    r = (h - off + 180.0) % 360.0 - 180.0
+    return e.heading_rms_deg, e.total_rms_deg, float(np.sqrt(np.mean(r ** 2))) if h.size else np.nan
 
 
-def run_trial(name, distort_seed=None, with_imufusion=True):
+def run_trial(name, distort_seed=None, with_imufusion=True, sensor_cal=None):
+    """Every method on one trial; ``sensor_cal`` is ``(cal, path)`` of the same sensor's calibration
+    from another recording, used (as a user would) when this recording's own calibration is refused."""
     import vqf
 
     t, acc, mag, gyr, ref, mv = load(name, distort_seed)
@@ -158,9 +171,16 @@ def run_trial(name, distort_seed=None, with_imufusion=True):
     m = np.ascontiguousarray(mag)
     rows = {}
     cal, cal_path = ecompass_calibrate(path)
-    if cal is None:
-        print(f"{name}: ecompass calibrate refused ({cal_path}); heading runs without --cal", file=sys.stderr)
-        cal_path = None
+    if cal is not None:
+        what = f"own calibration, model {cal.model}" + (
+            f", {len(cal.segments['spans'])} segment calibrations" if getattr(cal, "segments", None) else "")
+    elif sensor_cal is not None and sensor_cal[0] is not None:
+        what = f"own calibration refused ({cal_path}); --cal {Path(sensor_cal[1]).name} (the same sensor)"
+        cal, cal_path = sensor_cal
+    else:
+        what = f"own calibration refused ({cal_path}); no --cal"
+        cal, cal_path = None, None
+    own = (cal, cal_path)
     run, lines = ecompass_heading(path, gpath, cal, cal_path)
     rows["ecompass fused (offline VQF core)"] = score(run.q, ref, mv) + (100 * np.mean(run.mag_disturbed),)
     run_on, _ = ecompass_heading(path, gpath, cal, cal_path, mode="online")
@@ -173,28 +193,39 @@ def run_trial(name, distort_seed=None, with_imufusion=True):
         rows["imufusion (README defaults)"] = score(imufusion_quat(t, acc, mag, gyr), ref, mv) + (float("nan"),)
     static, _ = ecompass_heading(path, gpath, cal, cal_path, fusion="off")
     rows["per-sample tilt heading"] = score(static.q, ref, mv) + (100 * np.mean(static.mag_disturbed),)
-    segs = len(cal.segments["spans"]) if cal is not None and getattr(cal, "segments", None) else 0
-    what = ("refused" if cal is None else f"model {cal.model}, {segs} segment calibrations")
-    applied = [ln for ln in lines if "calibration" in ln and ("applied" in ln or "not applied" in ln)]
-    return rows, what, applied
+    checks = []
+    for ln in lines:
+        m = re.search(r"calibration on (.+?) \(([\d.]+-[\d.]+) s\): .*scatters ([\d.]+) deg RMS with it and "
+                      r"([\d.]+) deg as recorded \(.*?\): (applied|NOT applied)", ln)
+        if m:
+            checks.append(f"gyro check on {m[1]}: {m[5]} ({m[3]} deg with the calibration, {m[4]} deg without)")
+    return rows, what, checks, own
 
 
 def timing(name):
+    """Best of 3, in one run: ``ecompass.fuse`` (the filter stage), ``run_heading`` (everything between the
+    normalised data and the output columns: gyro conventions, the calibration's gyro check, fusion,
+    disturbance flags) and ``vqf.offlineVQF`` on the same samples."""
     import vqf
 
+    path, gpath = trial_files(name)
+    cal, cal_path = ecompass_calibrate(path)
+    norm, rec, cal, _ = pipeline.load_for_heading(path, cal, cal_path)
+    gyro = pipeline.sidecar_gyro(rec, gpath)
     t, acc, mag, gyr, _, _ = load(name)
-    rec = Recording(t, acc, mag, gyr, source="bench", format="csv")
-    norm = normalise(rec)
     ts = float(np.median(np.diff(t)))
-    best_e, best_v = np.inf, np.inf
+    best = {"fuse": np.inf, "run_heading": np.inf, "vqf": np.inf}
     for _ in range(3):
         t0 = time.perf_counter()
-        fuse(norm.t, norm.down, norm.mag, norm.gyro, earth="ned")
+        fuse(norm.t, norm.down, norm.mag, gyro, earth="ned")
         t1 = time.perf_counter()
-        vqf.offlineVQF(np.ascontiguousarray(gyr), np.ascontiguousarray(acc * G0), np.ascontiguousarray(mag), ts)
+        heading_run.run_heading(norm, rec, cal, gyro=gyro, earth="ned")
         t2 = time.perf_counter()
-        best_e, best_v = min(best_e, t1 - t0), min(best_v, t2 - t1)
-    return len(t), best_e, best_v
+        vqf.offlineVQF(np.ascontiguousarray(gyr), np.ascontiguousarray(acc * G0), np.ascontiguousarray(mag), ts)
+        t3 = time.perf_counter()
+        for k, dt in (("fuse", t1 - t0), ("run_heading", t2 - t1), ("vqf", t3 - t2)):
+            best[k] = min(best[k], dt)
+    return len(t), best
 
 
 def end_to_end(n=1_000_000):
@@ -220,23 +251,27 @@ def end_to_end(n=1_000_000):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seed", type=int, default=7, help="seed of the added hard and soft iron")
+    ap.add_argument("--seed", type=int, default=7, help="seed of the added hard and soft iron (one sensor: the "
+                                                        "same distortion for every trial)")
     ap.add_argument("--no-imufusion", action="store_true", help="skip imufusion (slow Python loop)")
     ap.add_argument("--no-e2e", action="store_true", help="skip the 10^6-row end-to-end run")
     args = ap.parse_args(argv)
-    lines = ["| trial | magnetometer | method | heading RMSE (deg) | total RMSE (deg) | flagged disturbed % |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| trial | magnetometer | method | heading RMSE (deg) | heading RMSE, offset removed (deg) | "
+             "total RMSE (deg) | flagged disturbed % |",
+             "|---|---|---|---|---|---|---|"]
     summary = {}
     calib_lines = []
-    for k, name in enumerate(TRIALS):
-        for form, seed in (("as recorded", None), ("distorted", args.seed + k)):
-            rows, what, applied = run_trial(name, seed, not args.no_imufusion)
-            for method, (h, tot, dist) in rows.items():
-                lines.append(f"| {name[:2]} | {form} | {method} | {h:.2f} | {tot:.2f} | "
+    sensor = {}
+    for name in TRIALS:
+        for form, seed in (("as recorded", None), ("distorted", args.seed)):
+            rows, what, checks, own = run_trial(name, seed, not args.no_imufusion, sensor.get(form))
+            sensor.setdefault(form, own)       # the first trial (01, full coverage) calibrates the sensor
+            for method, (h, h0, tot, dist) in ((k, (v[0], v[2], v[1], v[3])) for k, v in rows.items()):
+                lines.append(f"| {name[:2]} | {form} | {method} | {h:.2f} | {h0:.2f} | {tot:.2f} | "
                              f"{'' if not np.isfinite(dist) else f'{dist:.1f}'} |")
                 summary[(name, form, method)] = h
-            print(f"{name} {form}: done (calibration: {what})", file=sys.stderr)
-            calib_lines.append(f"- {name[:2]} {form}: calibration {what}" + "".join("; " + a for a in applied))
+            print(f"{name} {form}: done ({what})", file=sys.stderr)
+            calib_lines.append(f"- {name[:2]} {form}: {what}" + "".join("; " + c for c in checks))
     lines.append("")
     lines += calib_lines
     lines.append("")
@@ -248,9 +283,12 @@ def main(argv=None):
         d = summary[(name, "distorted", "ecompass fused (offline VQF core)")]
         lines.append(f"| {name[:2]} | {e / v:.2f} | {d / e:.2f} |")
     lines.append("")
-    n, te, tv = timing(TRIALS[0])
-    lines.append(f"fusion stage on {n} samples (best of 3): ecompass.fuse {1000 * te:.1f} ms, "
-                 f"vqf.offlineVQF {1000 * tv:.1f} ms, ratio {te / tv:.2f}")
+    n, best = timing(TRIALS[0])
+    v = best["vqf"]
+    lines.append(f"time on {n} samples (best of 3, one run): vqf.offlineVQF {1000 * v:.1f} ms; ecompass.fuse "
+                 f"{1000 * best['fuse']:.1f} ms ({best['fuse'] / v:.2f}x); run_heading with the calibration "
+                 f"(gyro conventions + gyro check + fuse + flags) {1000 * best['run_heading']:.1f} ms "
+                 f"({best['run_heading'] / v:.2f}x)")
     if not args.no_e2e:
         lines.append(f"ecompass heading end to end, 10^6 rows with a gyro column (CSV in, CSV out): "
                      f"{end_to_end():.1f} s")

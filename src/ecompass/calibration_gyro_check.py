@@ -33,6 +33,8 @@ WINDOW_S = 10.0
 #: The calibration is applied in a span when it lowers the azimuth scatter to below this fraction of
 #: the scatter of the field as recorded (ties and noise keep the recorded field: "none" is the simpler model).
 MIN_IMPROVEMENT = 0.95
+#: Rate (Hz) the gyro + accelerometer orientation of the check runs at (block means above it).
+CHECK_RATE_HZ = 50.0
 #: Spans with fewer usable rows than this are not judged (the calibration is kept there).
 MIN_ROWS = 200
 CHOICES = ("auto", "always")
@@ -93,16 +95,26 @@ def gyro_orientation(t, down, gyro, imu=None) -> np.ndarray:
     from .fusion import sample_time
 
     tf, df, gf = (t, down, gyro) if imu is None else imu
+    tf = np.asarray(tf, float)
     acc = np.array(df, float) * -STANDARD_GRAVITY
     acc[~np.all(np.isfinite(acc), axis=1)] = 0.0
     g = np.array(gf, float)
     g[~np.all(np.isfinite(g), axis=1)] = 0.0
-    # The causal filter is enough here (a quarter of the offline filter's time): only its heading
-    # change over WINDOW_S matters, and its bias estimate keeps that drift small.
-    q = vqf.VQF(sample_time(tf, "the IMU stream")).updateBatch(np.ascontiguousarray(g),
-                                                             np.ascontiguousarray(acc))["quat6D"]
+    ts = sample_time(tf, "the IMU stream")
+    # Only the heading change over WINDOW_S matters here: the causal filter (a quarter of the offline
+    # filter's time) on block means of CHECK_RATE_HZ is enough; a block mean of the rate integrates to
+    # the same rotation, and the accelerometer only steadies the tilt.
+    k = max(1, int(1.0 / (ts * CHECK_RATE_HZ)))
+    m = len(tf) // k
+    if k > 1 and m >= 10:
+        g = g[:m * k].reshape(m, k, 3).mean(axis=1)
+        acc = acc[:m * k].reshape(m, k, 3).mean(axis=1)
+        tq = tf[:m * k].reshape(m, k).mean(axis=1)
+    else:
+        k, tq = 1, tf
+    q = vqf.VQF(ts * k).updateBatch(np.ascontiguousarray(g), np.ascontiguousarray(acc))["quat6D"]
     q = quat.normalise(np.asarray(q, float))
-    return q if imu is None else quat.interpolate(np.asarray(tf, float), q, np.asarray(t, float))
+    return q if (k == 1 and imu is None) else quat.interpolate(tq, q, np.asarray(t, float))
 
 
 def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
@@ -120,8 +132,12 @@ def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, win
     """
     from scipy.ndimage import uniform_filter1d
 
-    e = quat.rotate(q6, np.where(valid[:, None], mag, 0.0))
-    z = e[:, 0] + 1j * e[:, 1]
+    m = np.where(valid[:, None], mag, 0.0)
+    w, a, b, c = q6[:, 0], q6[:, 1], q6[:, 2], q6[:, 3]
+    # The horizontal (first two) earth components of R(q) m, closed form.
+    ex = (1 - 2 * (b * b + c * c)) * m[:, 0] + 2 * (a * b - w * c) * m[:, 1] + 2 * (a * c + w * b) * m[:, 2]
+    ey = 2 * (a * b + w * c) * m[:, 0] + (1 - 2 * (a * a + c * c)) * m[:, 1] + 2 * (b * c - w * a) * m[:, 2]
+    z = ex + 1j * ey
     with np.errstate(invalid="ignore", divide="ignore"):
         z = np.where(valid & (np.abs(z) > 0), z / np.abs(z), 0.0)
     z = np.nan_to_num(z)

@@ -148,7 +148,7 @@ def dip_deg(down_unit: np.ndarray, mag: np.ndarray) -> np.ndarray:
         Field, body axes, any unit.
     """
     with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.einsum("ij,ij->i", down_unit, mag) / np.linalg.norm(mag, axis=1)
+        s = np.einsum("ij,ij->i", down_unit, mag) / np.sqrt(np.einsum("ij,ij->i", mag, mag))
     return np.degrees(np.arcsin(np.clip(s, -1.0, 1.0)))
 
 
@@ -226,12 +226,12 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     mag = np.asarray(mag, float)
     n = len(t)
     usable = np.ones(n, bool) if mag_usable is None else np.asarray(mag_usable, bool).copy()
+    finite = np.all(np.isfinite(mag), axis=1)
     with np.errstate(invalid="ignore"):
-        usable &= np.all(np.isfinite(mag), axis=1) & (np.linalg.norm(mag, axis=1) > 0)
+        usable &= finite & np.any(mag != 0, axis=1)
     params = dict(params or {})
     messages = []
 
-    finite = np.all(np.isfinite(mag), axis=1)
     if imu is not None:
         t_f, down_f, gyro_f = (np.asarray(x, float) for x in imu)
         ts = sample_time(t_f, "the IMU stream")
@@ -258,6 +258,8 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         src = np.flatnonzero(finite)
         if src.size == 0:
             mag_f = np.zeros((len(t_f), 3))
+        elif imu is None and src.size == n:
+            mag_f = mag                     # one rate, every sample finite: nothing to hold
         else:
             j = np.clip(np.searchsorted(t[src], t_f, side="right") - 1, 0, src.size - 1)
             mag_f = mag[src[j]]
@@ -271,7 +273,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         out = vqf.offlineVQF(gyr_f, acc_f, mag_f, ts, params)
     else:
         out = vqf.VQF(ts, -1.0, ts_mag, **params).updateBatch(gyr_f, acc_f, mag_f)
-    q_enu = quat.normalise(out["quat9D"])
+    q_enu = out["quat9D"]                # to_earth (and interpolate) normalise it
     dist_f = np.asarray(out["magDistDetected"], bool)
     bias_f = np.asarray(out["bias"], float)
     if imu is not None:
@@ -288,7 +290,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
 
     # Own disturbance test: the calibrated field against the calibration's field and inclination.
     refs = {}
-    norm_m = np.linalg.norm(mag, axis=1)
+    norm_m = np.sqrt(np.einsum("ij,ij->i", mag, mag))
     dips = dip_deg(d_body, mag)
     if field_strength is not None and np.isfinite(field_strength) and field_strength > 0:
         f_ref, refs["field"] = float(field_strength), "calibration"

@@ -34,6 +34,8 @@ MIN_TURN_DEG, MAX_TURN_DEG = 15.0, 90.0
 MIN_WINDOWS = 30
 #: Window of the static rate compared with the gyro for the offset, seconds.
 OFFSET_WINDOW_S = 0.1
+#: Windows the offset estimate uses at most (evenly thinned), and at least (turning faster than 5 deg/s).
+MAX_OFFSET_WINDOWS, MIN_OFFSET_WINDOWS = 4000, 200
 #: Lags searched for the gyro time offset, seconds.
 MAX_OFFSET_S = 0.25
 #: Offsets smaller than this (seconds, and than two samples) are not applied: on BROAD, with
@@ -92,14 +94,24 @@ def _matrices(down, mag):
     return np.stack([rotate(q, eye[j]) for j in range(3)], axis=2)
 
 
-def _steady(r, down, mag):
-    """Samples whose static orientation can be trusted: about 1 g, and the field near its usual strength."""
-    norm_m = np.linalg.norm(mag, axis=1)
-    fin = np.isfinite(norm_m)
-    med = float(np.median(norm_m[fin])) if fin.any() else np.nan
-    with np.errstate(invalid="ignore"):
-        return (np.all(np.isfinite(r), axis=(1, 2)) & (np.abs(np.linalg.norm(down, axis=1) - 1.0) < ACCEL_TOL_G)
-                & (np.abs(norm_m / med - 1.0) < MAG_TOL))
+class _StaticOrientation:
+    """The accelerometer + magnetometer orientation, computed only at the rows asked for."""
+
+    def __init__(self, down, mag):
+        self.down, self.mag = np.asarray(down, float), np.asarray(mag, float)
+        norm_m = np.linalg.norm(self.mag, axis=1)
+        fin = np.isfinite(norm_m)
+        self.med = float(np.median(norm_m[fin])) if fin.any() else np.nan
+
+    def at(self, idx):
+        """``(R, steady)`` at rows ``idx``: earth-from-body matrices, and whether each can be trusted
+        (about 1 g, and the field near its usual strength)."""
+        d, m = self.down[idx], self.mag[idx]
+        r = _matrices(d, m)
+        with np.errstate(invalid="ignore"):
+            ok = (np.all(np.isfinite(r), axis=(1, 2)) & (np.abs(np.linalg.norm(d, axis=1) - 1.0) < ACCEL_TOL_G)
+                  & (np.abs(np.linalg.norm(m, axis=1) / self.med - 1.0) < MAG_TOL))
+        return r, ok
 
 
 def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S):
@@ -127,12 +139,15 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S):
     if n < 3 or not ts > 0:
         return np.zeros((0, 3)), np.zeros((0, 3))
     lag = max(1, int(round(window_s / ts)))
-    r = _matrices(down, mag)
-    ok = _steady(r, down, mag)
     a = np.arange(0, n - lag, max(1, lag // 2))
     b = a + lag
-    a, b = a[ok[a] & ok[b]], b[ok[a] & ok[b]]
-    rel = np.einsum("mji,mjk->mik", r[a], r[b])      # R_a^T R_b: body_a from body_b
+    # Only the window ends are needed: the static orientation at those rows alone.
+    static = _StaticOrientation(down, mag)
+    ra, oka = static.at(a)
+    rb, okb = static.at(b)
+    keep = oka & okb
+    a, b, ra, rb = a[keep], b[keep], ra[keep], rb[keep]
+    rel = np.einsum("mji,mjk->mik", ra, rb)      # R_a^T R_b: body_a from body_b
     theta = _rotvec(rel)
     g = np.nan_to_num(np.asarray(gyro, float))
     # Trapezoidal integral of the rate over each window.
@@ -290,38 +305,49 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
     t = np.asarray(t, float)
     ts = float(np.median(np.diff(t)))
     h = max(1, int(round(0.5 * OFFSET_WINDOW_S / ts)))
-    r = _matrices(down, mag)
     n = len(t)
-    ok = _steady(r, down, mag)
     c = np.arange(h, n - h)
-    good = ok[c - h] & ok[c + h]
-    c = c[good]
-    w_obs = _rotvec(np.einsum("mji,mjk->mik", r[c - h], r[c + h])) / (t[c + h] - t[c - h])[:, None]
+    # Evenly thinned centres (a few thousand windows settle a lag to a fraction of a sample), and the
+    # static orientation only at their ends.
+    c = c[::max(1, len(c) // MAX_OFFSET_WINDOWS)]
+    static = _StaticOrientation(down, mag)
+    r_lo, ok_lo = static.at(c - h)
+    r_hi, ok_hi = static.at(c + h)
+    good = ok_lo & ok_hi
+    c, r_lo, r_hi = c[good], r_lo[good], r_hi[good]
+    w_obs = _rotvec(np.einsum("mji,mjk->mik", r_lo, r_hi)) / (t[c + h] - t[c - h])[:, None]
     speed = np.linalg.norm(w_obs, axis=1)
     sel = speed > np.radians(5.0)
-    if sel.sum() < 200:
+    if sel.sum() < MIN_OFFSET_WINDOWS:
         return None
     c, w_obs = c[sel], w_obs[sel]
-    step = max(1, len(c) // 20000)
-    c, w_obs = c[::step], w_obs[::step]
     # The static rate at c is a mean over [c-h, c+h]: compare with the same mean of the gyro.
     g = np.nan_to_num(gyro_rad_s)
     cum = np.concatenate([np.zeros((1, 3)), np.cumsum(g, axis=0)])
     kmax = int(round(max_offset_s / ts))
-    lags = np.arange(-kmax, kmax + 1)
-    cost = np.full(len(lags), np.inf)
-    for i, L in enumerate(lags):
-        lo, hi = c - h + L, c + h + 1 + L
-        inside = (lo >= 0) & (hi <= n)
-        if inside.sum() < 0.5 * len(c):
-            continue
-        mean_g = (cum[hi[inside]] - cum[lo[inside]]) / (2 * h + 1)
-        cost[i] = float(np.mean(np.sum((mean_g - w_obs[inside]) ** 2, axis=1)))
-    i = int(np.argmin(cost))
-    if not np.isfinite(cost[i]):
+    costs = {}
+
+    def cost(L):
+        if L not in costs:
+            lo, hi = c - h + L, c + h + 1 + L
+            inside = (lo >= 0) & (hi <= n)
+            if abs(L) > kmax or inside.sum() < 0.5 * len(c):
+                costs[L] = np.inf
+            else:
+                mean_g = (cum[hi[inside]] - cum[lo[inside]]) / (2 * h + 1)
+                costs[L] = float(np.mean(np.sum((mean_g - w_obs[inside]) ** 2, axis=1)))
+        return costs[L]
+
+    # The cost is smooth over lags much shorter than the 2h+1 window: a coarse grid, then every lag
+    # around its best point.
+    step = max(1, h // 4)
+    best = min(range(-kmax, kmax + 1, step), key=cost)
+    best = min(range(best - step, best + step + 1), key=cost)
+    if not np.isfinite(cost(best)):
         return None
     frac = 0.0
-    if 0 < i < len(lags) - 1 and np.all(np.isfinite(cost[i - 1:i + 2])):
-        den = cost[i - 1] - 2 * cost[i] + cost[i + 1]
-        frac = 0.5 * (cost[i - 1] - cost[i + 1]) / den if den > 0 else 0.0
-    return float((lags[i] + frac) * ts)
+    lo, mid, hi = cost(best - 1), cost(best), cost(best + 1)
+    if np.isfinite(lo) and np.isfinite(hi):
+        den = lo - 2 * mid + hi
+        frac = 0.5 * (lo - hi) / den if den > 0 else 0.0
+    return float((best + frac) * ts)

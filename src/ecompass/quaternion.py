@@ -97,8 +97,11 @@ def heading_deg(q: np.ndarray, earth: str) -> np.ndarray:
     """
     from .heading import MIN_HORIZONTAL
 
-    x = rotate(q, np.array([1.0, 0.0, 0.0]))
-    north, east = (x[..., 0], x[..., 1]) if earth == "ned" else (x[..., 1], x[..., 0])
+    q = np.asarray(q, float)
+    w, a, b, c = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    # Body +x in earth axes is the first column of the rotation matrix (closed form: no cross products).
+    x0, x1 = 1.0 - 2.0 * (b * b + c * c), 2.0 * (a * b + w * c)
+    north, east = (x0, x1) if earth == "ned" else (x1, x0)
     h = np.degrees(np.arctan2(east, north))
     with np.errstate(invalid="ignore"):
         h = np.where(np.hypot(north, east) > MIN_HORIZONTAL, h, np.nan)
@@ -108,7 +111,11 @@ def heading_deg(q: np.ndarray, earth: str) -> np.ndarray:
 
 def down_in_body(q: np.ndarray, earth: str) -> np.ndarray:
     """Unit gravity direction in body axes, shape (N, 3), from body-to-earth quaternions."""
-    return rotate(conjugate(q), down_in_earth(earth))
+    q = np.asarray(q, float)
+    w, a, b, c = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    # Earth z in body axes is the third row of the rotation matrix; down is +z in NED, -z in ENU.
+    z = np.stack([2.0 * (a * c - w * b), 2.0 * (b * c + w * a), 1.0 - 2.0 * (a * a + b * b)], axis=-1)
+    return z if earth == "ned" else -z
 
 
 def from_triad(down: np.ndarray, mag: np.ndarray, earth: str = "ned") -> np.ndarray:
