@@ -206,6 +206,7 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
         "parameter_sigma": {"offset_g": sd_b, "matrix": sd_m},
         "aligned": bool(res.aligned),
         "selection": list(det.get("selection", [])),
+        "model_choice": det.get("model_choice"),
     }
     reasons = []
 
@@ -333,9 +334,13 @@ def report_lines(q: dict, res) -> list:
         lines.append("parameter uncertainty (1 sigma): offset +/- [" + ", ".join(f"{x:.5f}" for x in sb)
                      + f"] G; matrix entries up to +/- {float(np.max(sm)):.5f}")
     e = q["expected_heading_error_deg"]
+    mc = q.get("model_choice") or {}
     lines.append(f"expected heading error from the calibration: {_fmt(e['level'])} deg level, "
-                 f"{_fmt(e['tilt30'])} deg at 30 deg tilt (parameter uncertainty); the field scatter left "
+                 f"{_fmt(e['tilt30'])} deg at 30 deg tilt (parameter uncertainty"
+                 + (" and model choice" if mc.get("disagreement_deg") else "") + "); the field scatter left "
                  f"per sample is worth about {_fmt(e['per_sample_noise'], '{:.1f}')} deg more")
+    if mc.get("decisions"):
+        lines.append("model choice: " + "; ".join(choice_text(p) for p in mc["decisions"]))
     lines.append(f"rejected: {q['rejected']} sample{'' if q['rejected'] == 1 else 's'} "
                  f"({q['rejected_pct']:.1f} %) as disturbed")
     for s in q.get("segment_lines", []):
@@ -345,6 +350,22 @@ def report_lines(q: dict, res) -> list:
     for r in q["reasons"]:
         lines.append(("warning: " if r["severity"] == "warning" else "info: ") + r["text"])
     return lines
+
+
+def choice_text(p: dict) -> str:
+    """One decision of ``quality['model_choice']`` in words (how stable, what the runner-up changes)."""
+    from .fit.choice import RESAMPLES
+
+    if p["decision"] == "fallback":
+        head = (f"none: the {p['runner_up']} calibration was not applied, as it leaves the held-out dip "
+                "spread worse than the raw readings")
+    else:
+        head = (f"{p['decision']} {p['chosen']}, chosen in {100 * p['stability']:.0f} % of {RESAMPLES} "
+                "block-bootstrap resamples")
+    if p.get("runner_up") and p["stability"] < 1.0:
+        head += (f" (runner-up {p['runner_up']}: heading differs by {p['heading_difference_deg']:.2f} deg RMS, "
+                 f"adds {p['added_deg']:.2f} deg to the expected error)")
+    return head
 
 
 def refusal_reasons(down: np.ndarray, mag: np.ndarray, static: np.ndarray, planar: bool, fit=None,

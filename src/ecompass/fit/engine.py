@@ -9,7 +9,7 @@ from ..blas import one_blas_thread
 from ..errors import UserError
 from ..heading import horizontal_field
 from ..quality import angle_coverage_deg
-from . import select
+from . import choice, select
 from .ellipsoid import CHUNK
 from .fit2d import _fit_2d
 from .fit3d import _fit_3d
@@ -118,6 +118,7 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     table = {}
     infl = 1.0
     refusal = []
+    choices = []
     if model in ("offset", "diagonal", "full") and planar:
         refusal.append(f"coverage: the tilts stay within {tilt95:.1f} deg of level (95th percentile), which "
                        f"cannot determine the 3-D {model} model; use --model 2d (or auto), or tilt the "
@@ -125,7 +126,7 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         raise _refuse(down, mag, qs, f"cannot fit the {model} model", refusal, planar, None, tilt95)
     if model in ("offset", "diagonal", "full") or (model == "auto" and not planar):
         models = ("none", "offset", "diagonal", "full") if model == "auto" else (model,)
-        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log)
+        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log, choices)
         if model == "auto":
             for name, (e0, e30, det) in table.items():
                 log.insert(0, f"{name}: expected heading error from parameter uncertainty {e0:.2f} deg level, "
@@ -147,7 +148,7 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         if align == "on":
             log.append("alignment: not fitted for the 2d model (level turns cannot tell a rotation about "
                        "the vertical from a heading offset)")
-        fit, info = _fit_2d(down, mag, qs, prob, priors, log, rows)
+        fit, info = _fit_2d(down, mag, qs, prob, priors, log, rows, choices)
         if fit is None:
             raise _refuse(down, mag, qs, "cannot calibrate these data", refusal, planar, None, tilt95)
         infl = _inflation(np.where(fit.inlier1, residual_parts(fit.p, fit.spec, prob)[0], np.nan))
@@ -166,6 +167,9 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
                            f"leaves {e0:.1f} deg of heading error at level)")
         if az < MIN_AZIMUTH_DEG or e0 > select.DETERMINED_DEG:
             raise _refuse(down, mag, qs, "cannot calibrate these data", refusal, planar, fit, tilt95)
+    fit, choices = _never_worse_than_none(prob, fit, model, priors, log, choices)
+    if fit.spec.model == "none" and "none" not in table:
+        table["none"] = (*select.heading_uncertainty(fit), True)
     # Every sample: residual and rejection count.
     b, mn, mu = unpack(fit.p, fit.spec)
     mout = _final_matrix(mn, fit.spec.model, field_strength)
@@ -178,7 +182,10 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     inl = np.abs(r_all) < REJECT_SIGMA * fit.sigma1
     norms = norms[inl]
     e0, e30 = select.heading_uncertainty(fit, infl)
+    stab = _choice_details(prob, fit, choices, log)
+    e0, e30 = float(np.hypot(e0, stab["disagreement_deg"])), float(np.hypot(e30, stab["disagreement_deg"]))
     details.update({
+        "model_choice": stab,
         "selection": log,
         "candidates": {k: {"heading_error_level_deg": v[0], "heading_error_30deg_deg": v[1], "determined": v[2]}
                        for k, v in table.items()},
@@ -219,6 +226,58 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         from ..quality import assess as _assess
         res.quality = _assess(down, mag, res, gyro=gyro, priors=priors, static=qs)
     return res
+
+
+def _never_worse_than_none(prob, fit, model, priors, log, choices):
+    """Fall back to ``none`` (``auto``) or refuse (a model asked for) when ``fit`` leaves the
+    held-out dip-angle spread worse than the raw readings do (by more than
+    :data:`ecompass.fit.choice.DIP_WORSE_TOL`); returns ``(fit, choices)``."""
+    if fit.spec.model == "none" or not prob.use_dip.any():
+        return fit, choices
+    none = choice.fit_none(prob, priors)
+    if none is None:
+        return fit, choices
+    with_fit, raw = choice.dip_against_none(prob, fit, none, priors)
+    if not (np.isfinite(with_fit) and np.isfinite(raw)):
+        return fit, choices
+    if with_fit <= raw * (1.0 + choice.DIP_WORSE_TOL):
+        log.append(f"against no calibration: held-out dip spread {raw:.3f} deg raw, {with_fit:.3f} deg with "
+                   f"{fit.spec.name()}")
+        return fit, choices
+    why = (f"the {fit.spec.name()} calibration leaves a held-out dip-angle spread of {with_fit:.2f} deg, worse "
+           f"than the raw readings' {raw:.2f} deg: it fits something other than the sensor's distortion "
+           "(a disturbed site, motion, a field that changed during the recording)")
+    if model != "auto":
+        raise CalibrationRefused(f"the {model} calibration would make these data worse",
+                                 [f"dip: {why}; use --model auto (it then keeps the raw readings) or record again "
+                                  "away from steel, turning slowly"])
+    log.append(f"against no calibration: {why}; not applied: the raw readings are used (model none), and "
+               "the heading difference to it is added to the expected error")
+    return none, [choice.Choice("fallback", "none", 0.0, fit)]
+
+
+def _choice_details(prob, fit, choices, log) -> dict:
+    """Stability of the decisions and the runner-up's heading difference (added to the expected error
+    where a decision is not stable, see :mod:`ecompass.fit.choice`)."""
+    parts = []
+    sq = 0.0
+    for c in choices:
+        d = choice.heading_difference_deg(prob, fit, c.runner_up) if c.runner_up is not None else 0.0
+        added = float(np.sqrt(max(0.0, 1.0 - c.stability)) * d)
+        sq += added * added
+        parts.append({"decision": c.what, "chosen": c.chosen, "stability": c.stability,
+                      "runner_up": c.runner_up_name, "heading_difference_deg": d, "added_deg": added})
+    out = {"decisions": parts, "disagreement_deg": float(np.sqrt(sq)),
+           "stability": min((p["stability"] for p in parts), default=1.0)}
+    for p in parts:
+        line = (f"choice ({p['decision']}): {p['chosen']}, the same in {100 * p['stability']:.0f} % of "
+                f"{choice.RESAMPLES} block-bootstrap resamples" if p["decision"] != "fallback" else
+                f"choice: none (fallback from {p['runner_up']})")
+        if p["runner_up"] is not None:
+            line += (f"; runner-up {p['runner_up']} differs by {p['heading_difference_deg']:.2f} deg RMS in heading "
+                     f"over these data, which adds {p['added_deg']:.2f} deg to the expected error")
+        log.append(line)
+    return out
 
 
 def _refuse(down, mag, qs, summary, reasons, planar, fit=None, tilt95=None):

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import select
+from . import choice, select
 from .geometric import Priors, Problem, Spec, pack, refine, unpack
 from .planar import conic_fit_2d, level_rotation
 from .uncertainty import z_offset_sensitivity
@@ -16,8 +16,8 @@ from .uncertainty import z_offset_sensitivity
 Z_DETERMINED_DEG = 1.0
 
 
-def _fit_2d(down, mag, qs, prob: Problem, priors: Priors, log: list, rows):
-    """The improved 2-D model; returns ``(fit, info)``."""
+def _fit_2d(down, mag, qs, prob: Problem, priors: Priors, log: list, rows, choices: list | None = None):
+    """The improved 2-D model; returns ``(fit, info)``; the ellipse-or-circle decision goes to ``choices``."""
     dq = down[qs] if np.count_nonzero(qs) >= 10 else down
     u = level_rotation(dq[::max(1, len(dq) // 20000)])
     ml = prob.mag @ u.T
@@ -69,10 +69,16 @@ def _fit_2d(down, mag, qs, prob: Problem, priors: Priors, log: list, rows):
         s2 = min(f.sigma2 for f in fits.values())
         h0 = select.held_out(prob, fits["circle"], s1, s2, priors)
         h1 = select.held_out(prob, fits["ellipse"], s1, s2, priors)
-        ok, t, gain = select.better(h0.total, h1.total)
-        log.append(f"2d ellipse against circle: held-out loss {100 * gain:+.1f} % (t = {t:.1f}): "
-                   f"{'ellipse kept' if ok else 'circle kept (the ellipse is not better beyond noise)'}")
+        _, t, gain = select.better(h0.total, h1.total)
+        ok, share = choice.pair(h0.total, h1.total)
+        log.append(f"2d ellipse against circle: held-out loss {100 * gain:+.1f} % (t = {t:.1f}), better in "
+                   f"{100 * share:.0f} % of {choice.RESAMPLES} block-bootstrap resamples: "
+                   + ("ellipse kept" if ok else "circle kept (the ellipse is not better beyond noise, needs "
+                      f"{100 * choice.KEEP_SHARE:.0f} %)"))
         chosen = fits["ellipse"] if ok else fits["circle"]
+        if choices is not None:
+            choices.append(choice.Choice("2d shape", "ellipse" if ok else "circle", share if ok else 1.0 - share,
+                                         fits["circle"] if ok else fits["ellipse"], "circle" if ok else "ellipse"))
     else:
         chosen = next(iter(fits.values()))
     return chosen, info

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import select
+from . import choice, select
 from .geometric import GeometricFit, Priors, Problem, Spec, pack, refine, residual_parts, unpack
 from .residual import _inflation
 from .robust import robust_algebraic_fit
@@ -28,12 +28,13 @@ def _with_align(p: np.ndarray, spec: Spec) -> tuple[Spec, np.ndarray]:
     return s, np.concatenate([p[:-1], [0.0, 0.0, 0.0], p[-1:]])
 
 
-def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: list):
+def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: list, choices: list | None = None):
     """Robust fits of the 3-D ``models``, selection, alignment.
 
     Returns ``(fit, table, inflation)`` where ``table`` maps names to
     ``(E_level, E_30, determined)``; ``fit`` is ``None`` when no model is
-    determined.
+    determined. Each decision is appended to ``choices``
+    (:class:`ecompass.fit.choice.Choice`).
     """
     init = None
     for m0 in ("full", "diagonal", "offset"):
@@ -81,16 +82,11 @@ def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: lis
             return None, table, infl
         s1 = min(fits[n].sigma1 for n in determined)
         s2 = min(fits[n].sigma2 for n in determined)
-        chosen_name = determined[0]
-        chosen_ho = select.held_out(prob, fits[chosen_name], s1, s2, priors)
-        for name in determined[1:]:
-            ho = select.held_out(prob, fits[name], s1, s2, priors)
-            ok, t, gain = select.better(chosen_ho.total, ho.total)
-            log.append(f"{name} against {chosen_name}: held-out loss {100 * gain:+.1f} % "
-                       f"(t = {t:.1f}): {'kept' if ok else 'not better beyond noise'}")
-            if ok:
-                chosen_name, chosen_ho = name, ho
+        losses = {n: select.held_out(prob, fits[n], s1, s2, priors).total for n in determined}
+        chosen_name, stability, runner = choice.chain(losses, log)
         chosen = fits[chosen_name]
+        if choices is not None and len(determined) > 1:
+            choices.append(choice.Choice("model", chosen_name, stability, fits.get(runner)))
     # Alignment rotation.
     n_static = int(np.count_nonzero(prob.use_dip & chosen.inlier1))
     if align == "off":
@@ -112,17 +108,22 @@ def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: lis
                 s2 = min(chosen.sigma2, fa.sigma2)
                 h0 = select.held_out(prob, chosen, chosen.sigma1, s2, priors)
                 h1 = select.held_out(prob, fa, chosen.sigma1, s2, priors)
-                ok, t, gain = select.better(h0.loss2, h1.loss2)
+                _, t, gain = select.better(h0.loss2, h1.loss2)
+                ok, share = choice.pair(h0.loss2, h1.loss2)
                 # The rotation must also stand out of its own uncertainty (time-correlated
                 # errors included), or a rotation is fitting model error.
                 chi2 = _rotation_chi2(fa, infl)
                 det_ok = chi2 > ROTATION_CHI2
                 verdict = ("applied" if ok and det_ok else "not applied: it does not reduce the held-out "
-                           "dip-angle spread beyond noise" if not ok else
+                           f"dip-angle spread beyond noise (needs {100 * choice.KEEP_SHARE:.0f} %)" if not ok else
                            f"not applied: it is not determined beyond its uncertainty (chi2 {chi2:.1f})")
                 ok = ok and det_ok
                 log.append(f"alignment: rotation of {ang:.2f} deg; held-out dip spread "
-                           f"{h0.dip_rms_deg:.3f} -> {h1.dip_rms_deg:.3f} deg (t = {t:.1f}); {verdict}")
+                           f"{h0.dip_rms_deg:.3f} -> {h1.dip_rms_deg:.3f} deg (t = {t:.1f}), lower in "
+                           f"{100 * share:.0f} % of {choice.RESAMPLES} block-bootstrap resamples; {verdict}")
+                if choices is not None:
+                    choices.append(choice.Choice("alignment", (fa if ok else chosen).spec.name(),
+                                                 share if ok else 1.0 - share * det_ok, chosen if ok else fa))
                 if ok:
                     chosen = fa
                 chosen.extra["alignment_tested_deg"] = ang
