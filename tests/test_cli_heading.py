@@ -94,4 +94,7 @@ def test_demo_runs_and_scores(tmp_path, capsys):
 
     res = run_demo()
     assert res.quasi_static > 500
-    assert res.error_cal.rms < 3.5 and res.error_cal.rms <= res.error_raw.rms
+    # 3.56 deg with `diagonal` (the `full` step wins in only about half the bootstrap resamples, so the
+    # margin keeps the simpler model, and the report adds their 2.9 deg difference to the expected error).
+    assert res.error_cal.rms < 3.6 and res.error_cal.rms <= res.error_raw.rms
+    assert res.run.calibration.quality["expected_heading_error_deg"]["level"] > 1.0
