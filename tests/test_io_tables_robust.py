@@ -15,6 +15,7 @@ def csv_engine(request, monkeypatch):
     from ecompass.io import text_table
 
     monkeypatch.setattr(text_table, "_ENGINE", request.param)
+    monkeypatch.setattr(text_table, "POLARS_MIN_BYTES", 0)     # small test files too
     return request.param
 
 

@@ -24,8 +24,8 @@ floats = st.floats(allow_nan=False, allow_infinity=False, width=64)
 def test_repr_round_trip(data, sep, engine, rows, block):
     if engine == "polars":
         pytest.importorskip("polars")
-    old = text_table._ENGINE
-    text_table._ENGINE = engine
+    old = text_table._ENGINE, text_table.POLARS_MIN_BYTES
+    text_table._ENGINE, text_table.POLARS_MIN_BYTES = engine, 0
     fd, path = tempfile.mkstemp(suffix=".csv")
     try:
         with os.fdopen(fd, "w") as f:
@@ -40,5 +40,5 @@ def test_repr_round_trip(data, sep, engine, rows, block):
         assert chunked.t.tobytes() == rec.t.tobytes() and chunked.mag.tobytes() == rec.mag.tobytes()
         assert chunked.accel.tobytes() == rec.accel.tobytes()
     finally:
-        text_table._ENGINE = old
+        text_table._ENGINE, text_table.POLARS_MIN_BYTES = old
         os.unlink(path)

@@ -14,6 +14,7 @@ def csv_engine(request, monkeypatch):
     from ecompass.io import text_table
 
     monkeypatch.setattr(text_table, "_ENGINE", request.param)
+    monkeypatch.setattr(text_table, "POLARS_MIN_BYTES", 0)     # small test files too
     return request.param
 
 
@@ -112,3 +113,19 @@ def test_parquet(tmp_path):
     (tmp_path / "bad.parquet").write_bytes(b"PAR1 not really")
     with pytest.raises(UserError, match="bad.parquet"):
         io.read(str(tmp_path / "bad.parquet"))
+
+
+def test_a_small_file_does_not_load_polars(tmp_path, csv_engine):
+    # polars' import costs more than it saves on a small file: pyarrow parses it (same numbers).
+    import subprocess
+    import sys
+
+    if csv_engine == "pyarrow":
+        pytest.skip("one run is enough: it checks the default choice in a fresh process")
+    p = tmp_path / "s.csv"
+    p.write_text("t,ax,ay,az,mx,my,mz\n" + "".join(f"{i},0,0,1,0.2,0.1,0.4\n" for i in range(50)))
+    code = ("import sys; from ecompass import io; from ecompass.io import text_table; io.read(sys.argv[1]); "
+            "print('polars' in sys.modules, text_table.engine(), text_table.engine(1 << 40))")
+    r = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "polars", "polars"]

@@ -24,7 +24,9 @@ empty (a missing value, NaN).
 from __future__ import annotations
 
 import io as _io
+import os
 import re
+import sys
 
 import numpy as np
 
@@ -65,6 +67,7 @@ class _Layout:
         self.data_offset = data_offset    # byte offset of the first row after the header
         self.data_line = data_line        # line number of that row
         self.has_header = has_header
+        self.engine = engine()            # the CSV parser; iter_blocks chooses by the file's size
 
 
 def _split(line: str, delim):
@@ -200,15 +203,28 @@ class _Refused(Exception):
         self.needed, self.why = needed, why
 
 
-def engine() -> str:
-    """The CSV parser used: polars when installed (the fastest here), else pyarrow."""
+#: Files smaller than this are parsed by pyarrow even where polars is installed: importing polars
+#: costs more (0.2-0.5 s) than it saves on them (the two parse a 56 MB file within 0.02 s of each other).
+POLARS_MIN_BYTES = 1 << 28
+
+
+def engine(file_bytes: int | None = None) -> str:
+    """The CSV parser used for a file of ``file_bytes``: polars when installed, else pyarrow.
+
+    Parameters
+    ----------
+    file_bytes : int, optional
+        Size of the file, bytes; below :data:`POLARS_MIN_BYTES` pyarrow is
+        used unless polars is already loaded (the two give the same numbers).
+    """
     global _ENGINE
     if _ENGINE is None:
-        try:
-            import polars  # noqa: F401
-            _ENGINE = "polars"
-        except ImportError:
-            _ENGINE = "pyarrow"
+        import importlib.util
+
+        _ENGINE = "polars" if importlib.util.find_spec("polars") is not None else "pyarrow"
+    if _ENGINE == "polars" and file_bytes is not None and file_bytes < POLARS_MIN_BYTES \
+            and "polars" not in sys.modules:
+        return "pyarrow"
     return _ENGINE
 
 
@@ -235,7 +251,7 @@ def _parse_block(path: str, block: bytes, lay: _Layout) -> dict:
     keys = list(lay.cols.index)
     needed = [lay.cols.index[k] for k in keys]
     text = block if lay.delim is not None else _WS_RUN.sub(b",", _WS_EDGES.sub(b"", block))
-    parse = _parse_polars if engine() == "polars" else _parse_pyarrow
+    parse = _parse_polars if lay.engine == "polars" else _parse_pyarrow
     try:
         out, nulls = parse(text, lay, keys, needed)
         if not nulls:
@@ -327,6 +343,7 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES):
         if not f.seekable():
             raise UserError(f"{path}: is a pipe or stream, not a file; save the data to a file and give that")
         lay = _read_layout(path, f)
+        lay.engine = engine(os.fstat(f.fileno()).st_size)
         for pos, block in _blocks(path, f, lay.data_offset, block_bytes):
             try:
                 data = _parse_block(path, block, lay)
