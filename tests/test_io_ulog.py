@@ -1,8 +1,6 @@
 """PX4 ULog reader: the real pyulog sample, instances and topics, and broken files."""
 from __future__ import annotations
 
-import struct
-
 import numpy as np
 import pytest
 from conftest import shared
@@ -104,37 +102,7 @@ def test_broken_files_give_one_line_errors(tmp_path, capsys, how):
 
 # ---------------------------------------------------------------- newer-PX4 topics, written here
 
-_TYPES = {"uint64_t": "Q", "uint32_t": "I", "int32_t": "i", "float": "f", "bool": "?"}
-
-
-def write_ulog(path, topics, params=None):
-    """A minimal ULog (format version 1): header, flag bits, parameters, formats, subscriptions, data.
-
-    ``topics``: list of ``(name, multi_id, [(type, field)], rows)`` with rows starting with the timestamp.
-    """
-    out = bytearray(b"ULog\x01\x12\x35" + bytes([1]) + struct.pack("<Q", 0))
-
-    def msg(kind, payload):
-        out.extend(struct.pack("<HB", len(payload), ord(kind)) + payload)
-
-    msg("B", bytes(16) + struct.pack("<3Q", 0, 0, 0))
-    for k, v in (params or {}).items():
-        key = (("int32_t " if isinstance(v, int) else "float ") + k).encode()
-        msg("P", bytes([len(key)]) + key + struct.pack("<i" if isinstance(v, int) else "<f", v))
-    seen = set()
-    for name, _, fields, _ in topics:
-        if name not in seen:
-            msg("F", (name + ":" + "".join(f"{t} {f};" for t, f in fields)).encode())
-            seen.add(name)
-    events = []
-    for i, (name, mid, fields, rows) in enumerate(topics):
-        msg("A", struct.pack("<BH", mid, i) + name.encode())
-        code = "<" + "".join(_TYPES[t] for t, _ in fields)
-        events += [(r[0], i, struct.pack(code, *r)) for r in rows]
-    for _, i, payload in sorted(events, key=lambda e: (e[0], e[1])):
-        msg("D", struct.pack("<H", i) + payload)
-    path.write_bytes(bytes(out))
-    return str(path)
+from ulog_writer import write_ulog  # noqa: E402  (shared with the fleet tests)
 
 
 XYZ = [("uint64_t", "timestamp"), ("uint32_t", "device_id"), ("float", "x"), ("float", "y"), ("float", "z")]

@@ -452,3 +452,80 @@ def parse_gyro_offset(value):
     if not np.isfinite(v) or abs(v) > 5.0:
         raise UserError(f"--gyro-offset {value!r}: give a finite offset within +-5 s")
     return v
+
+
+def motor_input(rec, kind: str, telemetry=None) -> np.ndarray:
+    """Battery current (A) or throttle (0..1) of the log at each magnetometer sample of ``rec``.
+
+    Parameters
+    ----------
+    rec : Recording
+        As read (``rec.t + rec.info["t0_s"]`` is the log's clock).
+    kind : {"current", "throttle"}
+    telemetry : ecompass.io.telemetry.Telemetry, optional
+        Already read telemetry (default: read it from ``rec.source``).
+    """
+    from .io.telemetry import read_telemetry
+
+    tel = telemetry if telemetry is not None else read_telemetry(rec.source)
+    s = tel.series(kind)
+    if s is None:
+        what = {"current": "battery current (ULog battery_status.current_a, DataFlash BAT.Curr or CURR.Curr)",
+                "throttle": "throttle (ULog actuator_controls_0 or actuator_motors, DataFlash CTUN.ThO or RCOU)"}
+        other = "throttle" if kind == "current" else "current"
+        raise UserError(f"{rec.source}: --motor {kind}: the log has no {what[kind]}; try --motor {other}")
+    u = s.at(rec.t + float(rec.info.get("t0_s", 0.0)))
+    if np.isfinite(u).sum() < 50:
+        raise UserError(f"{rec.source}: --motor {kind}: {s.source} does not overlap the magnetometer samples "
+                        f"({int(np.isfinite(u).sum())} samples have a value)")
+    return u
+
+
+def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, **calibrate_options) -> CalibrationRun:
+    """Add the motor-interference fit to a calibration run (``calibrate --motor``).
+
+    The interference biases a static fit (it looks like a field that moves
+    with the vehicle), so the fit is done in three steps: the interference is
+    fitted with the static calibration's parameters (:mod:`ecompass.fit.motor`);
+    the static calibration, model selection included, is redone on the field
+    with that interference removed; and the interference is fitted again
+    jointly with the new static parameters. The file keeps the fit under
+    ``details.motor`` with the static values it started from.
+
+    Parameters
+    ----------
+    run : CalibrationRun
+        The static calibration of the same data.
+    u : numpy.ndarray, shape (N,)
+        Current (A) or throttle (0..1) at each normalised sample.
+    kind : {"current", "throttle"}
+    **calibrate_options
+        The options of the static run (``model``, ``field_strength``,
+        ``inclination_deg``, ``align``, ``segment``), for the second static fit.
+    """
+    from dataclasses import replace
+
+    from .fit.motor import fit_motor
+
+    norm = run.normalised
+    u = np.asarray(u, float)
+    ok = valid_rows(norm.down, norm.mag) & np.isfinite(u)
+    gyro = None if norm.gyro is None else norm.gyro[ok]
+
+    def joint(cal):
+        return fit_motor(norm.down[ok], norm.mag[ok], u[ok], kind, cal.offset, cal.matrix,
+                         cal.field_strength, cal.model, gyro)
+
+    first = joint(run.calibration)
+    cleaned = replace(norm, mag=np.where(ok[:, None], norm.mag - np.outer(np.nan_to_num(u), first.coefficients),
+                                         np.nan))
+    run2 = calibrate(cleaned, messages=run.messages, **calibrate_options)
+    cal = run2.calibration
+    mf = joint(cal)
+    q = dict(cal.quality)
+    q["report_lines"] = list(q.get("report_lines", [])) + mf.lines()
+    extra = dict(cal.extra or {}, motor=mf.to_dict())
+    new = Calibration(offset=mf.offset, matrix=mf.matrix, model=cal.model, conventions=cal.conventions,
+                      field_strength=cal.field_strength, residual_pct=mf.residual_after_pct, samples=cal.samples,
+                      quality=q, extra=extra)
+    return CalibrationRun(new, run.residual_before_pct, run.messages, norm, run2.segments, run2.rows, run2.fit)

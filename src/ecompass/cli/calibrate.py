@@ -40,6 +40,10 @@ def register(sub) -> None:
     p.add_argument("--segment", default="auto", metavar="N|auto",
                    help="when the distortion changes within the log, calibrate on segment N "
                         "(default: the longest)")
+    p.add_argument("--motor", choices=["current", "throttle"],
+                   help="also fit the motor interference: the field change per amp of battery current or per "
+                        "unit of throttle, from the log's own battery/throttle messages (ULog, DataFlash), jointly "
+                        "with the static calibration; exported as COMPASS_MOT* / CAL_MAGn_*COMP")
     p.add_argument("-v", "--verbose", action="store_true", help="also print the model-selection log")
     p.add_argument("-o", "--output", metavar="CAL.json", help="write the calibration file here (- for stdout)")
     add_input_options(p)
@@ -56,9 +60,11 @@ def run(args) -> int:
             f"inclination {incl:+.2f} deg (used as priors; override with --field/--inclination)")
         args.field = field if args.field is None else args.field
         args.inclination = incl if args.inclination is None else args.inclination
-    norm, _ = pipeline.load_for_calibration(args.file, inclination_deg=args.inclination, **input_options(args))
+    norm, rec = pipeline.load_for_calibration(args.file, inclination_deg=args.inclination, **input_options(args))
     for w in norm.warnings:
         say("warning: " + w)
+    # Read the current/throttle first: a log without them fails before the fit.
+    u = pipeline.motor_input(rec, args.motor) if args.motor else None
     if args.note_plot:
         files = pipeline.note_figures(norm, args.note_plot)
         print(f"note: wrote {len(files)} figures of the application note's method to {args.note_plot}",
@@ -79,6 +85,9 @@ def run(args) -> int:
                                                      args.report, args.plot, inputs=(args.file,)):
                 say(line)
         return 2
+    if args.motor:
+        result = pipeline.calibrate_motor(result, u, args.motor, model=args.model, field_strength=args.field,
+                                          inclination_deg=args.inclination, align=args.align, segment=args.segment)
     text = calibration_report(result.calibration, result.residual_before_pct, result.messages,
                               verbose=args.verbose)
     if args.output == "-":

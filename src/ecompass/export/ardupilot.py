@@ -21,6 +21,7 @@ import numpy as np
 
 from ..calfile import Calibration
 from ..errors import UserError
+from . import motor
 from .common import Export, axes_note, check_axes, check_units, header_lines, in_target_frame, num, symmetric_matrix
 
 NAME = "ardupilot-params"
@@ -64,6 +65,7 @@ def numbers(cal: Calibration, units=None, axes=None, instance: int = 0):
     for k, v in zip(nm["odi"], (d[0, 1], d[0, 2], d[1, 2])):
         nums[k] = float(v)
     nums[nm["scale"]] = 1.0
+    nums.update(motor.ardupilot_numbers(cal, d, instance, p))
     notes = axes_note(cal, NAME, axes, "ArduPilot applies COMPASS_OFS/DIA/ODI after COMPASS_ORIENT")
     dia = np.diag(d)
     odi = np.array([d[0, 1], d[0, 2], d[1, 2]])
@@ -89,7 +91,10 @@ def to_text(cal: Calibration, units=None, axes=None, instance: int = 0, **_) -> 
     lines = header_lines(cal, "#", "ArduPilot", EQUATION, units, axes)
     lines += ["# COMPASS_OFS_* are ADDED to the raw field (they are minus the hard-iron offset).",
               "# COMPASS_SCALE is 1: the matrix already carries the whole scale."]
-    lines += [f"{k},{num(v)}" for k, v in nums.items()]
+    if "COMPASS_MOTCT" in nums:
+        lines += ["# COMPASS_MOT* are ADDED to the corrected field times the current (A) or throttle (0..1) "
+                  "selected by COMPASS_MOTCT (1 throttle, 2 current), in mG per unit."]
+    lines += [f"{k},{int(v)}" if k == "COMPASS_MOTCT" else f"{k},{num(v)}" for k, v in nums.items()]
     return Export(NAME, "\n".join(lines) + "\n", nums, units, axes, p, warnings, notes)
 
 
@@ -101,7 +106,7 @@ def parse(text: str) -> dict:
         if not s:
             continue
         f = re.split(r"[\t ,]+", s)
-        if len(f) >= 2 and re.fullmatch(r"COMPASS_(OFS|DIA|ODI)\d?_[XYZ]|COMPASS_SCALE\d?", f[0]):
+        if len(f) >= 2 and re.fullmatch(r"COMPASS_(OFS|DIA|ODI|MOT)\d?_[XYZ]|COMPASS_SCALE\d?|COMPASS_MOTCT", f[0]):
             try:
                 out[f[0]] = float(f[1])
             except ValueError:
@@ -112,7 +117,7 @@ def parse(text: str) -> dict:
 def _instance(nums: dict) -> int:
     found = set()
     for k in nums:
-        mt = re.fullmatch(r"COMPASS_(?:OFS|DIA|ODI|SCALE)(\d?)(?:_[XYZ])?", k)
+        mt = re.fullmatch(r"COMPASS_(?:OFS|DIA|ODI|SCALE|MOT)(\d?)(?:_[XYZ])?", k)
         if mt:
             found.add(int(mt.group(1) or 1) - 1)
     if len(found) != 1:
@@ -140,8 +145,22 @@ def from_numbers(nums: dict):
     return -ofs, scale * d
 
 
-def apply_target(nums: dict, raw: np.ndarray) -> np.ndarray:
-    """ArduPilot's own correction ``D (scale (raw + ofs))``.
+def motor_from_numbers(nums: dict):
+    """``(kind, k)`` of the motor compensation: ``k`` in Gauss per unit of the raw field, or None.
+
+    Inverts ``COMPASS_MOT = -D k`` (milligauss per unit, see :mod:`ecompass.export.motor`).
+    """
+    kind = motor.kind_from_code(nums.get("COMPASS_MOTCT", 0.0), motor.ARDUPILOT_MOTCT, "COMPASS_MOTCT")
+    if kind is None:
+        return None
+    _, d, scale = _parts(nums)
+    names = motor.ardupilot_names(_instance(nums))
+    mot = np.array([nums.get(k, 0.0) for k in names])
+    return kind, -np.linalg.solve(d, mot) / 1000.0
+
+
+def apply_target(nums: dict, raw: np.ndarray, u=None) -> np.ndarray:
+    """ArduPilot's own correction ``D (scale (raw + ofs)) + COMPASS_MOT u``.
 
     Parameters
     ----------
@@ -149,8 +168,16 @@ def apply_target(nums: dict, raw: np.ndarray) -> np.ndarray:
         ``COMPASS_*`` values.
     raw : numpy.ndarray, shape (N, 3) or (3,)
         Raw field after ArduPilot's rotation, milligauss.
+    u : numpy.ndarray, shape (N,), optional
+        Battery current (A) or throttle (0..1), as ``COMPASS_MOTCT`` selects;
+        the motor term is left out when ``None`` or ``COMPASS_MOTCT`` is 0.
     """
     ofs, d, scale = _parts(nums)
     mag = np.asarray(raw, float) + ofs
     mag = scale * mag
-    return mag @ d.T
+    out = mag @ d.T
+    if u is not None and int(round(nums.get("COMPASS_MOTCT", 0.0))) != 0:
+        names = motor.ardupilot_names(_instance(nums))
+        mot = np.array([nums.get(k, 0.0) for k in names])
+        out = out + np.multiply.outer(np.asarray(u, float), mot)
+    return out

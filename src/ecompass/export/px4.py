@@ -16,6 +16,7 @@ import numpy as np
 
 from ..calfile import Calibration
 from ..errors import UserError
+from . import motor
 from .common import Export, axes_note, check_axes, check_units, header_lines, in_target_frame, num, symmetric_matrix
 
 NAME = "px4-params"
@@ -26,6 +27,8 @@ UNITS = "gauss"
 DEFAULT_AXES = "sensor"
 INSTANCES = range(4)
 MAV_PARAM_TYPE_REAL32 = 9
+MAV_PARAM_TYPE_INT32 = 6
+_COMP = ("XCOMP", "YCOMP", "ZCOMP")
 _SUFFIXES = ("XOFF", "YOFF", "ZOFF", "XSCALE", "YSCALE", "ZSCALE", "XODIAG", "YODIAG", "ZODIAG")
 
 
@@ -52,6 +55,7 @@ def numbers(cal: Calibration, units=None, axes=None, instance: int = 0):
     pre = _prefix(instance)
     vals = [b[0], b[1], b[2], s[0, 0], s[1, 1], s[2, 2], s[0, 1], s[0, 2], s[1, 2]]
     nums = {pre + k: float(v) for k, v in zip(_SUFFIXES, vals)}
+    nums.update(motor.px4_numbers(cal, axes, instance))
     if np.any(np.diag(s) <= 0):
         warnings.append(f"{NAME}: a scale (diagonal) is not positive; PX4 rejects non-positive "
                         "CAL_MAGn_*SCALE values and keeps its previous ones")
@@ -68,7 +72,11 @@ def to_text(cal: Calibration, units=None, axes=None, instance: int = 0, **_) -> 
     lines += header_lines(cal, "#", "PX4", EQUATION, units, axes)
     lines += ["# PX4 then rotates the result with CAL_MAGn_ROT (external) or the board rotation (internal).",
               "#", "# Vehicle-Id Component-Id Name Value Type"]
-    lines += [f"1\t1\t{k}\t{num(v)}\t{MAV_PARAM_TYPE_REAL32}" for k, v in nums.items()]
+    if "CAL_MAG_COMP_TYP" in nums:
+        lines += ["# CAL_MAGn_*COMP: power * COMP is ADDED to the raw field before the offsets; power is the "
+                  "battery current in kA (CAL_MAG_COMP_TYP 2) or the throttle 0..1 (CAL_MAG_COMP_TYP 1)."]
+    lines += [f"1\t1\t{k}\t{int(v)}\t{MAV_PARAM_TYPE_INT32}" if k == "CAL_MAG_COMP_TYP" else
+              f"1\t1\t{k}\t{num(v)}\t{MAV_PARAM_TYPE_REAL32}" for k, v in nums.items()]
     return Export(NAME, "\n".join(lines) + "\n", nums, units, axes, p, warnings, notes)
 
 
@@ -85,7 +93,7 @@ def parse(text: str) -> dict:
             name, value = f[0], f[1]
         else:
             continue
-        if re.fullmatch(r"CAL_MAG\d_(" + "|".join(_SUFFIXES) + ")", name):
+        if re.fullmatch(r"CAL_MAG\d_(" + "|".join(_SUFFIXES + _COMP) + ")|CAL_MAG_COMP_TYP", name):
             try:
                 out[name] = float(value)
             except ValueError:
@@ -94,7 +102,7 @@ def parse(text: str) -> dict:
 
 
 def _instance(nums: dict) -> int:
-    found = {int(k[7]) for k in nums if k.startswith("CAL_MAG")}
+    found = {int(k[7]) for k in nums if k.startswith("CAL_MAG") and k[7].isdigit()}
     if len(found) != 1:
         raise UserError(f"{NAME}: expected the parameters of one CAL_MAGn slot, found slots {sorted(found)}")
     return found.pop()
@@ -110,8 +118,21 @@ def from_numbers(nums: dict):
     return np.array([g["XOFF"], g["YOFF"], g["ZOFF"]]), s
 
 
-def apply_target(nums: dict, raw: np.ndarray) -> np.ndarray:
-    """PX4's own correction ``S (raw - ofs)`` (without rotation and power compensation).
+def motor_from_numbers(nums: dict):
+    """``(kind, k)`` of the power compensation: ``k`` in Gauss per amp (or per unit throttle), or None.
+
+    Inverts ``CAL_MAGn_*COMP = -k * (1000 for current in kA, 1 for throttle)``.
+    """
+    kind = motor.kind_from_code(nums.get("CAL_MAG_COMP_TYP", 0.0), motor.PX4_COMP_TYP, "CAL_MAG_COMP_TYP")
+    if kind is None:
+        return None
+    pre = _prefix(_instance(nums))
+    comp = np.array([nums.get(pre + c, 0.0) for c in _COMP])
+    return kind, -comp / motor.PX4_UNITS_PER_POWER[kind]
+
+
+def apply_target(nums: dict, raw: np.ndarray, power=None) -> np.ndarray:
+    """PX4's own correction ``S ((raw + power * COMP) - ofs)`` (without the rotation).
 
     Parameters
     ----------
@@ -119,10 +140,17 @@ def apply_target(nums: dict, raw: np.ndarray) -> np.ndarray:
         ``CAL_MAGn_*`` values.
     raw : numpy.ndarray, shape (N, 3) or (3,)
         Raw field, Gauss, in the magnetometer's axes.
+    power : numpy.ndarray, shape (N,), optional
+        PX4's ``power``: battery current in kA, or throttle 0..1, as
+        ``CAL_MAG_COMP_TYP`` selects; left out when ``None``.
     """
     pre = _prefix(_instance(nums))
+    raw = np.asarray(raw, float)
+    if power is not None and int(round(nums.get("CAL_MAG_COMP_TYP", 0.0))) != 0:
+        comp = np.array([nums.get(pre + c, 0.0) for c in _COMP])
+        raw = raw + np.multiply.outer(np.asarray(power, float), comp)
     ofs = np.array([nums[pre + "XOFF"], nums[pre + "YOFF"], nums[pre + "ZOFF"]])
     x, y, z = nums[pre + "XSCALE"], nums[pre + "YSCALE"], nums[pre + "ZSCALE"]
     xy, xz, yz = nums[pre + "XODIAG"], nums[pre + "YODIAG"], nums[pre + "ZODIAG"]
     s = np.array([[x, xy, xz], [xy, y, yz], [xz, yz, z]])
-    return (np.asarray(raw, float) - ofs) @ s.T
+    return (raw - ofs) @ s.T

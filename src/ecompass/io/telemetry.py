@@ -1,0 +1,257 @@
+"""Flight telemetry beside the IMU: GPS position and date, battery current, throttle, parameters, ids.
+
+What the motor-interference fit and the fleet health check need from a log,
+besides the magnetometer and accelerometer that :func:`ecompass.io.read`
+returns. Times are the log's own clock in seconds, the same clock as
+``Recording.t + Recording.info["t0_s"]``.
+
+PX4 ULog (``pyulog``):
+
+- GPS: ``vehicle_gps_position`` or ``sensor_gps`` (``lat``/``lon`` in 1e-7 deg and
+  ``alt`` in mm in older PX4, ``latitude_deg``/``longitude_deg``/``altitude_msl_m``
+  in newer), fixes with ``fix_type >= 3``; the date from ``time_utc_usec``.
+- current: ``battery_status.current_a`` (A; instance 0, negative values = unknown).
+- throttle: ``actuator_controls_0.control[3]`` (older PX4, 0..1), else the mean of the
+  finite ``actuator_motors.control[i]`` (newer PX4, 0..1).
+- parameters: the initial ones; ids: ``MAV_SYS_ID`` and the ``sys_uuid`` info field.
+
+ArduPilot DataFlash (``pymavlink``, through the DataFlash reader's table access):
+
+- GPS: ``GPS`` (``Lat``/``Lng`` deg, ``Alt`` m, ``Status >= 3``), date from ``GWk``/``GMS``.
+- current: ``BAT.Curr`` (A; ``BAT`` instance 0), older logs ``CURR.Curr``.
+- throttle: ``CTUN.ThO`` (0..1), else the mean of ``RCOU.C1..C4`` mapped from 1000..2000 us to 0..1.
+- parameters: ``PARM``; ids: ``SYSID_THISMAV``, and the board id from ``MSG`` text where logged.
+"""
+from __future__ import annotations
+
+import contextlib
+import io as _io
+from dataclasses import dataclass, field
+from datetime import datetime, timedelta, timezone
+
+import numpy as np
+
+from ..errors import UserError
+
+#: GPS week 0 started here; GPS time runs ahead of UTC by the leap seconds since 1980.
+GPS_EPOCH = datetime(1980, 1, 6, tzinfo=timezone.utc)
+GPS_LEAP_SECONDS = 18
+#: PWM range ArduPilot maps to 0..1 throttle (RCn_MIN/MAX defaults).
+PWM_MIN, PWM_MAX = 1000.0, 2000.0
+ULOG_TOPICS = ["vehicle_gps_position", "sensor_gps", "battery_status", "actuator_controls_0", "actuator_motors"]
+
+
+@dataclass
+class Series:
+    """A time series: ``t`` in seconds (the log's clock) and ``v`` in the named unit."""
+
+    t: np.ndarray
+    v: np.ndarray
+    source: str = ""
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """Linear interpolation at ``t`` (NaN outside the series)."""
+        t = np.asarray(t, float)
+        o = np.argsort(self.t, kind="stable")
+        tt, vv = self.t[o], self.v[o]
+        ok = np.isfinite(vv)
+        if ok.sum() < 2:
+            return np.full(t.shape, np.nan)
+        return np.interp(t, tt[ok], vv[ok], left=np.nan, right=np.nan)
+
+
+@dataclass
+class Telemetry:
+    """What a log says besides the IMU.
+
+    Attributes
+    ----------
+    gps : dict or None
+        ``t`` (s), ``lat``, ``lon`` (deg), ``alt_m`` (m above mean sea level) of the valid fixes.
+    utc_start : datetime or None
+        UTC date and time of the first valid GPS fix.
+    current : Series or None
+        Battery current, A.
+    throttle : Series or None
+        Throttle, 0..1.
+    params : dict
+        Logged parameters (initial values).
+    system_id : int or None
+        MAVLink system id (``MAV_SYS_ID`` / ``SYSID_THISMAV``).
+    vehicle_id : str or None
+        Hardware identity where the log has one (PX4 ``sys_uuid``).
+    notes : list of str
+    """
+
+    gps: dict | None = None
+    utc_start: datetime | None = None
+    current: Series | None = None
+    throttle: Series | None = None
+    params: dict = field(default_factory=dict)
+    system_id: int | None = None
+    vehicle_id: str | None = None
+    notes: list = field(default_factory=list)
+
+    def position(self):
+        """Median latitude, longitude (deg) and altitude (m), or None."""
+        if not self.gps or len(self.gps["lat"]) == 0:
+            return None
+        return (float(np.median(self.gps["lat"])), float(np.median(self.gps["lon"])),
+                float(np.median(self.gps["alt_m"])))
+
+    def series(self, kind: str) -> Series | None:
+        return {"current": self.current, "throttle": self.throttle}[kind]
+
+
+def read_telemetry(path: str) -> Telemetry:
+    """Telemetry of a ULog or DataFlash log (other formats have none: an empty :class:`Telemetry`).
+
+    Parameters
+    ----------
+    path : str
+    """
+    from . import sniff
+
+    found = sniff(path)
+    kind = found[0] if found else None
+    if kind is None and str(path).lower().endswith(".ulg"):
+        kind = "ulog"
+    if kind == "ulog":
+        return _ulog(path)
+    if kind == "dataflash":
+        return _dataflash(path)
+    return Telemetry(notes=["no telemetry: the format logs no GPS, battery or throttle"])
+
+
+# ---------------------------------------------------------------- ULog
+
+def _ulog(path: str) -> Telemetry:
+    try:
+        from pyulog import ULog
+    except ImportError:
+        raise UserError(f"{path}: reading PX4 ULog needs pyulog; pip install 'ecompass[px4]'") from None
+    sink = _io.StringIO()
+    try:
+        with contextlib.redirect_stdout(sink):
+            ulog = ULog(path, message_name_filter_list=ULOG_TOPICS, disable_str_exceptions=True)
+    except Exception as e:  # pyulog raises plain Exceptions and struct errors for bad files
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise UserError(f"{path}: not a readable PX4 ULog file ({msg})") from None
+    data = {}
+    for d in ulog.data_list:
+        if len(d.data.get("timestamp", [])):
+            data.setdefault(d.name, {})[d.multi_id] = d.data
+    tel = Telemetry(params=dict(ulog.initial_parameters))
+    info = dict(getattr(ulog, "msg_info_dict", {}) or {})
+    if info.get("sys_uuid"):
+        tel.vehicle_id = str(info["sys_uuid"])
+    if "MAV_SYS_ID" in tel.params:
+        tel.system_id = int(tel.params["MAV_SYS_ID"])
+    for name in ("vehicle_gps_position", "sensor_gps"):
+        d = data.get(name, {}).get(0)
+        if d is None:
+            continue
+        t = np.asarray(d["timestamp"], float) * 1e-6
+        if "latitude_deg" in d:
+            lat, lon = np.asarray(d["latitude_deg"], float), np.asarray(d["longitude_deg"], float)
+            alt = np.asarray(d.get("altitude_msl_m", np.zeros_like(lat)), float)
+        elif "lat" in d:
+            lat, lon = np.asarray(d["lat"], float) * 1e-7, np.asarray(d["lon"], float) * 1e-7
+            alt = np.asarray(d.get("alt", np.zeros_like(lat)), float) * 1e-3
+        else:
+            continue
+        fix = np.asarray(d.get("fix_type", np.full(lat.shape, 3)), float)
+        ok = (fix >= 3) & np.isfinite(lat) & np.isfinite(lon) & ~((lat == 0) & (lon == 0))
+        tel.gps = {"t": t[ok], "lat": lat[ok], "lon": lon[ok], "alt_m": alt[ok], "source": name}
+        utc = np.asarray(d.get("time_utc_usec", np.zeros_like(t)), float)[ok]
+        if utc.size and np.any(utc > 0):
+            first = float(utc[utc > 0][0])
+            tel.utc_start = datetime.fromtimestamp(first * 1e-6, tz=timezone.utc)
+        break
+    bat = data.get("battery_status", {})
+    if bat:
+        d = bat[min(bat)]
+        if "current_a" in d:
+            v = np.asarray(d["current_a"], float)
+            v = np.where(v < 0, np.nan, v)        # PX4 logs -1 for "not measured"
+            tel.current = Series(np.asarray(d["timestamp"], float) * 1e-6, v, f"battery_status[{min(bat)}].current_a")
+    ac = data.get("actuator_controls_0", {}).get(0)
+    if ac is not None and "control[3]" in ac:
+        tel.throttle = Series(np.asarray(ac["timestamp"], float) * 1e-6, np.asarray(ac["control[3]"], float),
+                              "actuator_controls_0.control[3]")
+    else:
+        am = data.get("actuator_motors", {}).get(0)
+        if am is not None:
+            cols = [k for k in am if k.startswith("control[")]
+            if cols:
+                c = np.column_stack([np.asarray(am[k], float) for k in cols])
+                with np.errstate(all="ignore"):
+                    used = np.isfinite(c).any(axis=0)
+                    v = np.nanmean(c[:, used], axis=1) if used.any() else np.full(len(c), np.nan)
+                tel.throttle = Series(np.asarray(am["timestamp"], float) * 1e-6, v,
+                                      f"actuator_motors.control mean of {int(used.sum())} motors")
+    return tel
+
+
+# ---------------------------------------------------------------- DataFlash
+
+def _dataflash(path: str) -> Telemetry:
+    from .dataflash import _first_line, _open, _params, _quiet, _table_binary, _table_text
+
+    reader, binary, _ = _open(path)
+    table = _table_binary if binary else _table_text
+    try:
+        with _quiet([]):
+            gps = table(reader, "GPS")
+            bat = table(reader, "BAT")
+            curr = None if bat is not None else table(reader, "CURR")
+            ctun = table(reader, "CTUN")
+            rcou = table(reader, "RCOU") if ctun is None or "ThO" not in ctun else None
+            params = _params(table(reader, "PARM"))
+    except Exception as e:
+        raise UserError(f"{path}: cannot decode the DataFlash messages ({_first_line(e)}); "
+                        "the log is truncated or corrupt") from None
+    finally:
+        try:
+            reader.close()
+        except Exception:
+            pass
+    tel = Telemetry(params=params)
+    if "SYSID_THISMAV" in params:
+        tel.system_id = int(params["SYSID_THISMAV"])
+    if params.get("BRD_SERIAL_NUM"):
+        tel.vehicle_id = f"BRD_SERIAL_NUM {int(params['BRD_SERIAL_NUM'])}"
+
+    def t_of(tab):
+        return np.asarray(tab["TimeUS"], float) * 1e-6 if "TimeUS" in tab else np.asarray(tab["TimeMS"], float) * 1e-3
+
+    if gps is not None and "Lat" in gps and "Lng" in gps:
+        if "I" in gps:
+            sel = np.asarray(gps["I"]).astype(int) == 0
+            gps = {k: np.asarray(v)[sel] for k, v in gps.items()}
+        lat, lon = np.asarray(gps["Lat"], float), np.asarray(gps["Lng"], float)
+        alt = np.asarray(gps.get("Alt", np.zeros_like(lat)), float)
+        status = np.asarray(gps.get("Status", np.full(lat.shape, 3)), float)
+        ok = (status >= 3) & np.isfinite(lat) & ~((lat == 0) & (lon == 0))
+        tel.gps = {"t": t_of(gps)[ok], "lat": lat[ok], "lon": lon[ok], "alt_m": alt[ok], "source": "GPS"}
+        if "GWk" in gps and "GMS" in gps:
+            wk, ms = np.asarray(gps["GWk"], float)[ok], np.asarray(gps["GMS"], float)[ok]
+            good = wk > 0
+            if good.any():
+                tel.utc_start = GPS_EPOCH + timedelta(weeks=float(wk[good][0]),
+                                                      milliseconds=float(ms[good][0]) - 1000 * GPS_LEAP_SECONDS)
+    src = bat if bat is not None else curr
+    if src is not None and "Curr" in src:
+        name = "BAT" if bat is not None else "CURR"
+        if "Inst" in src:
+            sel = np.asarray(src["Inst"]).astype(int) == 0
+            src = {k: np.asarray(v)[sel] for k, v in src.items()}
+            name += "[Inst=0]"
+        tel.current = Series(t_of(src), np.asarray(src["Curr"], float), f"{name}.Curr")
+    if ctun is not None and "ThO" in ctun:
+        tel.throttle = Series(t_of(ctun), np.asarray(ctun["ThO"], float), "CTUN.ThO")
+    elif rcou is not None and all(f"C{i}" in rcou for i in range(1, 5)):
+        pwm = np.column_stack([np.asarray(rcou[f"C{i}"], float) for i in range(1, 5)])
+        v = np.clip((pwm.mean(axis=1) - PWM_MIN) / (PWM_MAX - PWM_MIN), 0.0, 1.0)
+        tel.throttle = Series(t_of(rcou), v, "RCOU.C1..C4 mean, 1000..2000 us as 0..1")
+    return tel
