@@ -70,7 +70,9 @@ class LogSpec:
     broken : str or None
         ``"truncated"``, ``"garbage"``, ``"empty"`` or ``"header"``: the file is written and then broken.
     n : int
-        Magnetometer samples (20 Hz).
+        Magnetometer samples.
+    rate_hz : float
+        Their rate, Hz (the flight's turns are slow enough to be quasi-static at 10 Hz and 30 s).
     seed : int
     """
 
@@ -93,6 +95,7 @@ class LogSpec:
     throttle: bool = True
     broken: str | None = None
     n: int = 400
+    rate_hz: float = 10.0
     seed: int = 0
     expect: dict = field(default_factory=dict)
 
@@ -109,7 +112,7 @@ def flight(spec: LogSpec):
     """Times (s), attitudes, body rates (rad/s), current (A) and the raw and true body field (Gauss)."""
     rng = np.random.default_rng(spec.seed)
     n = spec.n
-    t = np.arange(n) / 20.0
+    t = np.arange(n) / spec.rate_hz
     s = np.linspace(0, 1, n)
     yaw = 360.0 * 2.0 * s + rng.uniform(0, 360)
     roll = 35.0 * np.sin(2 * np.pi * (3.0 * s + rng.uniform()))
@@ -237,3 +240,106 @@ def _dataflash(spec, path, t, w, u, raw, acc):
     for _, _, m in sorted(events, key=lambda e: (e[0], e[1])):
         wr.write(*m)
     wr.save(path)
+
+
+# ---------------------------------------------------------------- a generated fleet
+
+#: Classes of logs in the generated fleet: what is wrong with them and what the fleet must say.
+#: ``check``: the check that must grade ``grade``; ``verdict``: the least severe verdict allowed
+#: (``exact`` when it must be exactly that).
+CLASSES = {
+    "healthy": {"verdict": "ok", "exact": True},
+    "stale": {"check": "onboard_heading_deg", "grade": "fail", "verdict": "fail"},
+    "anomaly": {"check": "field_ratio", "grade": "fail", "verdict": "fail"},
+    "motor-warn": {"check": "interference_pct", "grade": "warn", "verdict": "warn"},
+    "motor-fail": {"check": "interference_pct", "grade": "fail", "verdict": "fail"},
+    "big-offsets": {"check": "offset_mg", "grade": "fail", "verdict": "fail"},
+    "no-gps": {"verdict": "ok", "exact": True},
+    "no-power": {"verdict": "ok", "exact": True},
+    "throttle-only": {"verdict": "ok", "exact": True},
+    "truncated": {"verdict": "warn"},
+    "garbage": {"verdict": "unreadable", "exact": True},
+    "empty": {"verdict": "unreadable", "exact": True},
+    "header": {"verdict": "unreadable", "exact": True},
+}
+#: How many of each in a fleet of 200 (the rest healthy).
+MIX = {"stale": 14, "anomaly": 12, "motor-warn": 10, "motor-fail": 10, "big-offsets": 10, "no-gps": 12,
+       "no-power": 12, "throttle-only": 12, "truncated": 8, "garbage": 4, "empty": 3, "header": 3}
+
+
+def _soft(rng, spread=0.04):
+    a = np.eye(3) + spread * rng.normal(size=(3, 3))
+    return 0.5 * (a + a.T)
+
+
+def fleet_specs(count: int = 200, seed: int = 0, n: int = 300) -> list:
+    """``count`` log specs: 20 vehicles, positions and dates around the world, the classes of :data:`MIX`."""
+    rng = np.random.default_rng(seed)
+    kinds = []
+    for k, m in MIX.items():
+        kinds += [k] * max(1, round(m * count / 200))
+    kinds = (kinds + ["healthy"] * count)[:count]
+    rng.shuffle(kinds)
+    vehicles = []
+    for v in range(20):
+        fmt = "ulog" if v % 2 == 0 else "dataflash"
+        vehicles.append({"fmt": fmt, "id": str(100000 + v), "sysid": 1 + v % 5, "b": rng.normal(0, 0.06, 3),
+                         "a": _soft(rng), "drift": rng.normal(0, 0.002, 3)})
+    specs = []
+    for i, kind in enumerate(kinds):
+        v = vehicles[i % len(vehicles)]
+        life = rng.uniform(0, 1)
+        when = datetime(2025, 1, 1, tzinfo=timezone.utc) + (datetime(2029, 6, 1, tzinfo=timezone.utc) -
+                                                             datetime(2025, 1, 1, tzinfo=timezone.utc)) * life
+        when = when.replace(microsecond=0)
+        b = v["b"] + v["drift"] * life * 4            # the hard iron drifts over the vehicle's life
+        lat, lon, alt = float(rng.uniform(-60, 60)), float(rng.uniform(-180, 180)), float(rng.uniform(0, 2500))
+        k = rng.normal(0, 0.00015, 3)                  # a little interference everywhere
+        onboard_b = b.copy()
+        scale = 1.0
+        if kind == "stale":
+            onboard_b = b + rng.choice([-1, 1], 3) * np.array([0.09, 0.07, 0.0])
+        elif kind == "anomaly":
+            scale = 1.5
+        elif kind in ("motor-warn", "motor-fail"):
+            # 40 % (warn) or 80 % (fail) of the local field at the largest current (about 28 A).
+            share = 0.40 if kind == "motor-warn" else 0.80
+            k = _direction(rng) * share * _wmm_field(lat, lon, alt, when) / MAX_CURRENT_A
+        elif kind == "big-offsets":
+            b = _direction(rng) * 0.62
+            onboard_b = b.copy()
+        spec = LogSpec(name=f"log{i:04d}_{kind}", fmt=v["fmt"], vehicle=v["id"], system_id=v["sysid"],
+                       lat=lat, lon=lon, alt_m=alt, when=when, offset=b, soft=v["a"], k=k,
+                       onboard_offset=onboard_b, onboard_soft=np.linalg.inv(v["a"]), field_scale=scale,
+                       gps=kind != "no-gps", battery=kind not in ("no-power", "throttle-only"),
+                       throttle=kind != "no-power",
+                       broken=kind if kind in ("truncated", "garbage", "empty", "header") else None,
+                       n=n, seed=seed * 100000 + i, expect=dict(CLASSES[kind], kind=kind))
+        specs.append(spec)
+    return specs
+
+
+#: The generated current peaks near this (4 + 24 A and noise).
+MAX_CURRENT_A = 28.0
+
+
+def _wmm_field(lat, lon, alt, when):
+    from ecompass import wmm
+
+    return wmm.field_at(lat, lon, alt / 1000.0, when.date()).intensity_gauss
+
+
+def _direction(rng):
+    d = rng.normal(size=3)
+    d[2] *= 0.3                                     # mostly horizontal: what turns the heading
+    return d / np.linalg.norm(d)
+
+
+def write_fleet(folder, count: int = 200, seed: int = 0, n: int = 300) -> list:
+    """Write a generated fleet into ``folder`` (one subfolder per vehicle); returns ``[(path, spec)]``."""
+    out = []
+    for spec in fleet_specs(count, seed, n):
+        sub = folder / f"vehicle_{spec.vehicle}"
+        sub.mkdir(parents=True, exist_ok=True)
+        out.append((write_log(spec, sub), spec))
+    return out

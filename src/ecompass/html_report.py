@@ -49,12 +49,16 @@ SCRIPT = """
 
 @dataclass
 class Section:
-    """A part of the page: a heading, optional preformatted text, lines, and figures."""
+    """A part of the page: a heading, optional preformatted text, lines, figures, and ready HTML.
+
+    ``html`` is inserted as it is (the caller escapes it), after the figures.
+    """
 
     title: str
     text: str = ""
     lines: list = field(default_factory=list)
     figures: list = field(default_factory=list)
+    html: str = ""
 
 
 def _lines_html(lines) -> str:
@@ -111,6 +115,8 @@ def render(title: str, sections: list, subtitle: str = "") -> str:
             body.append(f"<pre>{html.escape(s.text)}</pre>")
         body.append(_lines_html(s.lines))
         body += [_figure_html(f, plotted) for f in s.figures]
+        if s.html:
+            body.append(s.html)
     figs_json = json.dumps(plotted, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     js = plotly_js().replace("</script", "<\\/script")
     return "\n".join([

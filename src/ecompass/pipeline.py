@@ -489,7 +489,9 @@ def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, **calibrate_o
     fitted with the static calibration's parameters (:mod:`ecompass.fit.motor`);
     the static calibration, model selection included, is redone on the field
     with that interference removed; and the interference is fitted again
-    jointly with the new static parameters. The file keeps the fit under
+    jointly with the new static parameters. When no component of the first
+    estimate stands out of its uncertainty (3 sigma), the first joint fit is
+    kept: an undetectable interference cannot have biased the static fit. The file keeps the fit under
     ``details.motor`` with the static values it started from.
 
     Parameters
@@ -517,15 +519,23 @@ def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, **calibrate_o
                          cal.field_strength, cal.model, gyro)
 
     first = joint(run.calibration)
+    significant = bool(np.any(np.abs(first.coefficients) > 3.0 * first.sigma))
+    if not significant:
+        # An interference within its own noise cannot have biased the static fit: no second fit.
+        return _with_motor(run, run.calibration, first)
     cleaned = replace(norm, mag=np.where(ok[:, None], norm.mag - np.outer(np.nan_to_num(u), first.coefficients),
                                          np.nan))
     run2 = calibrate(cleaned, messages=run.messages, **calibrate_options)
-    cal = run2.calibration
-    mf = joint(cal)
+    return _with_motor(run2, run2.calibration, joint(run2.calibration), run.residual_before_pct)
+
+
+def _with_motor(run: CalibrationRun, cal: Calibration, mf, residual_before_pct=None) -> CalibrationRun:
+    """``run`` with the jointly refined calibration and ``details.motor``."""
     q = dict(cal.quality)
     q["report_lines"] = list(q.get("report_lines", [])) + mf.lines()
     extra = dict(cal.extra or {}, motor=mf.to_dict())
     new = Calibration(offset=mf.offset, matrix=mf.matrix, model=cal.model, conventions=cal.conventions,
                       field_strength=cal.field_strength, residual_pct=mf.residual_after_pct, samples=cal.samples,
                       quality=q, extra=extra)
-    return CalibrationRun(new, run.residual_before_pct, run.messages, norm, run2.segments, run2.rows, run2.fit)
+    before = run.residual_before_pct if residual_before_pct is None else residual_before_pct
+    return CalibrationRun(new, before, run.messages, run.normalised, run.segments, run.rows, run.fit)

@@ -23,7 +23,7 @@ from .. import __version__
 from ..atomic import detach_stdout
 from ..errors import UserError
 
-COMMANDS = ["inspect", "calibrate", "report", "live", "heading", "export", "field", "demo"]
+COMMANDS = ["inspect", "calibrate", "report", "live", "heading", "export", "field", "fleet", "demo"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -46,6 +46,12 @@ MIN_SPAN = {"current": 1.0, "throttle": 0.05}
 #: the median of ``u`` there).
 RUNNING_FRACTION = 0.25
 OUTLIER_SIGMA = 4.5
+#: Trust region of the joint fit around the static calibration: offsets within this (Gauss),
+#: relative matrix changes within this, interference at most this many field strengths at the
+#: largest ``u``.
+BOUND_OFFSET_G = 0.25
+BOUND_MATRIX = 0.3
+BOUND_FIELDS = 2.0
 
 
 class MotorRefused(UserError):
@@ -287,14 +293,26 @@ def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offse
     sig_f = max(_robust_sigma(n0 - f0), 1e-6 * f0)
     sig_a = max(_robust_sigma(dip0[static] - p0[3]), 1e-6)
     args = dict(mag=m_raw, u=uu, d_unit=du, f0=f0, free_b=free_b, free_m=free_m, b0=b0, m0=m0)
+    # A trust region around the static solution: the magnitude residual alone has degenerate
+    # minima (a huge offset that M shrinks to a constant vector), which the bounds exclude.
+    k_max = BOUND_FIELDS * f0 / max(float(np.max(np.abs(uu))), 1e-9)
+    lo_b = [-k_max] * 3 + [-np.pi / 2]
+    hi_b = [k_max] * 3 + [np.pi / 2]
+    if free_b:
+        lo_b += list(b0 - BOUND_OFFSET_G)
+        hi_b += list(b0 + BOUND_OFFSET_G)
+    nm = len(p0) - len(lo_b)
+    lo_b += [-BOUND_MATRIX] * nm
+    hi_b += [BOUND_MATRIX] * nm
+    bounds = (np.array(lo_b), np.array(hi_b))
     keep = np.ones(len(d), bool)
     p = p0
     for robust in (True, False):
         def fun(q, keep=keep, sig_f=sig_f, sig_a=sig_a):
             return _resid_masked(q, args, keep, static, sig_f, sig_a)
 
-        sol = least_squares(fun, p, method="trf", loss="huber" if robust else "linear", f_scale=2.0,
-                            x_scale="jac")
+        sol = least_squares(fun, np.clip(p, bounds[0] + 1e-12, bounds[1] - 1e-12), method="trf",
+                            loss="huber" if robust else "linear", f_scale=2.0, x_scale="jac", bounds=bounds)
         p = sol.x
         # New noise levels from this pass; outliers beyond 4.5 sigma leave the final pass.
         k, delta, b, m = _unpack(p, free_b, free_m, b0, m0)
@@ -319,6 +337,10 @@ def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offse
     joint = {(False, None): "k only (static calibration kept)", (True, None): "offset",
              (True, "diagonal"): "offset+diagonal", (True, "full"): "offset+matrix"}[(free_b, free_m)]
     notes = []
+    at_bound = np.isclose(p, bounds[0], rtol=0, atol=1e-9) | np.isclose(p, bounds[1], rtol=0, atol=1e-9)
+    if at_bound.any():
+        notes.append("the joint fit reached the edge of its trust region around the static calibration "
+                     "(offsets within 0.25 G, matrix within 30 %): the data do not determine the joint solution")
     z = np.abs(k) / np.where(sigma > 0, sigma, np.inf)
     if np.all(z < 3.0):
         notes.append("no component of k stands out of its uncertainty (all below 3 sigma): no interference "

@@ -1,0 +1,323 @@
+"""ecompass fleet: a generated fleet of 200 ULog and DataFlash logs with known truth, on a Dask LocalCluster
+and on a scheduler and a worker started as separate processes; resume by content hash; the checks' formulas."""
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ecompass.cli import main
+from ecompass.errors import UserError
+
+pytest.importorskip("distributed")
+pytest.importorskip("pyulog")
+pytest.importorskip("pymavlink")
+pytest.importorskip("pyarrow")
+
+ORDER = {"ok": 0, "warn": 1, "fail": 2, "unreadable": 3}
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):
+    """200 generated logs, checked once on a local cluster of 2 workers (the CLI, as a user runs it)."""
+    from fleet_logs import write_fleet
+
+    root = tmp_path_factory.mktemp("fleet")
+    logs = write_fleet(root / "logs", 200)
+    out = root / "fleet.parquet"
+    html = root / "fleet.html"
+    code = main(["fleet", str(root / "logs"), "--out", str(out), "--workers", "2", "--no-progress",
+                 "--report", str(html)])
+    assert code == 0
+    from ecompass.fleet.store import read_fleet
+
+    return root, logs, out, html, read_fleet(str(out)).to_pylist()
+
+
+def test_every_log_is_a_row_that_matches_its_truth(fleet):
+    from ecompass import wmm
+
+    _, logs, _, _, rows = fleet
+    by_file = {r["file"]: r for r in rows}
+    assert len(logs) == 200 and len(rows) == 200            # one magnetometer each
+    kinds = {}
+    for path, spec in logs:
+        r = by_file[os.path.abspath(path)]
+        e = spec.expect
+        kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
+        where = f"{Path(path).name}: {r['verdict']} {r['reasons']}"
+        if e.get("exact"):
+            assert r["verdict"] == e["verdict"], where
+        else:
+            assert ORDER[r["verdict"]] >= ORDER[e["verdict"]], where
+        if "check" in e:
+            assert r[f"check_{e['check']}"] == e["grade"], where
+        assert r["hash"] and len(r["hash"]) == 64
+        assert r["format"] == spec.fmt
+        if r["verdict"] == "unreadable":
+            assert r["error"] and os.path.abspath(path) in r["error"] and r["reasons"] == [r["error"]]
+            continue
+        assert r["vehicle_id"] == (spec.vehicle if spec.fmt == "ulog" else f"BRD_SERIAL_NUM {spec.vehicle}")
+        assert r["system_id"] == spec.system_id
+        if spec.broken:
+            continue
+        # Position and date from the log's own GPS; the WMM there and then.
+        if spec.gps:
+            assert r["lat"] == pytest.approx(spec.lat, abs=1e-6) and r["lon"] == pytest.approx(spec.lon, abs=1e-6)
+            assert r["alt_m"] == pytest.approx(spec.alt_m, abs=0.006)       # DataFlash stores cm
+            assert r["date"] == spec.when.date().isoformat()
+            f = wmm.field_at(spec.lat, spec.lon, spec.alt_m / 1000, spec.when.date())
+            assert r["wmm_field_g"] == pytest.approx(f.intensity_gauss, rel=1e-6)
+            # The onboard calibration is right in these logs except for the stale ones, so the field is the
+            # local one (WMM times the anomaly), up to what the motor current adds.
+            if e["kind"] in ("healthy", "anomaly", "no-gps", "no-power", "throttle-only", "big-offsets"):
+                assert r["field_ratio"] == pytest.approx(spec.field_scale, rel=0.03), where
+                assert abs(r["inclination_diff_deg"]) < 2.0, where
+        else:
+            assert r["lat"] is None and r["wmm_field_g"] is None
+            assert any("no GPS" in n for n in r["notes"])
+        # The onboard offsets as logged (ecompass's sign: b).
+        got = np.array([r["onboard_offset_x_mg"], r["onboard_offset_y_mg"], r["onboard_offset_z_mg"]])
+        assert np.allclose(got, spec.onboard_offset * 1000, atol=0.05), where
+        # The fresh calibration finds the true hard iron.
+        if r["cal_model"] is not None and e["kind"] not in ("motor-fail",):
+            b = np.array([r["cal_offset_x_mg"], r["cal_offset_y_mg"], r["cal_offset_z_mg"]])
+            assert np.allclose(b, spec.offset * 1000, atol=15.0), where
+        # Motor interference: current where logged, throttle otherwise, none without either.
+        if not spec.battery and not spec.throttle:
+            assert r["motor_kind"] is None
+        elif spec.battery:
+            assert r["motor_kind"] == "current", where
+            k = np.array([r["motor_k_x_mg"], r["motor_k_y_mg"], r["motor_k_z_mg"]])
+            s = np.array([r["motor_k_x_sigma_mg"], r["motor_k_y_sigma_mg"], r["motor_k_z_sigma_mg"]])
+            kt = spec.k * 1000
+            if e["kind"] == "motor-fail":
+                # 80 % of the field: no static calibration holds, the fit is on the onboard field alone;
+                # its direction and size are still right.
+                cos = float(k @ kt / (np.linalg.norm(k) * np.linalg.norm(kt)))
+                assert cos > 0.95 and abs(np.linalg.norm(k) / np.linalg.norm(kt) - 1) < 0.3, (where, k, kt)
+            else:
+                assert np.all(np.abs(k - kt) < 5 * s + 0.02 * np.abs(kt).max() + 0.05), (where, k, kt, s)
+        else:
+            assert r["motor_kind"] == "throttle"
+    assert set(kinds) >= {"healthy", "stale", "anomaly", "motor-warn", "motor-fail", "big-offsets", "no-gps",
+                          "no-power", "throttle-only", "truncated", "garbage", "empty", "header"}
+
+
+def test_rerun_skips_by_content_hash_and_force_redoes(fleet, tmp_path):
+    root, logs, _, _, _ = fleet
+    sub = tmp_path / "few"
+    sub.mkdir()
+    for path, _ in logs[:4]:
+        os.symlink(path, sub / Path(path).name)
+    out = tmp_path / "few.parquet"
+    assert main(["fleet", str(sub), "--out", str(out), "--workers", "1", "--no-progress"]) == 0
+    from ecompass.fleet.store import read_fleet
+
+    first = read_fleet(str(out)).to_pylist()
+    assert len(first) == 4
+    # A copy of a log under another name has the same content: it is skipped too.
+    (sub / "copy_of_first.ulg").write_bytes(Path(logs[0][0]).read_bytes())
+    res = _run(sub, out)
+    assert "5 logs found, 5 already in the output" in res and "0 checked" in res
+    res = _run(sub, out, "--force")
+    assert "5 logs found, 5 already in the output" in res and "5 checked" in res
+    again = read_fleet(str(out)).to_pylist()
+    # Redone rows replace the old ones (no duplicates; the copy now has its own), newer processing times.
+    assert len(again) == 5 and {r["hash"] for r in again} == {r["hash"] for r in first}
+    assert min(r["processed_utc"] for r in again) > max(r["processed_utc"] for r in first)
+
+
+def _run(sub, out, *extra):
+    code = subprocess.run([sys.executable, "-m", "ecompass", "fleet", str(sub), "--out", str(out), "--workers", "1",
+                           "--no-progress", *extra], capture_output=True, text=True, timeout=600)
+    assert code.returncode == 0, code.stderr
+    return code.stdout
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_fleet_on_a_scheduler_and_a_worker_started_as_processes(fleet, tmp_path):
+    _, logs, _, _, rows = fleet
+    sub = tmp_path / "cluster"
+    sub.mkdir()
+    chosen = [lp for lp in logs if lp[1].expect["kind"] in ("healthy", "garbage", "motor-fail")][:6]
+    for path, _ in chosen:
+        os.symlink(path, sub / Path(path).name)
+    port = _free_port()
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    sched = subprocess.Popen(dask + ["--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    worker = None
+    try:
+        addr = f"tcp://127.0.0.1:{port}"
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nworkers", "1",
+                                   "--nthreads", "1", "--no-dashboard", "--host", "127.0.0.1"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+        _wait_for_worker(addr)
+        out = tmp_path / "c.parquet"
+        r = subprocess.run([sys.executable, "-m", "ecompass", "fleet", str(sub), "--out", str(out),
+                            "--scheduler", addr, "--no-progress"], capture_output=True, text=True, timeout=600,
+                           env=env)
+        assert r.returncode == 0, r.stderr
+        assert f"6 checked on the cluster at {addr} (1 workers)" in r.stdout
+        from ecompass.fleet.store import read_fleet
+
+        got = {x["file"]: x for x in read_fleet(str(out)).to_pylist()}
+        local = {x["file"]: x for x in rows}
+        for path, _ in chosen:
+            a, b = got[os.path.abspath(path)], local[os.path.abspath(path)]
+            # The same log gives the same row on any cluster.
+            assert (a["verdict"], a["hash"], a["cal_model"], a["motor_kind"]) == \
+                (b["verdict"], b["hash"], b["cal_model"], b["motor_kind"])
+            if a["cal_offset_x_mg"] is not None:
+                assert a["cal_offset_x_mg"] == pytest.approx(b["cal_offset_x_mg"], abs=1e-6)
+    finally:
+        for p in (worker, sched):
+            if p is not None:
+                p.terminate()
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+
+
+def _wait_for_worker(addr, timeout=60.0):
+    from distributed import Client
+
+    t0 = time.monotonic()
+    while True:
+        try:
+            with Client(addr, timeout="5s") as c:
+                if c.scheduler_info()["workers"]:
+                    return
+        except OSError:
+            pass
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"no dask worker registered at {addr} within {timeout} s")
+        time.sleep(0.5)
+
+
+def test_user_errors_are_one_line(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    f = tmp_path / "file.parquet"
+    f.write_text("x")
+    for argv, words in (([str(tmp_path / "empty"), "--out", str(tmp_path / "o")], "no logs"),
+                        ([str(tmp_path / "nope"), "--out", str(tmp_path / "o")], "no such file"),
+                        ([str(tmp_path), "--out", str(f)], "is a file")):
+        assert main(["fleet", *argv, "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and words in err and "Traceback" not in err, err
+    # A damaged partition in the output is named, with what to do.
+    out = tmp_path / "out.parquet"
+    out.mkdir()
+    (out / "part-bad.parquet").write_bytes(b"not parquet")
+    log_dir = tmp_path / "one"
+    log_dir.mkdir()
+    (log_dir / "x.ulg").write_bytes(b"ULog")
+    assert main(["fleet", str(log_dir), "--out", str(out), "--no-progress", "--workers", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "part-bad.parquet: not a readable fleet partition" in err and "delete it" in err
+
+
+def test_scheduler_that_is_not_there(tmp_path, capsys):
+    d = tmp_path / "l"
+    d.mkdir()
+    (d / "a.ulg").write_bytes(b"ULog")
+    port = _free_port()
+    assert main(["fleet", str(d), "--out", str(tmp_path / "o"), "--scheduler", f"tcp://127.0.0.1:{port}",
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot connect" in err and "dask scheduler" in err
+
+
+# ---------------------------------------------------------------- the checks' formulas
+
+def test_limits_grade_and_worst():
+    from ecompass.fleet.limits import LIMITS, grade, markdown_table, worst
+
+    assert grade("offset_mg", 299.0) == "ok" and grade("offset_mg", 301.0) == "warn"
+    assert grade("offset_mg", 501.0) == "fail" and grade("offset_mg", float("nan")) == "ok"
+    assert grade("field_diff_g", 0.19) == "ok" and grade("field_diff_g", 0.21) == "fail"     # no warn level
+    assert worst(["ok", "warn", "ok"]) == "warn" and worst([]) == "ok"
+    table = markdown_table()
+    assert all(f"`{k}`" in table for k in LIMITS) and "EKF2_MAG_CHK_STR" in table and "LogAnalyzer" in table
+
+
+def test_heading_vs_gyro_known_answers():
+    from scipy.spatial.transform import Rotation
+
+    from ecompass.fleet.checks import heading_vs_gyro
+
+    t = np.arange(600) / 20.0
+    yaw, dyaw = np.radians(30.0 * t + 40 * np.sin(t)), np.radians(30.0 + 40 * np.cos(t))
+    roll, droll = np.radians(20 * np.sin(0.7 * t)), np.radians(20 * 0.7 * np.cos(0.7 * t))
+    pitch, dpitch = np.radians(15 * np.sin(0.5 * t + 1)), np.radians(15 * 0.5 * np.cos(0.5 * t + 1))
+    rot = Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll]))
+    # Body rates of ZYX angles (what a gyro measures).
+    w = np.column_stack([droll - dyaw * np.sin(pitch),
+                         dpitch * np.cos(roll) + dyaw * np.cos(pitch) * np.sin(roll),
+                         -dpitch * np.sin(roll) + dyaw * np.cos(pitch) * np.cos(roll)])
+    down = rot.inv().apply([0, 0, 1.0])
+    mag = rot.inv().apply([0.2, 0.0, 0.4])
+    g = heading_vs_gyro(t, down, mag, w)
+    assert g["windows"] >= 25 and g["rms_deg"] < 0.5
+    # A mirrored heading (y flipped in the field) turns the other way.
+    bad = heading_vs_gyro(t, down, mag * [1, -1, 1], w)
+    assert bad["rms_deg"] > 20
+    assert np.isnan(heading_vs_gyro(t, down, mag, None)["rms_deg"])
+
+
+def test_field_stats_known_answers():
+    from ecompass.fleet.checks import field_stats
+
+    n = 400
+    rng = np.random.default_rng(0)
+    down = np.tile([0, 0, 1.0], (n, 1))
+    incl = np.radians(60)
+    m = np.tile([0.5 * np.cos(incl), 0.0, 0.5 * np.sin(incl)], (n, 1))
+    m[: n // 2] *= 1.2                                   # half the log 20 % stronger
+    s = field_stats(down, m)
+    assert s["inclination_deg"] == pytest.approx(60.0, abs=1e-9)
+    assert s["field_change_pct"] == pytest.approx(20.0, rel=1e-9)
+    assert s["field_g"] == pytest.approx(0.55, rel=1e-9)     # median of 0.5 and 0.6
+    assert s["residual_pct"] == pytest.approx(100 * 0.05 / 0.55, rel=1e-9)
+    assert rng is not None
+
+
+def test_unreadable_log_is_a_row_with_its_error(tmp_path):
+    from ecompass.fleet.health import log_health
+
+    p = tmp_path / "broken.bin"
+    p.write_bytes(b"\xa3\x95" + bytes(50))
+    rows = log_health(str(p))
+    assert len(rows) == 1 and rows[0]["verdict"] == "unreadable"
+    assert str(p) in rows[0]["error"] and rows[0]["hash"]
+    assert json.dumps(rows[0], default=str)
+
+
+def test_file_discovery(tmp_path):
+    from ecompass.fleet.discover import find_logs
+
+    (tmp_path / "a" / "b").mkdir(parents=True)
+    for name in ("a/x.ulg", "a/b/y.BIN", "a/b/z.csv", "a/.hidden.ulg", "a/b/w.txt"):
+        (tmp_path / name).write_bytes(b"")
+    got = [Path(p).relative_to(tmp_path).as_posix() for p in find_logs([str(tmp_path / "a")])]
+    assert got == ["a/b/y.BIN", "a/x.ulg"]
+    assert len(find_logs([str(tmp_path / "a")], all_formats=True)) == 4
+    assert find_logs([str(tmp_path / "a" / "**" / "*.ulg")]) == [str(tmp_path / "a" / "x.ulg")]
+    with pytest.raises(UserError, match="no file matches"):
+        find_logs([str(tmp_path / "*.nothing")])
