@@ -298,7 +298,9 @@ def fleet_specs(count: int = 200, seed: int = 0, n: int = 300) -> list:
         onboard_b = b.copy()
         scale = 1.0
         if kind == "stale":
-            onboard_b = b + rng.choice([-1, 1], 3) * np.array([0.09, 0.07, 0.0])
+            # Offsets off by 60 % of the local horizontal field: up to 37 deg of heading, far beyond 10 deg RMS.
+            h = _wmm_horizontal(lat, lon, alt, when)
+            onboard_b = b + 0.6 * h * np.array([np.cos(life * 7), np.sin(life * 7), 0.0])
         elif kind == "anomaly":
             scale = 1.5
         elif kind in ("motor-warn", "motor-fail"):
@@ -327,6 +329,12 @@ def _wmm_field(lat, lon, alt, when):
     from ecompass import wmm
 
     return wmm.field_at(lat, lon, alt / 1000.0, when.date()).intensity_gauss
+
+
+def _wmm_horizontal(lat, lon, alt, when):
+    from ecompass import wmm
+
+    return wmm.field_at(lat, lon, alt / 1000.0, when.date()).horizontal_gauss
 
 
 def _direction(rng):
