@@ -249,7 +249,9 @@ def _dataflash(spec, path, t, w, u, raw, acc):
 #: (``exact`` when it must be exactly that).
 CLASSES = {
     "healthy": {"verdict": "ok", "exact": True},
-    "stale": {"check": "onboard_heading_deg", "grade": "fail", "verdict": "fail"},
+    # A stale calibration shows as the heading against a fresh calibration or, when none is possible, as the
+    # onboard-corrected field changing with attitude (LogAnalyzer's test): one of them must fail.
+    "stale": {"check": ("onboard_heading_deg", "field_change_pct"), "grade": "fail", "verdict": "fail"},
     "anomaly": {"check": "field_ratio", "grade": "fail", "verdict": "fail"},
     "motor-warn": {"check": "interference_pct", "grade": "warn", "verdict": "warn"},
     "motor-fail": {"check": "interference_pct", "grade": "fail", "verdict": "fail"},

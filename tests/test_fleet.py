@@ -58,7 +58,8 @@ def test_every_log_is_a_row_that_matches_its_truth(fleet):
         else:
             assert ORDER[r["verdict"]] >= ORDER[e["verdict"]], where
         if "check" in e:
-            assert r[f"check_{e['check']}"] == e["grade"], where
+            names = e["check"] if isinstance(e["check"], tuple) else (e["check"],)
+            assert any(r[f"check_{c}"] == e["grade"] for c in names), where
         assert r["hash"] and len(r["hash"]) == 64
         assert r["format"] == spec.fmt
         if r["verdict"] == "unreadable":
