@@ -94,6 +94,8 @@ def test_every_log_is_a_row_that_matches_its_truth(fleet):
         # Motor interference: current where logged, throttle otherwise, none without either.
         if not spec.battery and not spec.throttle:
             assert r["motor_kind"] is None
+        elif spec.battery and e["kind"] == "stale" and r["motor_kind"] is None:
+            assert any("no motor-interference fit" in n for n in r["notes"]), where
         elif spec.battery:
             assert r["motor_kind"] == "current", where
             k = np.array([r["motor_k_x_mg"], r["motor_k_y_mg"], r["motor_k_z_mg"]])

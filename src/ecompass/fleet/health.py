@@ -290,6 +290,11 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
                 row.update(motor_interference_pct=mf_d["interference_pct_at_max"],
                            motor_heading_error_deg=mf_d["heading_error_at_hover_deg"], motor_hover=mf_d["u_hover"],
                            motor_max=mf_d["u_max"])
+            elif row.get("check_field_change_pct") == "fail":
+                # The onboard field itself is not steady (a stale calibration): an interference fitted on it
+                # would absorb the calibration error, so none is reported.
+                raise MotorRefused("no fresh calibration, and the onboard-corrected field changes too much for "
+                                   "the interference to be told from the calibration error")
             else:
                 # No fresh calibration: the interference of the onboard-corrected field (k only).
                 u_on = series.at(onboard.t + float(onboard.info.get("t0_s", 0.0)))
