@@ -42,76 +42,90 @@ def fleet(tmp_path_factory):
 
 
 def test_every_log_is_a_row_that_matches_its_truth(fleet):
-    from ecompass import wmm
-
     _, logs, _, _, rows = fleet
-    by_file = {r["file"]: r for r in rows}
     assert len(logs) == 200 and len(rows) == 200            # one magnetometer each
+    bad = check_rows(logs, rows)
+    assert not bad, f"{len(bad)} rows do not match their truth:\n" + "\n".join(bad)
+
+
+def check_rows(logs, rows) -> list:
+    """The rows that do not match their log's truth, each with why (every row is checked)."""
+    by_file = {r["file"]: r for r in rows}
+    bad = []
     kinds = {}
     for path, spec in logs:
         r = by_file[os.path.abspath(path)]
-        e = spec.expect
-        kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
-        where = f"{Path(path).name}: {r['verdict']} {r['reasons']}"
-        if e.get("exact"):
-            assert r["verdict"] == e["verdict"], where
-        else:
-            assert ORDER[r["verdict"]] >= ORDER[e["verdict"]], where
-        if "check" in e:
-            names = e["check"] if isinstance(e["check"], tuple) else (e["check"],)
-            assert any(r[f"check_{c}"] == e["grade"] for c in names), where
-        assert r["hash"] and len(r["hash"]) == 64
-        assert r["format"] == spec.fmt
-        if r["verdict"] == "unreadable":
-            assert r["error"] and os.path.abspath(path) in r["error"] and r["reasons"] == [r["error"]]
-            continue
-        assert r["vehicle_id"] == (spec.vehicle if spec.fmt == "ulog" else f"BRD_SERIAL_NUM {spec.vehicle}")
-        assert r["system_id"] == spec.system_id
-        if spec.broken:
-            continue
-        # Position and date from the log's own GPS; the WMM there and then.
-        if spec.gps:
-            assert r["lat"] == pytest.approx(spec.lat, abs=1e-6) and r["lon"] == pytest.approx(spec.lon, abs=1e-6)
-            assert r["alt_m"] == pytest.approx(spec.alt_m, abs=0.006)       # DataFlash stores cm
-            assert r["date"] == spec.when.date().isoformat()
-            f = wmm.field_at(spec.lat, spec.lon, spec.alt_m / 1000, spec.when.date())
-            assert r["wmm_field_g"] == pytest.approx(f.intensity_gauss, rel=1e-6)
-            # The onboard calibration is right in these logs except for the stale ones, so the field is the
-            # local one (WMM times the anomaly), up to what the motor current adds.
-            if e["kind"] in ("healthy", "anomaly", "no-gps", "no-power", "throttle-only", "big-offsets"):
-                assert r["field_ratio"] == pytest.approx(spec.field_scale, rel=0.03), where
-                assert abs(r["inclination_diff_deg"]) < 2.0, where
-        else:
-            assert r["lat"] is None and r["wmm_field_g"] is None
-            assert any("no GPS" in n for n in r["notes"])
-        # The onboard offsets as logged (ecompass's sign: b).
-        got = np.array([r["onboard_offset_x_mg"], r["onboard_offset_y_mg"], r["onboard_offset_z_mg"]])
-        assert np.allclose(got, spec.onboard_offset * 1000, atol=0.05), where
-        # The fresh calibration finds the true hard iron.
-        if r["cal_model"] is not None and e["kind"] not in ("motor-fail",):
-            b = np.array([r["cal_offset_x_mg"], r["cal_offset_y_mg"], r["cal_offset_z_mg"]])
-            assert np.allclose(b, spec.offset * 1000, atol=15.0), where
-        # Motor interference: current where logged, throttle otherwise, none without either.
-        if not spec.battery and not spec.throttle:
-            assert r["motor_kind"] is None
-        elif spec.battery and e["kind"] == "stale" and r["motor_kind"] is None:
-            assert any("no motor-interference fit" in n for n in r["notes"]), where
-        elif spec.battery:
-            assert r["motor_kind"] == "current", where
-            k = np.array([r["motor_k_x_mg"], r["motor_k_y_mg"], r["motor_k_z_mg"]])
-            s = np.array([r["motor_k_x_sigma_mg"], r["motor_k_y_sigma_mg"], r["motor_k_z_sigma_mg"]])
-            kt = spec.k * 1000
-            if e["kind"] == "motor-fail":
-                # 80 % of the field: no static calibration holds, the fit is on the onboard field alone;
-                # its direction and size are still right.
-                cos = float(k @ kt / (np.linalg.norm(k) * np.linalg.norm(kt)))
-                assert cos > 0.95 and abs(np.linalg.norm(k) / np.linalg.norm(kt) - 1) < 0.3, (where, k, kt)
-            else:
-                assert np.all(np.abs(k - kt) < 5 * s + 0.02 * np.abs(kt).max() + 0.05), (where, k, kt, s)
-        else:
-            assert r["motor_kind"] == "throttle"
+        kinds[spec.expect["kind"]] = kinds.get(spec.expect["kind"], 0) + 1
+        try:
+            check_row(r, path, spec)
+        except AssertionError as e:
+            bad.append(f"{Path(path).name}: {e}")
     assert set(kinds) >= {"healthy", "stale", "anomaly", "motor-warn", "motor-fail", "big-offsets", "no-gps",
                           "no-power", "throttle-only", "truncated", "garbage", "empty", "header"}
+    return bad
+
+
+def check_row(r, path, spec) -> None:
+    """One row against its log's generating truth (raises AssertionError)."""
+    from ecompass import wmm
+
+    e = spec.expect
+    where = f"{Path(path).name}: {r['verdict']} {r['reasons']}"
+    if e.get("exact"):
+        assert r["verdict"] == e["verdict"], where
+    else:
+        assert ORDER[r["verdict"]] >= ORDER[e["verdict"]], where
+    if "check" in e:
+        names = e["check"] if isinstance(e["check"], tuple) else (e["check"],)
+        assert any(r[f"check_{c}"] == e["grade"] for c in names), where
+    assert r["hash"] and len(r["hash"]) == 64
+    assert r["format"] == spec.fmt
+    if r["verdict"] == "unreadable":
+        assert r["error"] and os.path.abspath(path) in r["error"] and r["reasons"] == [r["error"]]
+        return
+    assert r["vehicle_id"] == (spec.vehicle if spec.fmt == "ulog" else f"BRD_SERIAL_NUM {spec.vehicle}")
+    assert r["system_id"] == spec.system_id
+    if spec.broken:
+        return
+    # Position and date from the log's own GPS; the WMM there and then.
+    if spec.gps:
+        assert r["lat"] == pytest.approx(spec.lat, abs=1e-6) and r["lon"] == pytest.approx(spec.lon, abs=1e-6)
+        assert r["alt_m"] == pytest.approx(spec.alt_m, abs=0.006)       # DataFlash stores cm
+        assert r["date"] == spec.when.date().isoformat()
+        f = wmm.field_at(spec.lat, spec.lon, spec.alt_m / 1000, spec.when.date())
+        assert r["wmm_field_g"] == pytest.approx(f.intensity_gauss, rel=1e-6)
+        # The onboard calibration is right in these logs except for the stale ones, so the field is the
+        # local one (WMM times the anomaly), up to what the motor current adds.
+        if e["kind"] in ("healthy", "anomaly", "no-gps", "no-power", "throttle-only", "big-offsets"):
+            assert r["field_ratio"] == pytest.approx(spec.field_scale, rel=0.03), where
+            assert abs(r["inclination_diff_deg"]) < 2.0, where
+    else:
+        assert r["lat"] is None and r["wmm_field_g"] is None
+        assert any("no GPS" in n for n in r["notes"])
+    # The onboard offsets as logged (ecompass's sign: b).
+    got = np.array([r["onboard_offset_x_mg"], r["onboard_offset_y_mg"], r["onboard_offset_z_mg"]])
+    assert np.allclose(got, spec.onboard_offset * 1000, atol=0.05), where
+    # The fresh calibration finds the true hard iron (the WMM or, without GPS, the onboard field sets the
+    # dip's sign, so every complete log has one).
+    assert r["cal_model"] is not None, where
+    if r["cal_model"] is not None:
+        b = np.array([r["cal_offset_x_mg"], r["cal_offset_y_mg"], r["cal_offset_z_mg"]])
+        assert np.allclose(b, spec.offset * 1000, atol=15.0), (where, b, spec.offset * 1000)
+    # Motor interference: current where logged, throttle otherwise, none without either.
+    if not spec.battery and not spec.throttle:
+        assert r["motor_kind"] is None
+    elif spec.battery:
+        assert r["motor_kind"] == "current", where
+        k = np.array([r["motor_k_x_mg"], r["motor_k_y_mg"], r["motor_k_z_mg"]])
+        s = np.array([r["motor_k_x_sigma_mg"], r["motor_k_y_sigma_mg"], r["motor_k_z_sigma_mg"]])
+        kt = spec.k * 1000
+        if r["cal_model"] is None:
+            # No fresh calibration: the fit is on the onboard field, whose calibration (soft iron D) turns
+            # the interference into D k.
+            kt = np.asarray(spec.onboard_soft) @ kt
+        assert np.all(np.abs(k - kt) < 5 * s + 0.02 * np.abs(kt).max() + 0.05), (where, k, kt, s)
+    else:
+        assert r["motor_kind"] == "throttle", where
 
 
 def test_rerun_skips_by_content_hash_and_force_redoes(fleet, tmp_path):
@@ -181,7 +195,7 @@ def test_fleet_on_a_scheduler_and_a_worker_started_as_processes(fleet, tmp_path)
         got = {x["file"]: x for x in read_fleet(str(out)).to_pylist()}
         local = {x["file"]: x for x in rows}
         for path, _ in chosen:
-            a, b = got[os.path.abspath(path)], local[os.path.abspath(path)]
+            a, b = got[str(sub / Path(path).name)], local[os.path.abspath(path)]
             # The same log gives the same row on any cluster.
             assert (a["verdict"], a["hash"], a["cal_model"], a["motor_kind"]) == \
                 (b["verdict"], b["hash"], b["cal_model"], b["motor_kind"])
@@ -324,3 +338,51 @@ def test_file_discovery(tmp_path):
     assert find_logs([str(tmp_path / "a" / "**" / "*.ulg")]) == [str(tmp_path / "a" / "x.ulg")]
     with pytest.raises(UserError, match="no file matches"):
         find_logs([str(tmp_path / "*.nothing")])
+
+
+def test_a_field_near_the_site_s_wmm_field_is_not_a_units_error():
+    """0.85 G (a 1.5x anomaly at a 0.57 G site) is outside the Earth's 0.22-0.67 G: refused as units
+    without the site's field; with the WMM's 0.57 G it is the site's field, flagged by its ratio; 10x
+    away from the site's field it is still a units error."""
+    from synth import attitudes, body_samples
+
+    from ecompass import pipeline
+    from ecompass.conventions import Conventions
+    from ecompass.fit import CalibrationRefused
+    from ecompass.normalise import Normalised
+
+    rot = attitudes(600, seed=3, max_tilt_deg=60)
+    down, mag = body_samples(rot, field_g=0.85, inclination_deg=65)
+    b = np.array([0.05, -0.03, 0.02])
+    norm = Normalised(np.arange(600) / 10.0, down, mag + b, None, Conventions(frame="z-down"))
+    with pytest.raises(CalibrationRefused, match="units"):
+        pipeline.calibrate(norm, model="offset")
+    cal = pipeline.calibrate(norm, model="offset", reference_field_g=0.57).calibration
+    assert np.allclose(cal.offset, b, atol=1e-6)
+    assert cal.quality["field_ratio_wmm"] == pytest.approx(0.85 / 0.57, rel=1e-3)
+    with pytest.raises(CalibrationRefused, match="units"):
+        pipeline.calibrate(norm, model="offset", reference_field_g=0.085)
+
+
+def test_onboard_interference_fit_with_a_free_field_strength():
+    """An interference fitted on an already calibrated field: the field strength measured with it
+    (median |m|) is not the field without it, so it is fitted too; held, k_z comes out wrong."""
+    from synth import attitudes, body_samples
+
+    from ecompass.fit.motor import fit_motor
+
+    n = 800
+    rot = attitudes(n, seed=5, max_tilt_deg=35)
+    down, mag = body_samples(rot, field_g=0.45, inclination_deg=60)
+    rng = np.random.default_rng(2)
+    u = 4 + 24 * rng.uniform(size=n)
+    k = np.array([0.0011, -0.0002, 0.0035])
+    m = mag + np.outer(u, k) + rng.normal(0, 0.0015, (n, 3))
+    f_med = float(np.median(np.linalg.norm(m, axis=1)))
+    free = fit_motor(down, m, u, "current", np.zeros(3), np.eye(3), f_med, "offset", free_field=True)
+    assert np.all(np.abs(free.coefficients - k) < 5 * free.sigma), (free.coefficients, free.sigma)
+    assert free.field_strength == pytest.approx(0.45, rel=0.01)
+    held = fit_motor(down, m, u, "current", np.zeros(3), np.eye(3), f_med, "none")
+    assert np.max(np.abs(held.coefficients - k) / held.sigma) > 5
+    with pytest.raises(ValueError):
+        fit_motor(down, m, u, "current", np.zeros(3), np.eye(3), f_med, "full", free_field=True)

@@ -37,6 +37,10 @@ EARTH_FIELD_G = (0.22, 0.67)
 TYPICAL_FIELD_G = 0.5
 #: Warn when the fitted field differs from the World Magnetic Model's by more than this factor.
 WMM_RATIO_WARN = 1.15
+#: With the World Magnetic Model's field at the site given, a measured field within this factor of it is
+#: taken as the site's, in the right units, even outside :data:`EARTH_FIELD_G` (strong local anomalies reach
+#: 2-3x; a units mistake is a factor of 10 or more).
+SITE_FIELD_FACTOR = 3.0
 #: Median |a| (g) of any recording of a sensor that is not in free fall or a centrifuge.
 ACCEL_RANGE_G = (0.8, 1.25)
 

@@ -301,7 +301,8 @@ def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclinati
                      reference_field_g: float | None = None) -> None:
     """Refuse a fit whose field, dip or alignment is physically impossible (see :mod:`ecompass.physical`)."""
     from .fit import CalibrationRefused
-    from .physical import WMM_RATIO_WARN, accel_range_reason, convention_reasons, field_range_reason
+    from .physical import (SITE_FIELD_FACTOR, WMM_RATIO_WARN, accel_range_reason, convention_reasons,
+                           field_range_reason)
     from .quality import add_reason
 
     reasons = convention_reasons(q, res.details or {}, inclination_deg)
@@ -318,6 +319,10 @@ def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclinati
     measured = float(np.median(np.linalg.norm(norm.mag[rows] - res.offset, axis=1)))
     q["field_measured_g"] = measured
     why = field_range_reason(measured, norm.conventions.mag_units)
+    if why and reference_field_g and 1 / SITE_FIELD_FACTOR <= measured / reference_field_g <= SITE_FIELD_FACTOR:
+        # With the site's own field known, a field near it is that site's (a local anomaly, flagged below
+        # by the ratio): wrong units put it 10x or more away.
+        why = None
     if why:
         reasons.insert(0, "units: " + why)
     a_why = accel_range_reason(float(np.median(np.linalg.norm(norm.down[rows], axis=1))),
@@ -507,16 +512,12 @@ def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, **calibrate_o
     """
     from dataclasses import replace
 
-    from .fit.motor import fit_motor
-
     norm = run.normalised
     u = np.asarray(u, float)
     ok = valid_rows(norm.down, norm.mag) & np.isfinite(u)
-    gyro = None if norm.gyro is None else norm.gyro[ok]
 
     def joint(cal):
-        return fit_motor(norm.down[ok], norm.mag[ok], u[ok], kind, cal.offset, cal.matrix,
-                         cal.field_strength, cal.model, gyro)
+        return _joint_motor(norm, u, kind, cal)
 
     first = joint(run.calibration)
     significant = bool(np.any(np.abs(first.coefficients) > 3.0 * first.sigma))
@@ -527,6 +528,56 @@ def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, **calibrate_o
                                          np.nan))
     run2 = calibrate(cleaned, messages=run.messages, **calibrate_options)
     return _with_motor(run2, run2.calibration, joint(run2.calibration), run.residual_before_pct)
+
+
+def _joint_motor(norm: Normalised, u: np.ndarray, kind: str, cal: Calibration):
+    """The interference fitted jointly with the free parameters of ``cal`` on ``norm`` (``fit.motor.fit_motor``)."""
+    from .fit.motor import fit_motor
+
+    ok = valid_rows(norm.down, norm.mag) & np.isfinite(u)
+    gyro = None if norm.gyro is None else norm.gyro[ok]
+    return fit_motor(norm.down[ok], norm.mag[ok], u[ok], kind, cal.offset, cal.matrix, cal.field_strength,
+                     cal.model, gyro)
+
+
+def calibrate_motor_first(norm: Normalised, u: np.ndarray, kind: str, k0: np.ndarray,
+                          **calibrate_options) -> CalibrationRun:
+    """The static and motor-interference fit of a log whose static fit alone is refused.
+
+    A strong interference (a field that moves with the current) can bend a
+    static fit until its physical checks refuse it (a misalignment, a dip
+    that varies). With a first estimate ``k0`` of the interference (for
+    example fitted on the autopilot's own corrected field), the static fit is
+    redone on the field with ``k0 u`` removed, and :func:`calibrate_motor`
+    then fits the interference jointly on the field as measured, so ``k0``
+    is only a starting point.
+
+    Parameters
+    ----------
+    norm : Normalised
+        The field as measured (raw), Gauss.
+    u : numpy.ndarray, shape (N,)
+        Current (A) or throttle (0..1) at each sample.
+    kind : {"current", "throttle"}
+    k0 : numpy.ndarray, shape (3,)
+        First estimate of the interference, Gauss per unit of ``u``.
+    **calibrate_options
+        As for :func:`calibrate`.
+
+    Raises
+    ------
+    ecompass.fit.CalibrationRefused
+        When the static fit is refused with ``k0 u`` removed too.
+    """
+    from dataclasses import replace
+
+    u = np.asarray(u, float)
+    ok = valid_rows(norm.down, norm.mag) & np.isfinite(u)
+    cleaned = replace(norm, mag=np.where(ok[:, None], norm.mag - np.outer(np.nan_to_num(u), k0), np.nan))
+    static = calibrate(cleaned, **calibrate_options)
+    # The static fit is already free of (most of) the interference: one joint refinement, no second static fit.
+    return _with_motor(replace(static, normalised=norm), static.calibration,
+                       _joint_motor(norm, u, kind, static.calibration))
 
 
 def _with_motor(run: CalibrationRun, cal: Calibration, mf, residual_before_pct=None) -> CalibrationRun:

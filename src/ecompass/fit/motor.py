@@ -204,14 +204,19 @@ def _unpack(p, free_b, free_m, b0, m0):
     return k, delta, b, m
 
 
-def _residuals(p, mag, u, d_unit, static, f0, sig_f, sig_a, free_b, free_m, b0, m0):
+def _residuals(p, mag, u, d_unit, static, f0, sig_f, sig_a, free_b, free_m, b0, m0, free_f=False):
     k, delta, b, m = _unpack(p, free_b, free_m, b0, m0)
     c = (mag - b - np.outer(u, k)) @ m.T
     n = np.linalg.norm(c, axis=1)
-    r1 = (n - f0) / sig_f
+    r1 = (n - _field(p, f0, free_f)) / sig_f
     dip = np.arcsin(np.clip(np.einsum("ij,ij->i", d_unit[static], c[static]) / n[static], -1.0, 1.0))
     r2 = (dip - delta) / sig_a
     return np.concatenate([r1, r2])
+
+
+def _field(p, f0: float, free_f: bool) -> float:
+    """The field strength of parameters ``p`` (the last one scales it when it is free), Gauss."""
+    return f0 * (1.0 + p[-1]) if free_f else f0
 
 
 def _robust_sigma(r: np.ndarray) -> float:
@@ -223,7 +228,7 @@ def _robust_sigma(r: np.ndarray) -> float:
 
 def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offset: np.ndarray,
               matrix: np.ndarray, field_strength: float, model: str = "full",
-              gyro: np.ndarray | None = None) -> MotorFit:
+              gyro: np.ndarray | None = None, free_field: bool = False) -> MotorFit:
     """Fit the motor interference ``k``, refining the static calibration with it.
 
     Parameters
@@ -246,6 +251,12 @@ def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offse
         The static model; decides which of its parameters are refined (see :data:`FREE`).
     gyro : numpy.ndarray, shape (N, 3), optional
         Body rates, rad/s (quasi-static gating).
+    free_field : bool
+        Fit the field strength too, starting from ``field_strength`` (only
+        when ``M`` is held: ``model`` ``none``, ``offset``, ``2d``). For a
+        field already calibrated elsewhere (an autopilot's corrected field),
+        whose strength measured with the interference in it is not the
+        strength without it.
 
     Returns
     -------
@@ -280,19 +291,21 @@ def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offse
         static = np.ones(len(d), bool)     # no quasi-static samples: the magnitude residual alone
     du = unit_down(d)
     free_b, free_m = FREE.get(model, (True, None))
+    if free_field and free_m is not None:
+        raise ValueError("free_field needs a model whose matrix is held (its scale would trade with the field)")
     b0 = np.asarray(offset, float)
     m0 = np.asarray(matrix, float)
     f0 = float(field_strength)
     c0 = (m_raw - b0) @ m0.T
     n0 = np.linalg.norm(c0, axis=1)
     dip0 = np.arcsin(np.clip(np.einsum("ij,ij->i", du, c0) / n0, -1.0, 1.0))
-    p0 = np.zeros(4 + (3 if free_b else 0) + {None: 0, "diagonal": 3, "full": 6}[free_m])
+    p0 = np.zeros(4 + (3 if free_b else 0) + {None: 0, "diagonal": 3, "full": 6}[free_m] + int(free_field))
     p0[3] = float(np.median(dip0[static]))
     if free_b:
         p0[4:7] = b0
     sig_f = max(_robust_sigma(n0 - f0), 1e-6 * f0)
     sig_a = max(_robust_sigma(dip0[static] - p0[3]), 1e-6)
-    args = dict(mag=m_raw, u=uu, d_unit=du, f0=f0, free_b=free_b, free_m=free_m, b0=b0, m0=m0)
+    args = dict(mag=m_raw, u=uu, d_unit=du, f0=f0, free_b=free_b, free_m=free_m, b0=b0, m0=m0, free_f=free_field)
     # A trust region around the static solution: the magnitude residual alone has degenerate
     # minima (a huge offset that M shrinks to a constant vector), which the bounds exclude.
     k_max = BOUND_FIELDS * f0 / max(float(np.max(np.abs(uu))), 1e-9)
@@ -301,9 +314,9 @@ def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offse
     if free_b:
         lo_b += list(b0 - BOUND_OFFSET_G)
         hi_b += list(b0 + BOUND_OFFSET_G)
-    nm = len(p0) - len(lo_b)
-    lo_b += [-BOUND_MATRIX] * nm
-    hi_b += [BOUND_MATRIX] * nm
+    nm = len(p0) - len(lo_b) - int(free_field)
+    lo_b += [-BOUND_MATRIX] * nm + [-0.5] * int(free_field)
+    hi_b += [BOUND_MATRIX] * nm + [0.5] * int(free_field)
     bounds = (np.array(lo_b), np.array(hi_b))
     keep = np.ones(len(d), bool)
     p = p0
@@ -319,10 +332,11 @@ def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offse
         c = (m_raw - b - np.outer(uu, k)) @ m.T
         n = np.linalg.norm(c, axis=1)
         dip = np.arcsin(np.clip(np.einsum("ij,ij->i", du, c) / n, -1.0, 1.0))
-        sig_f = max(_robust_sigma(n - f0), 1e-6 * f0)
+        f = _field(p, f0, free_field)
+        sig_f = max(_robust_sigma(n - f), 1e-6 * f)
         sig_a = max(_robust_sigma(dip[static] - delta), 1e-6)
         if robust:
-            keep = (np.abs(n - f0) < OUTLIER_SIGMA * sig_f) & ~(static & (np.abs(dip - delta) > OUTLIER_SIGMA * sig_a))
+            keep = (np.abs(n - f) < OUTLIER_SIGMA * sig_f) & ~(static & (np.abs(dip - delta) > OUTLIER_SIGMA * sig_a))
     j = sol.jac
     dof = max(1, j.shape[0] - j.shape[1])
     chi2 = float(np.sum(sol.fun ** 2)) / dof
@@ -333,7 +347,7 @@ def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offse
         sigma = np.full(3, np.inf)
     k, delta, b, m = _unpack(p, free_b, free_m, b0, m0)
     before = float(100.0 * np.sqrt(np.mean((n0[keep] - f0) ** 2)) / f0)
-    after = float(100.0 * np.sqrt(np.mean((n[keep] - f0) ** 2)) / f0)
+    after = float(100.0 * np.sqrt(np.mean((n[keep] - f) ** 2)) / f)
     joint = {(False, None): "k only (static calibration kept)", (True, None): "offset",
              (True, "diagonal"): "offset+diagonal", (True, "full"): "offset+matrix"}[(free_b, free_m)]
     notes = []
@@ -347,7 +361,7 @@ def fit_motor(down: np.ndarray, mag: np.ndarray, u: np.ndarray, kind: str, offse
                      "is detected at this precision")
     if (~keep).any():
         notes.append(f"{int((~keep).sum())} samples beyond {OUTLIER_SIGMA} sigma left out of the final pass")
-    return MotorFit(kind, k, sigma, b, m, b0, m0, f0, float(np.degrees(delta)), int(keep.sum()),
+    return MotorFit(kind, k, sigma, b, m, b0, m0, f, float(np.degrees(delta)), int(keep.sum()),
                     float(np.min(uu)), float(np.max(uu)), hover_value(uu), before, after, joint, notes)
 
 

@@ -28,8 +28,10 @@ class FleetRun:
     ----------
     logs : int
         Logs found.
-    skipped : int
+    already : int
         Logs whose content hash was already in the output.
+    skipped : int
+        Of those, the logs not checked again (all of them unless ``force``).
     processed : int
         Logs checked in this run.
     rows : int
@@ -45,6 +47,7 @@ class FleetRun:
     """
 
     logs: int = 0
+    already: int = 0
     skipped: int = 0
     processed: int = 0
     rows: int = 0
@@ -56,7 +59,7 @@ class FleetRun:
     def lines(self) -> list:
         v = ", ".join(f"{k} {self.verdicts.get(k, 0)}" for k in ("ok", "warn", "fail", "unreadable"))
         rate = self.processed / self.seconds if self.seconds > 0 else float("nan")
-        return [f"fleet: {self.logs} logs found, {self.skipped} already in the output (same content hash; "
+        return [f"fleet: {self.logs} logs found, {self.already} already in the output (same content hash; "
                 f"--force redoes them), {self.processed} checked on {self.cluster}",
                 f"rows: {self.rows} ({v}); {self.seconds:.1f} s, {rate:.2f} logs/s; {len(self.files)} partitions written"]
 
@@ -176,6 +179,7 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
                     run.processed += 1
                     _tick(bar, failed, run)
                     continue
+                run.already += bool(digest and digest in have)
                 if digest and digest in have and not force:
                     run.skipped += 1
                     _tick(bar, failed, run)

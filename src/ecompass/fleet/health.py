@@ -27,6 +27,9 @@ from ..normalise import normalise
 from . import checks
 from .limits import LIMITS, grade, worst
 
+#: Formats whose axes and signs the format itself fixes (body FRD): an upward field there is the southern
+#: hemisphere, never a sign error.
+FIXED_AXES = ("ulog", "dataflash")
 #: Magnetometer instances tried per log.
 MAX_INSTANCES = 4
 #: Below these a log is too short to judge (warn): the fits and the gyro check need turns.
@@ -178,10 +181,20 @@ def _onboard_motor(fmt: str, params: dict) -> str:
     return ""
 
 
+def _onboard_motor_fit(onboard, on, series, kind, st):
+    """The interference of the onboard-corrected field (with offsets and the field strength free)."""
+    from ..fit.motor import fit_motor
+
+    u_on = series.at(onboard.t + float(onboard.info.get("t0_s", 0.0)))
+    ok = np.isfinite(u_on)
+    return fit_motor(on.down[ok], on.mag[ok], u_on[ok], kind, np.zeros(3), np.eye(3), st["field_g"],
+                     "offset", None if on.gyro is None else on.gyro[ok], free_field=True)
+
+
 def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) -> dict:
     from .. import pipeline, wmm
     from ..fit import CalibrationRefused
-    from ..fit.motor import MotorRefused, fit_motor
+    from ..fit.motor import MotorRefused
 
     row = base_row(path, digest, fmt)
     row["instance"] = inst
@@ -218,8 +231,13 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
     pos = tel.position()
     row["lat"], row["lon"], row["alt_m"] = pos if pos else (None, None, None)
     row["gps_source"] = tel.gps["source"] if tel.gps else None
+    site = {}           # priors of the fresh calibration, as `calibrate --location` gives them
     if pos and tel.utc_start:
         f = wmm.field_at(pos[0], pos[1], pos[2] / 1000.0, tel.utc_start.date())
+        # The WMM inclination sets the dip's sign (without it the southern hemisphere's upward field reads as
+        # a sign error and the fit is refused) and is a prior on it; the field strength is only compared with,
+        # not imposed (a local anomaly must show, not be scaled away).
+        site = {"inclination_deg": f.inclination_deg}
         row.update(wmm_field_g=f.intensity_gauss, wmm_inclination_deg=f.inclination_deg,
                    wmm_declination_deg=f.declination_deg, wmm_model=f.model)
         row["field_ratio"] = st["field_g"] / f.intensity_gauss
@@ -249,9 +267,42 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
     rn = normalise(raw)
     clock["read"] += time.perf_counter() - t
     t_cal = time.perf_counter()
-    run = None
-    try:
-        run = pipeline.calibrate(rn, model=model)
+    dip = st["inclination_deg"]
+    if not site and fmt in FIXED_AXES and np.isfinite(dip) and dip < 0:
+        # No GPS, and an upward field: these formats fix their axes, so it is the southern hemisphere, not a
+        # sign error (which the fit would refuse it as). The onboard field's dip is the prior then.
+        site = {"inclination_deg": dip}
+        notes.append(f"no GPS: the field points up ({dip:+.1f} deg in the autopilot's corrected field, whose axes "
+                     f"the {fmt} format fixes): southern hemisphere; the fresh calibration takes that dip as its "
+                     "inclination")
+    opts = dict(site, model=model, reference_field_g=row.get("wmm_field_g"))
+    # Motor interference: current where logged, else throttle.
+    series = tel.current if tel.current is not None else tel.throttle
+    kind = "current" if tel.current is not None else ("throttle" if tel.throttle is not None else None)
+    u = None if kind is None else series.at(raw.t + float(raw.info.get("t0_s", 0.0)))
+    run = mrun = None
+    if kind is not None and raw is not onboard:
+        # The interference bends a static fit (a field that moves with the vehicle): a strong one gets it refused
+        # or makes it pick the wrong model. Its first estimate on the onboard-corrected field (offsets free, so a
+        # stale onboard calibration does not leak into it) is removed before the static fit, and it is then
+        # refined jointly with the static parameters on the raw field.
+        try:
+            k0 = _onboard_motor_fit(onboard, on, series, kind, st).coefficients
+            mrun = run = pipeline.calibrate_motor_first(rn, u, kind, k0, **opts)
+        except (CalibrationRefused, MotorRefused) as e:
+            notes.append(f"no static and motor fit from the onboard estimate of the interference ({e})")
+    if run is None:
+        try:
+            run = pipeline.calibrate(rn, **opts)
+        except CalibrationRefused as e:
+            row["cal_refused"] = e.summary + ": " + "; ".join(e.reasons[:2])
+            notes.append("no ecompass calibration: " + row["cal_refused"])
+        if run is not None and kind is not None:
+            try:
+                mrun = pipeline.calibrate_motor(run, u, kind, **opts)
+            except (CalibrationRefused, MotorRefused) as e:
+                notes.append(f"no joint motor and static fit ({e}); the interference is fitted on the onboard field")
+    if run is not None:
         cal = run.calibration
         q = cal.quality or {}
         row.update(cal_model=cal.model, cal_offset_x_mg=float(cal.offset[0] * 1000),
@@ -260,22 +311,9 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
                    cal_heading_error_deg=(q.get("expected_heading_error_deg") or {}).get("tilt30"))
         if ofs is not None and raw is not onboard:
             row["offset_change_mg"] = float(np.linalg.norm(cal.offset * 1000 - ofs))
-    except CalibrationRefused as e:
-        row["cal_refused"] = e.summary + ": " + "; ".join(e.reasons[:2])
-        notes.append("no ecompass calibration: " + row["cal_refused"])
 
-    # Motor interference: current where logged, else throttle.
-    series = tel.current if tel.current is not None else tel.throttle
-    kind = "current" if tel.current is not None else ("throttle" if tel.throttle is not None else None)
     corrected = None
     if kind is not None:
-        u = series.at(raw.t + float(raw.info.get("t0_s", 0.0)))
-        mrun = None
-        if run is not None:
-            try:
-                mrun = pipeline.calibrate_motor(run, u, kind, model=model)
-            except (CalibrationRefused, MotorRefused) as e:
-                notes.append(f"no joint motor and static fit ({e}); the interference is fitted on the onboard field")
         try:
             if mrun is not None:
                 mf_d = mrun.calibration.extra["motor"]
@@ -296,11 +334,8 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
                 raise MotorRefused("no fresh calibration, and the onboard-corrected field changes too much for "
                                    "the interference to be told from the calibration error")
             else:
-                # No fresh calibration: the interference of the onboard-corrected field (k only).
-                u_on = series.at(onboard.t + float(onboard.info.get("t0_s", 0.0)))
-                ok = np.isfinite(u_on)
-                mf = fit_motor(on.down[ok], on.mag[ok], u_on[ok], kind, np.zeros(3), np.eye(3), st["field_g"],
-                               "none", None if on.gyro is None else on.gyro[ok])
+                # No fresh calibration: the interference of the onboard-corrected field.
+                mf = _onboard_motor_fit(onboard, on, series, kind, st)
                 k, s = mf.coefficients, mf.sigma
                 row.update(motor_interference_pct=mf.interference_pct(), motor_heading_error_deg=mf.heading_error_deg(),
                            motor_hover=mf.u_hover, motor_max=mf.u_max)
