@@ -89,3 +89,57 @@ def test_failed_stream_leaves_no_output(tmp_path):
     with pytest.raises(UserError):
         stream_heading(str(p), str(out), rows=3, accel_convention="specific-force", mag_units="gauss")
     assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.fixture(scope="module")
+def broad_cal(tmp_path_factory):
+    """BROAD 01 (every 8th row) as a Gauss CSV and its calibration."""
+    from ecompass import io as eio
+
+    d = tmp_path_factory.mktemp("later")
+    rec = eio.read(shared(BROAD01)).subset(slice(None, None, 8))
+    path = d / "gauss.csv"
+    np.savetxt(path, np.column_stack([rec.t, rec.accel, rec.mag]), delimiter=",",
+               header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.9g")
+    cal = d / "cal.json"
+    assert main(["calibrate", str(path), "-o", str(cal)]) == 0
+    return d, rec, str(cal)
+
+
+def _write(path, rec, mag):
+    np.savetxt(path, np.column_stack([rec.t, rec.accel, mag]), delimiter=",",
+               header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.9g")
+
+
+def test_a_later_chunk_in_other_units_is_refused_naming_its_rows(broad_cal, capsys):
+    d, rec, cal = broad_cal
+    mag = rec.mag.copy()
+    mag[6000:] *= 100.0                     # the log switches to uT from row 6001, a chunk of its own
+    path = d / "switch.csv"
+    _write(path, rec, mag)
+    out = d / "switch_h.csv"
+    with pytest.raises(UserError) as e:
+        stream_heading(str(path), str(out), calfile.load(cal), cal, rows=2000)
+    msg = str(e.value)
+    assert f"rows 6001-{len(rec.t)}" in msg and "times the" in msg and "probably in ut" in msg
+    assert not out.exists()
+    # The switch inside a chunk: that chunk mixes units, refused naming its rows.
+    mag = rec.mag.copy()
+    mag[5000:] *= 100.0
+    _write(path, rec, mag)
+    with pytest.raises(UserError) as e:
+        stream_heading(str(path), str(out), calfile.load(cal), cal, rows=2000)
+    assert "rows 4001-6000: magnetometer" in str(e.value) and not out.exists()
+
+
+def test_a_later_chunk_with_a_changed_field_is_flagged_once(broad_cal):
+    d, rec, cal = broad_cal
+    mag = rec.mag.copy()
+    mag[2000:] *= 1.25                      # the field after row 2000 is 25 % stronger than calibrated
+    path = d / "stronger.csv"
+    _write(path, rec, mag)
+    res = stream_heading(str(path), str(d / "stronger_h.csv"), calfile.load(cal), cal, rows=1000)
+    flagged = [w for w in res.warnings if "rows 2001-3000" in w]
+    assert flagged and "times the" in flagged[0]
+    assert any("the same warning came on" in w for w in res.warnings)
+    assert sum("times the" in w and " rows " in w for w in res.warnings) == 1

@@ -8,17 +8,22 @@ output text, whatever the length of the file.
 Conventions are resolved once, on the first chunk, exactly as for a whole
 file (given options, the format's own, the calibration's, or detected), and
 then held fixed for the rest of the file, so every chunk is treated alike.
-When the file is longer than one chunk and something was detected or checked
-from the data, a note says it was on the first chunk's rows. A file of one
-chunk gives byte-for-byte the output of the whole-file path.
+When the file is longer than one chunk and something was detected from the
+data, a note says it was on the first chunk's rows. The checks of a
+calibration against the data (field strength, |m_cal| spread, dip) run on
+every chunk: a later chunk that fails them is refused (nothing is written)
+or flagged, naming its rows. A file of one chunk gives byte-for-byte the
+output of the whole-file path.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import io
+from .errors import UserError
 from .normalise import Normalised, normalise
 
 #: Rows per chunk: about 80 MB of float64 arrays, and fast numpy passes.
@@ -112,11 +117,10 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
     fixed = {k: getattr(norm.conventions, k) for k in pipeline.CONVENTION_KEYS}
     time_name = pipeline.time_column(first)          # "sample" when the file has no times
     second = next(chunks, None)
-    if second is not None and (norm.conventions.detected or cal is not None):
-        what = " and ".join(x for x in ("conventions detected" if norm.conventions.detected else "",
-                                         "calibration checked" if cal is not None else "") if x)
-        out.messages.append(f"{what} on the first {len(first)} rows (the file is read in chunks of "
-                            f"{rows} rows) and held for the whole file")
+    if second is not None and norm.conventions.detected:
+        out.messages.append(f"conventions detected on the first {len(first)} rows (the file is read in chunks of "
+                            f"{rows} rows) and held for the whole file"
+                            + ("; the calibration is checked on every chunk" if cal is not None else ""))
     if say is not None:
         for m in out.messages + out.notes:
             say("note: " + m)
@@ -131,17 +135,23 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
     def pieces():
         while pending:
             item = pending.pop(0)
-            yield item if isinstance(item, Normalised) else normalise(item, inclination_deg=inclination_deg, **fixed)
+            yield item if isinstance(item, Normalised) else later_normalise(item, path, out.rows,
+                                                                            inclination_deg=inclination_deg, **fixed)
         for rec in chunks:
-            yield normalise(rec, inclination_deg=inclination_deg, **fixed)
+            yield later_normalise(rec, path, out.rows, inclination_deg=inclination_deg, **fixed)
 
     from .heading_run import run_heading
     from .physical import X_VERTICAL_PITCH_DEG
 
     x_up = 0
     refs = None
+    later = _LaterChunks(path, cal, cal_path, out, say)
     with stream_writer(output, inputs, {"mag_disturbed": 0}) as write:
         for part in pieces():
+            if out.chunks:
+                # Every chunk is checked as the first was: a later one in other units, or from another
+                # sensor, is refused (nothing is written) or flagged, naming its rows.
+                later.check(part, out.rows)
             # The disturbance test's references come from the first chunk and are held, like the conventions.
             res = run_heading(part, None, cal, fusion="off" if fusion == "off" else "auto", earth=earth,
                               inclination_deg=inclination_deg, references=refs)
@@ -161,6 +171,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
             out.chunks += 1
             x_up += int(np.count_nonzero(np.abs(res.pitch_deg) > X_VERTICAL_PITCH_DEG))
             del part, res, columns        # before the next chunk is read
+    later.finish()
     from .physical import x_vertical_warning
 
     w = x_vertical_warning(x_up, out.rows)
@@ -169,3 +180,46 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         if say is not None:
             say("warning: " + w)
     return out
+
+
+class _LaterChunks:
+    """The checks of the first chunk, run on every later chunk (:func:`ecompass.pipeline.check_calibration`
+    and the normalisation's own warnings), with each kind of warning said once and then counted."""
+
+    def __init__(self, path, cal, cal_path, out: HeadingStream, say):
+        self.path, self.cal, self.cal_path, self.out, self.say = path, cal, cal_path, out, say
+        self.seen = {}
+
+    def check(self, part: Normalised, start: int) -> None:
+        from . import pipeline
+
+        where = f"{self.path} rows {start + 1}-{start + len(part.t)}"
+        found = list(part.warnings)
+        if self.cal is not None:
+            found += pipeline.check_calibration(part, self.cal, where, self.cal_path)
+        for w in found:
+            # The same check on another chunk differs only in its numbers: say it once, then count.
+            key = re.sub(r"[-+\d.]+", "#", w.replace(where, ""))
+            first, n = self.seen.get(key, (w, 0))
+            self.seen[key] = (first, n + 1)
+            if n == 0:
+                self.out.warnings.append(w)
+                if self.say is not None:
+                    self.say("warning: " + w)
+
+    def finish(self) -> None:
+        for first, n in self.seen.values():
+            if n > 1:
+                w = f"{self.path}: the same warning came on {n} chunks in all (the first: {first[:80]}...)"
+                self.out.warnings.append(w)
+                if self.say is not None:
+                    self.say("warning: " + w)
+
+
+def later_normalise(rec, path: str, start: int, **options) -> Normalised:
+    """:func:`ecompass.normalise.normalise` of a later chunk; a refusal names the chunk's rows."""
+    try:
+        return normalise(rec, **options)
+    except UserError as e:
+        msg = str(e).removeprefix(f"{path}: ")
+        raise UserError(f"{path} rows {start + 1}-{start + len(rec.t)}: {msg}") from None
