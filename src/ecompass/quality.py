@@ -263,10 +263,10 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
         cause = ("add motion: " + "; ".join(hints)) if hints else (
             "the coverage is good, so it is the scatter left in the field (see the residual and dip "
             "spread) that limits it")
-        add("uncertain", f"uncertain: the parameter uncertainty alone leaves {e30:.1f} deg of heading error "
+        add("uncertain", f"uncertain: the {_what_limits(det)} leaves {e30:.1f} deg of heading error "
                          f"at 30 deg tilt; {cause}")
     if e0 is not None and e0 > UNCERTAIN_DEG and two_d:
-        add("uncertain", f"uncertain: the parameter uncertainty leaves {e0:.1f} deg of heading error at level; "
+        add("uncertain", f"uncertain: the {_what_limits(det)} leaves {e0:.1f} deg of heading error at level; "
                          f"{MOTION['vertical']}")
     if res.samples < 300:
         add("few-samples", f"few samples: {res.samples}; the expected heading error above accounts for it",
@@ -308,6 +308,13 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
     q["reasons"] = reasons
     q["report_lines"] = report_lines(q, res)
     return q
+
+
+def _what_limits(details: dict) -> str:
+    """What the expected heading error is made of, in words."""
+    mc = details.get("model_choice") or {}
+    return ("parameter uncertainty with the model choice" if mc.get("disagreement_deg")
+            else "parameter uncertainty alone")
 
 
 def add_reason(q: dict, code: str, text: str, severity: str = "warning") -> None:
