@@ -254,6 +254,12 @@ def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
                 v = parse_scale(v, f"{path}: conventions.{k}")
             except UserError:
                 raise UserError(f"{path}: conventions.{k} must be a positive number of counts per unit") from None
+        elif k == "forward":
+            from .conventions import FORWARD_MAPS
+
+            if v not in FORWARD_MAPS:
+                raise UserError(f"{path}: conventions.forward = {json.dumps(v)[:40]}; use one of "
+                                f"{'|'.join(FORWARD_MAPS)}")
         elif k in ("accel_axes", "mag_axes"):
             try:
                 parse_axes(v)

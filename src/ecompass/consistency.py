@@ -30,7 +30,8 @@ import dataclasses
 import numpy as np
 
 from .calfile import Calibration
-from .conventions import TO_GAUSS, MagUnits, detect_accel_units, detect_mag_units, format_axes, parse_axes
+from .conventions import (TO_GAUSS, MagUnits, board_axes, detect_accel_units, detect_mag_units, format_axes,
+                          parse_axes)
 from .errors import UserError
 from .quality import dip_angles_deg
 from .recording import Recording
@@ -125,7 +126,11 @@ def heading_conventions(rec: Recording, cal: Calibration, given: dict, cal_path:
         elif key in opts:           # "auto": detect anew
             continue
         else:
-            opts[key] = getattr(cc, key)
+            # The calibration records its maps with its --forward composed in; normalise composes
+            # the forward axis (the calibration's unless given) again.
+            opts[key] = board_axes(getattr(cc, key), cc.forward) if key in AXIS_KEYS else getattr(cc, key)
+    if opts.get("forward") in (None, "auto"):
+        opts["forward"] = cc.forward
     if "accel_convention" in fmt and fmt["accel_convention"] != cc.accel_convention \
             and given.get("accel_convention") is None:
         notes.append(f"accel-convention: the {name} format's {fmt['accel_convention']} is used; {cal_path} was "
@@ -156,18 +161,19 @@ def _compare_detected(rec: Recording, cal: Calibration, given: dict, opts: dict,
     what = f"{rec.source}: ecompass inspect finds"
     fix = ("give --mag-axes and --accel-convention to say which is right, or use the calibration made for "
            "data like these")
-    if not ins.mag_axes_ambiguous and ins.mag_axes != cc.mag_axes and ins.accel_axes == cc.accel_axes:
+    cal_mag, cal_acc = board_axes(cc.mag_axes, cc.forward), board_axes(cc.accel_axes, cc.forward)
+    if not ins.mag_axes_ambiguous and ins.mag_axes != cal_mag and ins.accel_axes == cal_acc:
         raise UserError(f"{what} the magnetometer in axes {ins.mag_axes} (gravity-field angle spread "
-                        f"{ins.angle_spread_deg:.2f} deg), but {cal_path} was fitted with --mag-axes {cc.mag_axes}; "
+                        f"{ins.angle_spread_deg:.2f} deg), but {cal_path} was fitted with --mag-axes {cal_mag}; "
                         + fix)
     if given.get("accel_convention") in (None, "auto") and ins.accel_convention != cc.accel_convention \
-            and abs(ins.dip_deg) >= 10.0 and ins.mag_axes == cc.mag_axes:
+            and abs(ins.dip_deg) >= 10.0 and ins.mag_axes == cal_mag:
         raise UserError(f"{what} the accelerometer sign {ins.accel_convention} (dip angle {ins.dip_deg:+.1f} deg), "
                         f"but {cal_path} was fitted with --accel-convention {cc.accel_convention}; " + fix)
 
 
-def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_path: str = "the calibration"
-                        ) -> tuple[Calibration, str | None]:
+def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_path: str = "the calibration",
+                        forward: str | None = None) -> tuple[Calibration, str | None]:
     """Express a calibration in the body axes of other axis maps, exactly, or refuse.
 
     A calibration ``m_cal = M (m - b)`` fitted with maps ``A`` (``body = P_A
@@ -182,9 +188,12 @@ def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_pa
     cal : Calibration
         Offset in Gauss, matrix dimensionless, in the axes of ``cal.conventions``.
     accel_axes, mag_axes : str
-        Axis maps the data are read with (see :func:`ecompass.conventions.parse_axes`).
+        Axis maps the data are read with (see :func:`ecompass.conventions.parse_axes`), ``--forward``
+        composed in, as the calibration records its own.
     cal_path : str
         Name of the calibration file for messages.
+    forward : str, optional
+        The data's ``--forward`` axis (recorded in the turned calibration; default the calibration's).
 
     Returns
     -------
@@ -212,7 +221,8 @@ def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_pa
             f"{cc.mag_axes}); a calibration holds only for the sensors as they were fitted: give maps that turn "
             "both sensors alike, or calibrate again with these maps")
     q = qa
-    conv = dataclasses.replace(cc, accel_axes=format_axes(pa), mag_axes=format_axes(pm), detected={})
+    conv = dataclasses.replace(cc, accel_axes=format_axes(pa), mag_axes=format_axes(pm), detected={},
+                               forward=forward or cc.forward)
     segs = cal.segments
     if segs:
         segs = dict(segs, spans=[dict(s, offset=(q @ np.asarray(s["offset"], float)).tolist(),
@@ -220,8 +230,9 @@ def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_pa
                                  if s.get("calibrated") else s for s in segs["spans"]])
     new = dataclasses.replace(cal, offset=q @ np.asarray(cal.offset, float),
                               matrix=q @ np.asarray(cal.matrix, float) @ q.T, conventions=conv, segments=segs)
+    fw = "" if conv.forward == cc.forward else f" (--forward {cc.forward} -> {conv.forward})"
     note = (f"{cal_path} was fitted with --accel-axes {cc.accel_axes} --mag-axes {cc.mag_axes}; it is turned "
-            f"exactly into --accel-axes {format_axes(pa)} --mag-axes {format_axes(pm)} "
+            f"exactly into --accel-axes {format_axes(pa)} --mag-axes {format_axes(pm)}{fw} "
             f"(b' = Q b, M' = Q M Q^T with Q = {format_axes(q)})")
     return new, note
 

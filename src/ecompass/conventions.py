@@ -137,6 +137,33 @@ def parse_axes(spec: str, what: str = "--axes") -> np.ndarray:
     return p
 
 
+#: ``--forward AXIS``: the proper rotation (an axis map, ``body = F @ board``) that makes the board's
+#: ``AXIS`` the body x whose heading is given; the other axes follow by a turn about the third.
+FORWARD_MAPS = {"x": "x,y,z", "-x": "-x,-y,z", "y": "y,-x,z", "-y": "-y,x,z", "z": "z,y,-x", "-z": "-z,y,x"}
+
+
+def forward_map(axis: str, what: str = "--forward") -> np.ndarray:
+    """``F`` of ``--forward AXIS`` (see :data:`FORWARD_MAPS`): ``body = F @ board`` axes.
+
+    Parameters
+    ----------
+    axis : {"x", "-x", "y", "-y", "z", "-z"}
+        The board's axis that points forward (the one whose heading is wanted).
+    what : str
+        Option name for the error message.
+    """
+    key = str(axis).strip().lower().removeprefix("+")
+    if key not in FORWARD_MAPS:
+        raise UserError(f"{what} {axis!r}: give the board axis that points forward: one of "
+                        f"{'|'.join(FORWARD_MAPS)}")
+    return parse_axes(FORWARD_MAPS[key], what)
+
+
+def board_axes(spec: str, forward: str) -> str:
+    """The axis map before ``--forward``: ``F^T P`` of an effective map ``P`` (the recorded one)."""
+    return format_axes(forward_map(forward).T @ parse_axes(spec))
+
+
 def format_axes(p: np.ndarray) -> str:
     """Inverse of :func:`parse_axes`: a signed permutation matrix as ``"y,x,-z"``."""
     p = np.asarray(p)
@@ -278,7 +305,11 @@ class Conventions:
     accel_units : str
         ``"g"`` or ``"m/s2"``.
     accel_axes, mag_axes : str
-        Axis maps from file columns to body axes (see :func:`parse_axes`).
+        Axis maps from file columns to body axes (see :func:`parse_axes`),
+        ``--forward`` included.
+    forward : str
+        The board axis that is body x (``--forward``, :data:`FORWARD_MAPS`);
+        already composed into both axis maps, recorded to say so.
     frame : str
         ``"z-down"`` or ``"z-up"``; only roll and pitch depend on it.
     accel_scale, mag_scale : float
@@ -294,11 +325,14 @@ class Conventions:
     frame: str = Frame.Z_DOWN.value
     accel_scale: float = 1.0
     mag_scale: float = 1.0
+    forward: str = "x"
     detected: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d.pop("detected")
+        if d["forward"] == "x":          # the default: files stay as before (older readers load them)
+            d.pop("forward")
         return d
 
     def describe(self) -> list[str]:

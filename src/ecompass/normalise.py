@@ -12,7 +12,7 @@ import numpy as np
 
 from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnits, Conventions, Frame,
                           MagUnits, detect_accel_convention, detect_accel_units, detect_mag_units,
-                          parse_axes, parse_scale)
+                          format_axes, forward_map, parse_axes, parse_scale)
 from .errors import UserError
 from .plausible import screen
 from .recording import Recording
@@ -75,7 +75,7 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
               accel_units: str | None = None, accel_axes: str | None = None,
               mag_axes: str | None = None, frame: str | None = None,
               inclination_deg: float | None = None, mag_scale: float | None = None,
-              accel_scale: float | None = None) -> Normalised:
+              accel_scale: float | None = None, forward: str | None = None) -> Normalised:
     """Resolve conventions and bring a recording into body axes, g and Gauss.
 
     Each option is taken, in order, from the argument, from the format's own
@@ -96,6 +96,11 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     inclination_deg : float, optional
         Expected inclination (degrees, down positive) to resolve the sign in
         the southern hemisphere.
+    mag_scale, accel_scale : float, optional
+        Counts per unit.
+    forward : {"x", "-x", "y", "-y", "z", "-z"}, optional
+        The board axis that points forward: composed into both axis maps
+        (:func:`ecompass.conventions.forward_map`), so it becomes body x.
     """
     fmt = rec.conventions
     conv = Conventions()
@@ -115,6 +120,17 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     pa = parse_axes(conv.accel_axes, "--accel-axes")
     pm = parse_axes(conv.mag_axes, "--mag-axes")
     warns = improper_map_warnings(conv.accel_axes, conv.mag_axes, rec.gyro is not None)
+    fw = pick("forward", forward)
+    conv.forward = "x" if fw in (None, "auto") else str(fw).strip().lower().removeprefix("+")
+    if conv.forward != "x":
+        # A proper turn of both sensors alike: the board's forward axis becomes body x.
+        f = forward_map(conv.forward)
+        given = (conv.accel_axes, conv.mag_axes)
+        pa, pm = f @ pa, f @ pm
+        conv.accel_axes, conv.mag_axes = format_axes(pa), format_axes(pm)
+        msgs.append(f"forward: heading, roll and pitch are those of the board's {conv.forward} axis (--forward "
+                    f"{conv.forward}): the axis maps {given[0]} / {given[1]} become {conv.accel_axes} / "
+                    f"{conv.mag_axes}, as recorded")
     conv.accel_scale = parse_scale(accel_scale if accel_scale is not None else fmt.get("accel_scale", 1.0),
                                    "--accel-scale")
     conv.mag_scale = parse_scale(mag_scale if mag_scale is not None else fmt.get("mag_scale", 1.0),

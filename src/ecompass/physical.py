@@ -227,5 +227,5 @@ def x_vertical_warning(rows_x_vertical: int, rows: int) -> str | None:
         return None
     return (f"body +x is within {90 - X_VERTICAL_PITCH_DEG:.0f} deg of the vertical in {rows_x_vertical} of {rows} "
             f"rows ({100 * rows_x_vertical / rows:.0f} %): the heading of +x is ill-defined and noisy there. For a "
-            "board mounted upright, make the forward axis body x with the axis maps (README: 'Forward axis'), "
-            "for example --accel-axes z,y,-x with the magnetometer map turned alike")
+            "board mounted upright, name the axis that points forward: --forward z (or -z, y, ...) at calibrate "
+            "and heading time (README: 'Forward axis')")

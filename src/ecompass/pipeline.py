@@ -19,7 +19,7 @@ from .heading import attitude_deg
 from .normalise import Normalised, normalise
 
 CONVENTION_KEYS = ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame",
-                   "mag_scale", "accel_scale")
+                   "mag_scale", "accel_scale", "forward")
 READER_KEYS = ("instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables")
 
 
@@ -71,7 +71,7 @@ def load_for_calibration(path: str, inclination_deg: float | None = None, **opti
     if conv.get("mag_axes") in (None, "auto") and "mag_axes" not in rec.conventions:
         try:
             ins = inspect_recording(rec, inclination_deg=inclination_deg, reader_options=rd,
-                                    **{k: v for k, v in conv.items() if k != "mag_axes"})
+                                    **{k: v for k, v in conv.items() if k not in ("mag_axes", "forward")})
         except UserError:
             ins = None          # too few rows to inspect: normalise says what is wrong
         if ins is not None:
@@ -132,7 +132,7 @@ def load_for_heading(path: str, cal: Calibration, cal_path: str = "the calibrati
     norm = normalise(rec, inclination_deg=inclination_deg, **opts)
     norm.messages[:0] = [f"{path}: {w}" for w in rec.info.get("warnings", [])]
     cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
-                                                cal_path)
+                                                cal_path, norm.conventions.forward)
     return norm, rec, cal, notes + ([note] if note else [])
 
 

@@ -109,7 +109,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
     norm = normalise(first, inclination_deg=inclination_deg, **opts)
     if cal is not None:
         cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
-                                                    cal_path)
+                                                    cal_path, norm.conventions.forward)
         out.notes += [note] if note else []
         out.warnings = pipeline.check_calibration(norm, cal, path, cal_path)
     out.warnings[:0] = norm.warnings

@@ -21,6 +21,9 @@ def add_input_options(p) -> None:
                    help="raw integer accelerometer: counts per --accel-units unit (e.g. 16384 per g)")
     g.add_argument("--frame", choices=["z-down", "z-up", "auto"],
                    help="which way body z points when level (only roll and pitch depend on it)")
+    g.add_argument("--forward", metavar="AXIS", choices=["x", "-x", "y", "-y", "z", "-z"],
+                   help="the board axis that points forward, whose heading is wanted (default x; z for a board "
+                        "mounted upright): both axis maps are turned so it becomes body x, and it is recorded")
     r = p.add_argument_group("readers")
     r.add_argument("--instance", type=int, metavar="N", help="sensor instance in a multi-sensor log")
     r.add_argument("--imu-topic", metavar="TOPIC", help="ROS topic of sensor_msgs/Imu")
@@ -37,7 +40,7 @@ def add_input_options(p) -> None:
 
 def input_options(args) -> dict:
     keys = ["accel_convention", "accel_axes", "mag_axes", "mag_units", "accel_units", "frame",
-            "mag_scale", "accel_scale",
+            "mag_scale", "accel_scale", "forward",
             "instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables"]
     return {k: getattr(args, k, None) for k in keys}
 
