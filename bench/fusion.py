@@ -28,13 +28,15 @@ the trial's magnetometer, the uncalibrated sensor of every hobby IMU; the
 same distortion is used for every method.
 
 "distorted" is one sensor: the same seeded distortion for every trial. Where
-a trial's own calibration is refused (32 covers a third of the sphere), its
-heading takes the sensor's calibration from trial 01, as a user would.
+a trial's own calibration is refused, its heading takes the sensor's
+calibration from trial 01, as a user would (with seed 7 trial 32 calibrates
+on its own).
 
 Time: the filter stage (:func:`ecompass.fuse` on normalised arrays) and the
 whole heading stage (:func:`ecompass.heading_run.run_heading` with the
-calibration) against ``vqf.offlineVQF`` on the same samples, best of 3, in
-the same run; and ``ecompass heading`` end to end on 10^6 synthetic rows.
+calibration) against ``vqf.offlineVQF`` on the same samples, in turns in the
+same run (best of 5; wall clock and CPU time); and ``ecompass heading`` end
+to end on 10^6 synthetic rows.
 
 Output: a Markdown table on stdout and in ``build/bench/fusion.md``.
 """
@@ -214,17 +216,17 @@ def timing(name):
     gyro = pipeline.sidecar_gyro(rec, gpath)
     t, acc, mag, gyr, _, _ = load(name)
     ts = float(np.median(np.diff(t)))
-    best = {"fuse": np.inf, "run_heading": np.inf, "vqf": np.inf}
-    for _ in range(3):
-        t0 = time.perf_counter()
-        fuse(norm.t, norm.down, norm.mag, gyro, earth="ned")
-        t1 = time.perf_counter()
-        heading_run.run_heading(norm, rec, cal, gyro=gyro, earth="ned")
-        t2 = time.perf_counter()
-        vqf.offlineVQF(np.ascontiguousarray(gyr), np.ascontiguousarray(acc * G0), np.ascontiguousarray(mag), ts)
-        t3 = time.perf_counter()
-        for k, dt in (("fuse", t1 - t0), ("run_heading", t2 - t1), ("vqf", t3 - t2)):
-            best[k] = min(best[k], dt)
+    # Wall clock and this process's CPU time: on the shared 2 cores the CPU time is the steadier figure.
+    best = {(k, c): np.inf for k in ("fuse", "run_heading", "vqf") for c in ("wall", "cpu")}
+    for _ in range(5):
+        for k, f in (("fuse", lambda: fuse(norm.t, norm.down, norm.mag, gyro, earth="ned")),
+                     ("run_heading", lambda: heading_run.run_heading(norm, rec, cal, gyro=gyro, earth="ned")),
+                     ("vqf", lambda: vqf.offlineVQF(np.ascontiguousarray(gyr), np.ascontiguousarray(acc * G0),
+                                                    np.ascontiguousarray(mag), ts))):
+            w0, c0 = time.perf_counter(), time.process_time()
+            f()
+            best[(k, "wall")] = min(best[(k, "wall")], time.perf_counter() - w0)
+            best[(k, "cpu")] = min(best[(k, "cpu")], time.process_time() - c0)
     return len(t), best
 
 
@@ -232,14 +234,15 @@ def end_to_end(n=1_000_000):
     """``ecompass heading`` on n synthetic rows with a gyro column (seconds, wall clock)."""
     out = ROOT / "build" / "bench"
     out.mkdir(parents=True, exist_ok=True)
-    path = out / "fusion_1e6.csv"
+    path = out / "fusion_1e6_v2.csv"
     if not path.exists():
         rng = np.random.default_rng(1)
         t = np.arange(n) * 0.004
         yaw = 0.5 * t
         acc = np.column_stack([np.zeros(n), np.zeros(n), np.ones(n)]) + rng.normal(0, 0.002, (n, 3))
         mag = np.column_stack([0.2 * np.sin(yaw), 0.2 * np.cos(yaw), -0.4 * np.ones(n)]) + rng.normal(0, 0.001, (n, 3))
-        gyr = np.column_stack([np.zeros(n), np.zeros(n), -0.5 * np.ones(n)]) + rng.normal(0, 0.002, (n, 3))
+        # Body z up: a field turning as (sin, cos) in the body is the body turning at +0.5 rad/s about z.
+        gyr = np.column_stack([np.zeros(n), np.zeros(n), 0.5 * np.ones(n)]) + rng.normal(0, 0.002, (n, 3))
         np.savetxt(path, np.column_stack([t, acc, mag, gyr]), delimiter=",", fmt="%.6f",
                    header="t,ax,ay,az,mx,my,mz,gx,gy,gz", comments="")
     exe = Path(sys.executable).parent / "ecompass"
@@ -284,16 +287,18 @@ def main(argv=None):
         lines.append(f"| {name[:2]} | {e / v:.2f} | {d / e:.2f} |")
     lines.append("")
     n, best = timing(TRIALS[0])
-    v = best["vqf"]
-    lines.append(f"time on {n} samples (best of 3, one run): vqf.offlineVQF {1000 * v:.1f} ms; ecompass.fuse "
-                 f"{1000 * best['fuse']:.1f} ms ({best['fuse'] / v:.2f}x); run_heading with the calibration "
-                 f"(gyro conventions + gyro check + fuse + flags) {1000 * best['run_heading']:.1f} ms "
-                 f"({best['run_heading'] / v:.2f}x)")
+    for c in ("wall", "cpu"):
+        v = best[("vqf", c)]
+        lines.append(f"time ({c}, best of 5, one run) on {n} samples: vqf.offlineVQF {1000 * v:.1f} ms; ecompass.fuse "
+                     f"{1000 * best[('fuse', c)]:.1f} ms ({best[('fuse', c)] / v:.2f}x); run_heading with the "
+                     f"calibration (gyro conventions + gyro check + fuse + flags) "
+                     f"{1000 * best[('run_heading', c)]:.1f} ms ({best[('run_heading', c)] / v:.2f}x)")
+    print("\n".join(lines), flush=True)
     if not args.no_e2e:
         lines.append(f"ecompass heading end to end, 10^6 rows with a gyro column (CSV in, CSV out): "
                      f"{end_to_end():.1f} s")
+        print(lines[-1])
     text = "\n".join(lines) + "\n"
-    print(text)
     out = ROOT / "build" / "bench"
     out.mkdir(parents=True, exist_ok=True)
     (out / "fusion.md").write_text(text)

@@ -166,3 +166,17 @@ def test_disturbance_note_names_where_the_inclination_came_from(tmp_path):
                                                 inclination_deg=68.0)
     (note,) = [ln for ln in lines if "magnetometer flagged disturbed" in ln]
     assert "68.0 deg (World Magnetic Model at --location)" in note
+
+
+def test_heading_report_on_the_fused_path_draws_the_fused_heading(tmp_path):
+    import subprocess
+    import sys
+
+    base, _, _ = _broad("01_undisturbed_slow_rotation_A")
+    html = tmp_path / "h.html"
+    r = subprocess.run([sys.executable, "-m", "ecompass", "heading", base + ".csv", "--gyro", base + "_gyr.csv",
+                        "-o", str(tmp_path / "h.csv"), "--report", str(html)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    text = html.read_text()
+    assert "heading (vqf-offline)" in text and "per-sample (accelerometer + magnetometer)" in text
+    assert "fused with VQF" in text          # the fused run's own notes are in the report

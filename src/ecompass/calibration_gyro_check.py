@@ -137,14 +137,14 @@ def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, win
     # The horizontal (first two) earth components of R(q) m, closed form.
     ex = (1 - 2 * (b * b + c * c)) * m[:, 0] + 2 * (a * b - w * c) * m[:, 1] + 2 * (a * c + w * b) * m[:, 2]
     ey = 2 * (a * b + w * c) * m[:, 0] + (1 - 2 * (a * a + c * c)) * m[:, 1] + 2 * (b * c - w * a) * m[:, 2]
-    z = ex + 1j * ey
+    h = np.hypot(ex, ey)
+    ok = valid & (h > 0) & np.isfinite(h)
     with np.errstate(invalid="ignore", divide="ignore"):
-        z = np.where(valid & (np.abs(z) > 0), z / np.abs(z), 0.0)
-    z = np.nan_to_num(z)
+        cx, cy = np.where(ok, ex / h, 0.0), np.where(ok, ey / h, 0.0)
     # Rows left out add zero: they do not move the mean direction.
-    zbar = uniform_filter1d(z.real, window, mode="nearest") + 1j * uniform_filter1d(z.imag, window, mode="nearest")
-    r = np.degrees(np.angle(z * np.conj(zbar)))
-    return np.where(valid & (np.abs(zbar) > 0), r, np.nan)
+    mx, my = uniform_filter1d(cx, window, mode="nearest"), uniform_filter1d(cy, window, mode="nearest")
+    r = np.degrees(np.arctan2(cy * mx - cx * my, cx * mx + cy * my))    # angle of z * conj(mean)
+    return np.where(ok & ((mx != 0) | (my != 0)), r, np.nan)
 
 
 def _rms(x):

@@ -35,7 +35,7 @@ MIN_WINDOWS = 30
 #: Window of the static rate compared with the gyro for the offset, seconds.
 OFFSET_WINDOW_S = 0.1
 #: Windows the offset estimate uses at most (evenly thinned), and at least (turning faster than 5 deg/s).
-MAX_OFFSET_WINDOWS, MIN_OFFSET_WINDOWS = 4000, 200
+MAX_OFFSET_WINDOWS, MIN_OFFSET_WINDOWS = 3000, 200
 #: Lags searched for the gyro time offset, seconds.
 MAX_OFFSET_S = 0.25
 #: Offsets smaller than this (seconds, and than two samples) are not applied: on BROAD, with
