@@ -5,8 +5,9 @@ Both can improve while the *heading* gets worse: on BROAD trial 01 (a
 factory-calibrated magnetometer, an indoor field whose strength changes by
 a few percent from place to place) the full soft-iron model lowers the
 held-out ``|m|`` spread from 3.5 % to 2.8 % (fitted on one half of the
-recording, scored on the other) and turns the field's direction by up to
-2 deg with the orientation: the fused heading error grows from 3.4 to 5.3 deg.
+recording, scored on the other) and turns the field's direction by 2-3 deg
+(median 2.4), differently in each orientation: the fused heading error grows
+from 3.35 to 5.3 deg.
 
 The gyro is a witness the fit never saw. Rotated into the earth frame by
 the gyro and accelerometer alone (VQF's 6-D orientation), a correctly

@@ -40,6 +40,9 @@ KEEP_SHARE = 0.9
 #: A calibration whose held-out dip spread exceeds the raw readings' by more than this
 #: fraction is not applied (the paired held-out spreads differ by a few percent on noise alone).
 DIP_WORSE_TOL = 0.05
+#: ... and by more than this many degrees: noise-free data leave spreads of 1e-10 deg either way,
+#: where the ratio means nothing (far below any real sensor's dip noise).
+DIP_WORSE_FLOOR_DEG = 0.01
 #: Rows with body +x within this many degrees of vertical have no useful heading (left out of the difference).
 X_VERTICAL_DEG = 30.0
 

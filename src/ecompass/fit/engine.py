@@ -240,7 +240,7 @@ def _never_worse_than_none(prob, fit, model, priors, log, choices):
     with_fit, raw = choice.dip_against_none(prob, fit, none, priors)
     if not (np.isfinite(with_fit) and np.isfinite(raw)):
         return fit, choices
-    if with_fit <= raw * (1.0 + choice.DIP_WORSE_TOL):
+    if with_fit <= raw * (1.0 + choice.DIP_WORSE_TOL) + choice.DIP_WORSE_FLOOR_DEG:
         log.append(f"against no calibration: held-out dip spread {raw:.3f} deg raw, {with_fit:.3f} deg with "
                    f"{fit.spec.name()}")
         return fit, choices
