@@ -386,3 +386,55 @@ def test_onboard_interference_fit_with_a_free_field_strength():
     assert np.max(np.abs(held.coefficients - k) / held.sigma) > 5
     with pytest.raises(ValueError):
         fit_motor(down, m, u, "current", np.zeros(3), np.eye(3), f_med, "full", free_field=True)
+
+
+def test_fleet_report_in_headless_chromium(fleet):
+    """The fleet page in real headless Chromium with the network cut: every figure renders, no console
+    errors, no external requests, the table sorts by a clicked header, and each row links to its file."""
+    import re
+    from urllib.parse import unquote, urlparse
+
+    from browser import chromium_path, open_page
+
+    chromium_path()
+    _, logs, _, html_path, rows = fleet
+    text = html_path.read_text(encoding="utf-8")
+    assert not re.search(r"<(script|link|img|iframe)[^>]+(src|href)=[\"']?(https?:)?//", text, re.I)
+    from ecompass.fleet.report import TABLE_COLUMNS
+
+    col = [t for _, t in TABLE_COLUMNS]
+    ratio_col = col.index("field / WMM")
+    with open_page(html_path) as b:
+        page = b.page
+        page.wait_for_selector("body[data-rendered]")
+        plots = page.eval_on_selector_all("div.plot", "els => els.map(e => [e.id, e.dataset.rendered || '', "
+                                                      "e.querySelectorAll('svg.main-svg, canvas').length])")
+        links = page.eval_on_selector_all("#fleet-table tbody tr td:first-child a", "els => els.map(a => a.href)")
+
+        def column(i):
+            return page.eval_on_selector_all(f"#fleet-table tbody tr td:nth-child({i + 1})",
+                                             "els => els.map(e => e.dataset.v)")
+
+        head = page.locator("#fleet-table thead th").nth(ratio_col)
+        head.click()
+        asc = column(ratio_col)
+        sorted_flag = page.evaluate("document.body.dataset.sorted")
+        head.click()
+        desc = column(ratio_col)
+        page.locator("#fleet-table thead th").nth(col.index("verdict")).click()
+        verdicts = column(col.index("verdict"))
+        b.screenshot("fleet-report")
+        errors, external = list(b.console_errors), list(b.external_requests)
+    assert [p[0] for p in plots] == ["plot-verdicts", "plot-field-ratio", "plot-offset-drift", "plot-interference"]
+    assert all(p[1] == "1" and p[2] > 0 for p in plots), plots
+    assert errors == [] and external == []
+    # Sorted numerically, empty cells (no GPS, unreadable) last either way.
+    nums = [float(v) for v in asc if v != ""]
+    assert len(asc) == len(rows) == 200 and nums == sorted(nums) and all(v == "" for v in asc[len(nums):])
+    assert sorted_flag == f"{ratio_col}a"
+    dnums = [float(v) for v in desc if v != ""]
+    assert dnums == sorted(nums, reverse=True) and all(v == "" for v in desc[len(dnums):])
+    assert verdicts == sorted(verdicts)
+    # Every row links to its own log (a relative link, resolved by the browser against the page).
+    got = sorted(unquote(urlparse(u).path) for u in links)
+    assert got == sorted(os.path.abspath(p) for p, _ in logs)
