@@ -154,8 +154,11 @@ def _compare_detected(rec: Recording, cal: Calibration, given: dict, opts: dict,
     conv = {k: opts[k] for k in ("accel_units", "mag_units", "mag_scale", "accel_scale", "accel_axes") if k in opts}
     if given.get("accel_convention") not in (None, "auto"):
         conv["accel_convention"] = given["accel_convention"]
+    # The calibration's own dip says which hemisphere the sensor was in (inspect would assume the north).
+    dip = (cal.quality or {}).get("dip_deg")
+    incl = float(dip) if isinstance(dip, (int, float)) and not isinstance(dip, bool) and np.isfinite(dip) else None
     try:
-        ins = inspect_recording(rec, **conv)
+        ins = inspect_recording(rec, inclination_deg=incl, **conv)
     except UserError:
         return              # too few rows to tell; the checks after applying still run
     what = f"{rec.source}: ecompass inspect finds"

@@ -280,7 +280,7 @@ def detect_accel_convention(accel: np.ndarray, mag: np.ndarray,
         raise UserError("cannot decide the accelerometer sign: no finite samples; pass --accel-convention")
     dip = float(np.median(dip_angle_deg(np.asarray(accel)[ok], np.asarray(mag)[ok])))
     expect_down = True if inclination_deg is None else inclination_deg >= 0
-    where = ("northern hemisphere assumed" if inclination_deg is None
+    where = ("northern hemisphere assumed (in the southern give --location or --inclination)" if inclination_deg is None
              else f"expected inclination {inclination_deg:+.1f} deg")
     conv = AccelConvention.GRAVITY if (dip > 0) == expect_down else AccelConvention.SPECIFIC_FORCE
     return Detection(conv.value,

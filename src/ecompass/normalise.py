@@ -164,6 +164,10 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
         ac = det.value
         conv.detected["accel_convention"] = det.reason
         msgs.append(det.message("accel-convention"))
+        from .physical import hemisphere_warning
+
+        south = hemisphere_warning(ac, inclination_deg)
+        warns += [south] if south else []
     conv.accel_convention = _choice("accel_convention", ac, AccelConvention)
     down = accel if conv.accel_convention == AccelConvention.GRAVITY.value else -accel
 

@@ -152,6 +152,28 @@ def convention_reasons(quality: dict, details: dict, inclination_deg: float | No
     return out
 
 
+def hemisphere_warning(accel_convention: str, inclination_deg: float | None) -> str | None:
+    """A warning when the accelerometer sign was decided as ``gravity`` only by assuming the northern hemisphere.
+
+    Real sensors read +1 g on the upward axis (specific force); data that read
+    as ``gravity`` under the northern assumption are what a real sensor gives in
+    the southern hemisphere, where that choice mirrors every heading.
+
+    Parameters
+    ----------
+    accel_convention : str
+        The detected sign.
+    inclination_deg : float or None
+        The site's inclination, degrees, positive down, when known (then nothing is assumed).
+    """
+    if inclination_deg is not None or accel_convention != "gravity":
+        return None
+    return ("accel-convention: gravity (+1 g on the downward axis) was chosen only because the field is assumed "
+            "to point down, as in the northern hemisphere; real sensors read +1 g upward, and a real sensor in "
+            "the southern hemisphere looks exactly like this, with every heading mirrored: give --location "
+            "LAT,LON (or --inclination DEG) for the site, or --accel-convention")
+
+
 #: A row whose magnitude differs from the file's median by more than this factor is in other units.
 #: Hard iron and a magnet beside the sensor change |m| by up to about 3x (BROAD trial 32: 2.3x).
 MIXED_UNITS_FACTOR = 8.0

@@ -95,6 +95,11 @@ def load_for_calibration(path: str, inclination_deg: float | None = None, **opti
     norm = normalise(rec, inclination_deg=inclination_deg, **conv)
     norm.messages[:0] = notes
     norm.conventions.detected.update(detected)
+    if "accel_convention" in detected:
+        from .physical import hemisphere_warning
+
+        south = hemisphere_warning(norm.conventions.accel_convention, inclination_deg)
+        norm.warnings += [south] if south else []
     return norm, rec
 
 
