@@ -80,4 +80,8 @@ def test_broad_01_full_model_is_not_applied_and_the_heading_is_better_for_it(tmp
         errs[mode] = orientation_error(run.q, ref, mv).heading_rms_deg
         if mode == "auto":
             assert any("calibration on the whole recording" in ln and "NOT applied" in ln for ln in lines)
+            assert any("gyro + accelerometer + magnetometer as recorded (the calibration is not applied" in ln
+                       for ln in lines)
+        else:
+            assert any("gyro + accelerometer + calibrated magnetometer" in ln for ln in lines)
     assert errs["auto"] < errs["always"] - 0.5

@@ -192,6 +192,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
 
                 g_i = shift(t_i, g_i, ginfo.offset_s)
             imu = (t_i, d_i, g_i)
+        chk = None
         if cal is not None and apply_cal == "auto":
             chk = _gyro_checked_field(norm, cal, mag, usable, g_body, imu)
             mag, usable = chk.mag, chk.usable
@@ -205,7 +206,15 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                    field_strength=f_ref, inclination_deg=incl, mag_usable=usable, imu=imu,
                    inclination_source=incl_source)
         msgs += res.messages
-        msgs.append(f"heading: fused with VQF ({res.method}, gyro + accelerometer + calibrated magnetometer, "
+        if cal is None:
+            field_what = "magnetometer as recorded (no --cal)"
+        elif chk is not None and chk.spans and not chk.applied_anywhere:
+            field_what = "magnetometer as recorded (the calibration is not applied, see above)"
+        elif chk is not None and not all(sp.applied for sp in chk.spans):
+            field_what = "magnetometer calibrated where the gyro check kept the calibration"
+        else:
+            field_what = "calibrated magnetometer"
+        msgs.append(f"heading: fused with VQF ({res.method}, gyro + accelerometer + {field_what}, "
                     f"{res.rate_hz:.0f} Hz); --fusion off gives the per-sample heading")
         msgs.append(_describe_disturbance(res.t, res.mag_disturbed)
                     + f" (|m| more than {100 * NORM_TOLERANCE:.0f} % from {res.field_ref_g:.3f} G "
