@@ -18,7 +18,7 @@ from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, fu
 from .normalise import Normalised
 from .segment_calibration import calibrated_field
 
-FUSION_CHOICES = ("auto", "vqf", "off")
+from .names import FUSION_CHOICES  # noqa: E402 (the command line reads it without loading numpy)
 #: |a| further than this from 1 g (g) is not quasi-static: the accelerometer's tilt is wrong there.
 QUASI_STATIC_TOL_G = 0.05
 

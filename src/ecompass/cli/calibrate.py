@@ -3,11 +3,14 @@ from __future__ import annotations
 
 import sys
 
-from .. import calfile, pipeline, report_pages
 from ..atomic import check_output
-from ..fit import ALIGN, MODELS, CalibrationRefused
-from ..report import calibration_report
+from ..names import ALIGN, MODELS
+from . import lazy
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
+
+calfile, pipeline, report_pages = (lazy.module(f"ecompass.{m}") for m in ("calfile", "pipeline", "report_pages"))
+fit = lazy.module("ecompass.fit")
+calibration_report = lazy.function("ecompass.report", "calibration_report")
 
 
 def register(sub) -> None:
@@ -74,7 +77,7 @@ def run(args) -> int:
                                     inclination_deg=args.inclination, align=args.align,
                                     segment=args.segment,
                                     reference_field_g=site.intensity_gauss if site is not None else None)
-    except CalibrationRefused as e:
+    except fit.CalibrationRefused as e:
         for m in norm.messages:
             print("note: " + m, file=sys.stderr)
         print(f"ecompass calibrate: error: {args.file}: {e.summary}; no calibration written", file=sys.stderr)

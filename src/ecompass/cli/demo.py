@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import os
 
-from .. import calfile, pipeline
 from ..atomic import check_output, write_text
 from ..errors import UserError
-from ..demo import demo_report, run_demo
-from ..fit import MODELS
+from ..names import MODELS
+from . import lazy
+
+calfile, pipeline = lazy.module("ecompass.calfile"), lazy.module("ecompass.pipeline")
+demo_report, run_demo = lazy.function("ecompass.demo", "demo_report"), lazy.function("ecompass.demo", "run_demo")
 
 
 def register(sub) -> None:

@@ -1,21 +1,33 @@
 """``ecompass export CAL.json --to FORMAT [-o FILE]``."""
 from __future__ import annotations
 
-from .. import calfile
 from ..atomic import check_output, write_bytes, write_text
 from ..errors import UserError
-from ..export import TARGETS, export, target
+from ..names import EXPORT_TARGETS as TARGETS
+from . import lazy
 from .options import say
+
+calfile = lazy.module("ecompass.calfile")
+export = lazy.function("ecompass.export", "export")
+DESCRIPTION = "Write a calibration in another tool's own equation, units and axes."
 
 
 def register(sub) -> None:
-    formats = "\n".join(f"  {name:<18} {target(name).SUMMARY}" for name in TARGETS)
     import argparse
 
     p = sub.add_parser("export", help="write a calibration in another tool's convention (PX4, ArduPilot, C ...)",
-                       formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Write a calibration in another tool's own equation, units and axes.\n\n"
-                                   "formats:\n" + formats)
+                       formatter_class=argparse.RawDescriptionHelpFormatter, description=DESCRIPTION)
+    plain_help = p.format_help
+
+    def format_help():
+        # Each format's summary lives in its module: load them only for `ecompass export --help`.
+        from ..export import target
+
+        formats = "\n".join(f"  {name:<18} {target(name).SUMMARY}" for name in TARGETS)
+        p.description = f"{DESCRIPTION}\n\nformats:\n{formats}"
+        return plain_help()
+
+    p.format_help = format_help
     p.add_argument("cal", metavar="CAL.json", help="calibration file from ecompass calibrate")
     p.add_argument("--to", required=True, choices=list(TARGETS), metavar="FORMAT",
                    help="one of " + ", ".join(TARGETS))

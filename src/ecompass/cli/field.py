@@ -4,8 +4,10 @@ from __future__ import annotations
 import json
 import re
 
-from .. import wmm
+from . import lazy
 from .options import say
+
+wmm = lazy.module("ecompass.wmm")
 
 # "-33.86,151.21" is not an option: let the parser read it as a value.
 _COORDINATES = re.compile(r"^-\d*\.?\d+(?:[eE][-+]?\d+)?(?:,[-+]?\d*\.?\d+(?:[eE][-+]?\d+)?)*$")

@@ -1,12 +1,16 @@
 """``ecompass heading FILE [--cal CAL.json] [--fusion auto|vqf|off] [--gyro FILE] [--location ...] -o OUT.csv``."""
 from __future__ import annotations
 
-from .. import calfile, heading_run, pipeline, report_pages, wmm
 from ..atomic import check_output
 from ..errors import UserError
-from ..stream import stream_heading
-from ..write_columns import stream_writer
+from ..names import FUSION_CHOICES
+from . import lazy
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
+
+calfile, heading_run, pipeline, report_pages, wmm = (
+    lazy.module(f"ecompass.{m}") for m in ("calfile", "heading_run", "pipeline", "report_pages", "wmm"))
+stream_heading = lazy.function("ecompass.stream", "stream_heading")
+stream_writer = lazy.function("ecompass.write_columns", "stream_writer")
 
 
 def register(sub) -> None:
@@ -20,7 +24,7 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", default="-", metavar="OUT.csv",
                    help="output CSV (default: - for stdout); OUT.parquet writes typed float64 columns instead")
     f = p.add_argument_group("fusion (gyro-aided orientation)")
-    f.add_argument("--fusion", choices=heading_run.FUSION_CHOICES, default="auto",
+    f.add_argument("--fusion", choices=FUSION_CHOICES, default="auto",
                    help="auto (default): fuse when there is a gyro; vqf: fuse, refuse without a gyro; "
                         "off: per-sample heading from the accelerometer and magnetometer")
     f.add_argument("--gyro", metavar="FILE", help="gyro table with the same rows as FILE (header gx,gy,gz, "

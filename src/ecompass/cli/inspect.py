@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import json
 
-from ..inspect import inspect_file
+from . import lazy
 from .options import add_input_options, input_options
+
+inspect_file = lazy.function("ecompass.inspect", "inspect_file")
 
 
 def register(sub) -> None:

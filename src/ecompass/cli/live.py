@@ -5,7 +5,7 @@ import sys
 import time
 
 from ..errors import UserError
-from ..fit import ALIGN, MODELS
+from ..names import ALIGN, MODELS
 from .options import add_input_options, input_options, say
 
 

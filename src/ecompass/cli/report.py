@@ -3,10 +3,12 @@ from __future__ import annotations
 
 import os
 
-from .. import calfile, pipeline, report_pages
 from ..atomic import check_output
-from ..report import calibration_report
+from . import lazy
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
+
+calfile, pipeline, report_pages = (lazy.module(f"ecompass.{m}") for m in ("calfile", "pipeline", "report_pages"))
+calibration_report = lazy.function("ecompass.report", "calibration_report")
 
 
 def register(sub) -> None:

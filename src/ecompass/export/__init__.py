@@ -32,19 +32,11 @@ import numpy as np
 
 from ..calfile import Calibration
 from ..errors import UserError
+from ..names import EXPORT_TARGETS
 from .common import Export, gauss_per_unit
 
-#: Target name -> module.
-TARGETS = {
-    "json": "json_",
-    "c-header": "c_header",
-    "px4-params": "px4",
-    "ardupilot-params": "ardupilot",
-    "motioncal": "motioncal",
-    "fusion": "fusion",
-    "matlab": "matlab",
-    "nxp": "nxp",
-}
+#: Target name -> module (in :mod:`ecompass.names`, which the command line reads without numpy).
+TARGETS = EXPORT_TARGETS
 
 
 def target(name: str):

@@ -22,8 +22,7 @@ from .samples import MAX_FIT, thin_rows, valid_rows
 from .static import static_mask, unit_down
 from .uncertainty import noise_heading_error, z_offset_sensitivity
 
-MODELS = ("auto", "offset", "diagonal", "full", "2d", "note-2d")
-ALIGN = ("auto", "on", "off")
+from ..names import ALIGN, MODELS  # noqa: E402,F401 (the command line reads them without loading the fit)
 MIN_SAMPLES = {"offset": 4, "diagonal": 7, "full": 10, "2d": 6, "note-2d": 3, "auto": 4}
 #: Quasi-static tilts (95th percentile, degrees) below which data count as planar.
 PLANAR_TILT_DEG = 12.0

@@ -310,11 +310,13 @@ def _parse_pyarrow(text: bytes, lay: _Layout, keys, needed) -> dict:
 
 def _to_float(col) -> np.ndarray:
     """A float64 pyarrow column as one numpy array, nulls as NaN (array by array: no pandas detour)."""
-    import pyarrow.compute as pc
-
     if col.null_count:
+        import pyarrow.compute as pc
+
         col = pc.fill_null(col, np.nan)
-    parts = [c.to_numpy(zero_copy_only=False) for c in col.chunks]
+    # The data buffer itself, as Array.to_numpy would give it without nulls: to_numpy imports
+    # pandas when it is installed (0.5 s of a small file's start-up).
+    parts = [np.frombuffer(c.buffers()[1], np.float64, len(c), c.offset * 8) for c in col.chunks]
     return np.concatenate(parts) if len(parts) != 1 else parts[0]
 
 

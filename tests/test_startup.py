@@ -1,0 +1,41 @@
+"""Start-up: `ecompass --help` builds every command's parser without loading the heavy libraries."""
+import subprocess
+import sys
+
+HEAVY = ("numpy", "scipy", "pyarrow", "polars", "matplotlib", "pyulog", "rosbags", "plotly", "pymavlink", "vqf")
+
+
+def _modules_after(code: str) -> set:
+    r = subprocess.run([sys.executable, "-c", code + "\nimport sys; print(' '.join(sys.modules))"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return set(r.stdout.split())
+
+
+def test_help_loads_no_heavy_library():
+    mods = _modules_after("from ecompass.cli import build_parser\nbuild_parser().format_help()")
+    assert not {m for m in mods if m.split(".")[0] in HEAVY}
+
+
+def test_each_command_help_runs_and_export_lists_its_formats():
+    for cmd in ("inspect", "calibrate", "report", "live", "heading", "export", "field", "demo"):
+        r = subprocess.run([sys.executable, "-m", "ecompass", cmd, "--help"], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 0 and "usage: ecompass " + cmd in r.stdout, (cmd, r.stderr)
+        if cmd == "export":
+            assert "px4-params" in r.stdout and "CAL_MAGn_" in r.stdout
+
+
+def test_lazy_names_are_the_library_names():
+    from ecompass import export, fit, heading_run, names
+
+    assert fit.MODELS == names.MODELS and fit.ALIGN == names.ALIGN
+    assert heading_run.FUSION_CHOICES == names.FUSION_CHOICES
+    assert export.TARGETS == names.EXPORT_TARGETS
+
+
+def test_inspect_of_a_small_csv_loads_only_numpy_and_pyarrow(tmp_path):
+    p = tmp_path / "s.csv"
+    p.write_text("t,ax,ay,az,mx,my,mz\n" + "".join(f"{i},0,0,-1,0.2,0.{i % 7},0.4\n" for i in range(200)))
+    mods = _modules_after(f"from ecompass.cli import main\nmain(['inspect', {str(p)!r}])")
+    assert {m.split(".")[0] for m in mods} & set(HEAVY) == {"numpy", "pyarrow"}
