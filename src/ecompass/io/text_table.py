@@ -36,6 +36,8 @@ from . import columns as C
 
 #: Bytes read per block; a block is parsed in one pyarrow call.
 BLOCK_BYTES = 1 << 24
+#: First block of a chunked read, bytes per row asked for (a text row is 40-120 bytes).
+FIRST_BLOCK_BYTES_PER_ROW = 256
 #: pyarrow's own block size within one read block; several blocks let it use every core.
 PARSE_BLOCK_BYTES = 1 << 20
 #: The longest line accepted, bytes.
@@ -132,10 +134,10 @@ def _read_layout(path: str, f) -> _Layout:
     return _Layout(delim, len(cells), cols, lineno, line_start, lineno, False)
 
 
-def _blocks(path: str, f, start: int, block_bytes: int):
-    """Blocks of whole lines from byte ``start``: ``(offset, bytes)``."""
+def _blocks(path: str, f, start: int, block_bytes: int, first_bytes: int | None = None):
+    """Blocks of whole lines from byte ``start``: ``(offset, bytes)``; the first of ``first_bytes`` when given."""
     pos = start
-    size = max(int(block_bytes), 1)
+    size = max(int(first_bytes or block_bytes), 1)
     while True:
         f.seek(pos)
         chunk = f.read(size)
@@ -325,7 +327,7 @@ def _layout_of(path: str) -> _Layout:
         return _read_layout(path, f)
 
 
-def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES):
+def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES, first_bytes: int | None = None):
     """Parse a text table block by block.
 
     Parameters
@@ -334,6 +336,8 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES):
         Text file.
     block_bytes : int
         Bytes read per block.
+    first_bytes : int, optional
+        Bytes of the first block (a caller that wants only the first rows).
 
     Yields
     ------
@@ -346,7 +350,7 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES):
             raise UserError(f"{path}: is a pipe or stream, not a file; save the data to a file and give that")
         lay = _read_layout(path, f)
         lay.engine = engine(os.fstat(f.fileno()).st_size)
-        for pos, block in _blocks(path, f, lay.data_offset, block_bytes):
+        for pos, block in _blocks(path, f, lay.data_offset, block_bytes, first_bytes):
             try:
                 data = _parse_block(path, block, lay)
             except _Refused as r:
@@ -356,10 +360,10 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES):
             yield lay, data
 
 
-def _iter_data(path: str, block_bytes: int):
+def _iter_data(path: str, block_bytes: int, first_bytes: int | None = None):
     """``(layout, data, t0)`` per block, time scaled to seconds, ``t0`` the file's first finite time."""
     lay, t0, held = None, None, []
-    for lay, data in iter_blocks(path, block_bytes):
+    for lay, data in iter_blocks(path, block_bytes, first_bytes):
         if "t" in lay.cols.index:
             data["t"] = data["t"] * lay.cols.t_scale
             if t0 is None:
@@ -418,9 +422,12 @@ def iter_text_table(path: str, rows: int | None = None, rate: float | None = Non
         concatenated chunks equal :func:`read_text_table`'s result.
     """
     state = {}
+    # Chunks do not depend on the block size: a short first block serves a caller that
+    # reads only the first rows (whether a file has a gyro) without parsing 16 MB.
+    first = None if rows is None else min(block_bytes, max(1 << 16, int(rows) * FIRST_BLOCK_BYTES_PER_ROW))
 
     def pieces():
-        for lay, d, t0 in _iter_data(path, block_bytes):
+        for lay, d, t0 in _iter_data(path, block_bytes, first):
             state.update(lay=lay, t0=t0)
             yield d
 
