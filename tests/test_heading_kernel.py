@@ -268,3 +268,34 @@ def test_a_row_gets_the_same_answer_in_any_block(use_c, monkeypatch):
     together = heading_deg(d, m)
     assert_bits(alone[:3], together[:3])
     assert np.isnan(alone[1]) and np.isfinite(alone[2])
+
+
+@pytest.mark.skipif(compiled.columns() is None, reason="compiled kernels not built")
+@pytest.mark.parametrize("layout", list(strided_inputs()))
+@pytest.mark.parametrize("earth", ["ned", "enu"])
+def test_compiled_triad_quaternions_give_the_numpy_bits(layout, earth, numpy_only):
+    from ecompass import quaternion as quat
+
+    d, m = strided_inputs()[layout]
+    if np.ndim(d) == 1 or np.ndim(m) == 1:
+        d, m = np.broadcast_arrays(np.atleast_2d(d), np.atleast_2d(m))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        want = numpy_only(quat.from_triad, d, m, earth)
+    assert_bits(quat.from_triad(d, m, earth), want)
+
+
+@pytest.mark.skipif(compiled.columns() is None, reason="compiled kernels not built")
+@settings(max_examples=100, deadline=None)
+@given(arrays(float, (17, 6), elements=st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, np.nan, np.inf, -np.inf]))))
+def test_compiled_triad_quaternions_give_the_numpy_bits_on_any_floats(a):
+    from ecompass import quaternion as quat
+
+    d, m = a[:, :3], a[:, 3:]
+    saved = compiled._lib
+    try:
+        compiled._lib = None
+        with np.errstate(all="ignore"):
+            want = quat.from_triad(d, m, "enu")
+    finally:
+        compiled._lib = saved
+    assert_bits(quat.from_triad(d, m, "enu"), want)

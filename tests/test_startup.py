@@ -18,7 +18,9 @@ def test_help_loads_no_heavy_library():
 
 
 def test_each_command_help_runs_and_export_lists_its_formats():
-    for cmd in ("inspect", "calibrate", "report", "live", "heading", "export", "field", "demo"):
+    from ecompass.cli import COMMANDS
+
+    for cmd in COMMANDS:
         r = subprocess.run([sys.executable, "-m", "ecompass", cmd, "--help"], capture_output=True, text=True,
                            timeout=120)
         assert r.returncode == 0 and "usage: ecompass " + cmd in r.stdout, (cmd, r.stderr)

@@ -7,6 +7,7 @@
  * with GCC or Clang each is also built for AVX2 and AVX-512 and the best one
  * for the running CPU is chosen at load time (same bits: IEEE operations).
  */
+#include <float.h>
 #include <math.h>
 
 #include "ecompass_columns.h"
@@ -129,5 +130,76 @@ void ecompass_attitude_finish(size_t n, double deg, double *h, double *roll, dou
         h[i] = v >= 360.0 ? 0.0 : v;
         roll[i] *= deg;
         pitch[i] *= deg;
+    }
+}
+
+/* np.nan_to_num(c, nan=-1.0): the Shepperd branch choice of ecompass.quaternion.from_matrix. */
+static double nan_to_num_minus1(double c)
+{
+    if (c != c) return -1.0;
+    if (c == HUGE_VAL) return DBL_MAX;
+    if (c == -HUGE_VAL) return -DBL_MAX;
+    return c;
+}
+
+/* ecompass.quaternion.from_triad row by row, its numpy operations in the same order:
+ * level_frame's unit vectors and cross products, then from_matrix's Shepperd step
+ * and normalise (w >= 0). */
+void ecompass_triad_quaternion(size_t n, const double *down, ptrdiff_t down_stride,
+                               const double *mag, ptrdiff_t mag_stride, int enu, double *q)
+{
+    for (size_t i = 0; i < n; i++, down += down_stride, mag += mag_stride, q += 4) {
+        const double dn = sqrt((down[0] * down[0] + down[1] * down[1]) + down[2] * down[2]);
+        const double d0 = down[0] / dn, d1 = down[1] / dn, d2 = down[2] / dn;
+        const double c0 = d1 * mag[2] - d2 * mag[1];
+        const double c1 = d2 * mag[0] - d0 * mag[2];
+        const double c2 = d0 * mag[1] - d1 * mag[0];
+        const double cn = sqrt((c0 * c0 + c1 * c1) + c2 * c2);
+        const double e0 = c0 / cn, e1 = c1 / cn, e2 = c2 / cn;
+        const double n0 = e1 * d2 - e2 * d1;
+        const double n1 = e2 * d0 - e0 * d2;
+        const double n2 = e0 * d1 - e1 * d0;
+        double r[3][3];
+        if (enu) {
+            r[0][0] = e0; r[0][1] = e1; r[0][2] = e2;
+            r[1][0] = n0; r[1][1] = n1; r[1][2] = n2;
+            r[2][0] = -d0; r[2][1] = -d1; r[2][2] = -d2;
+        } else {
+            r[0][0] = n0; r[0][1] = n1; r[0][2] = n2;
+            r[1][0] = e0; r[1][1] = e1; r[1][2] = e2;
+            r[2][0] = d0; r[2][1] = d1; r[2][2] = d2;
+        }
+        int finite = 1;
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                finite &= isfinite(r[a][b]) != 0;
+        if (!finite) {
+            q[0] = q[1] = q[2] = q[3] = (double)NAN;
+            continue;
+        }
+        const double tr = (r[0][0] + r[1][1]) + r[2][2];
+        const double cand[4] = {1.0 + tr, (1.0 + 2.0 * r[0][0]) - tr, (1.0 + 2.0 * r[1][1]) - tr,
+                                (1.0 + 2.0 * r[2][2]) - tr};
+        int k = 0;
+        double best = nan_to_num_minus1(cand[0]);
+        for (int j = 1; j < 4; j++) {
+            const double c = nan_to_num_minus1(cand[j]);
+            if (c > best) { best = c; k = j; }
+        }
+        const double s = sqrt(cand[k] > 1e-300 ? cand[k] : 1e-300) * 2.0;
+        double w, x, y, z;
+        if (k == 0) {
+            w = s / 4.0; x = (r[2][1] - r[1][2]) / s; y = (r[0][2] - r[2][0]) / s; z = (r[1][0] - r[0][1]) / s;
+        } else if (k == 1) {
+            w = (r[2][1] - r[1][2]) / s; x = s / 4.0; y = (r[0][1] + r[1][0]) / s; z = (r[0][2] + r[2][0]) / s;
+        } else if (k == 2) {
+            w = (r[0][2] - r[2][0]) / s; x = (r[0][1] + r[1][0]) / s; y = s / 4.0; z = (r[1][2] + r[2][1]) / s;
+        } else {
+            w = (r[1][0] - r[0][1]) / s; x = (r[0][2] + r[2][0]) / s; y = (r[1][2] + r[2][1]) / s; z = s / 4.0;
+        }
+        const double qn = sqrt(((w * w + x * x) + y * y) + z * z);
+        w /= qn; x /= qn; y /= qn; z /= qn;
+        if (w < 0.0) { w = -w; x = -x; y = -y; z = -z; }
+        q[0] = w; q[1] = x; q[2] = y; q[3] = z;
     }
 }

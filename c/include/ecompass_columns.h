@@ -45,6 +45,12 @@ void ecompass_heading_finish(size_t n, double deg, double *h);
 /* In place: ecompass_heading_finish on h, and roll, pitch *= deg. */
 void ecompass_attitude_finish(size_t n, double deg, double *h, double *roll, double *pitch);
 
+/* Body-to-earth quaternions (w, x, y, z; w >= 0) from gravity and field, 4 doubles per row
+ * into q: the rotation whose rows are north, east, down in body axes (enu != 0: east,
+ * north, up). NaN rows where gravity or the field is zero or not finite, or parallel. */
+void ecompass_triad_quaternion(size_t n, const double *down, ptrdiff_t down_stride,
+                               const double *mag, ptrdiff_t mag_stride, int enu, double *q);
+
 #ifdef __cplusplus
 }
 #endif

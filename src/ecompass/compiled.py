@@ -23,6 +23,7 @@ _SIGNATURES = {
     "ecompass_attitude_args": [_N, _P, _S, _P, _S, _D, _D, _P, _P, _P, _P, _P],
     "ecompass_heading_finish": [_N, _D, _P],
     "ecompass_attitude_finish": [_N, _D, _P, _P, _P],
+    "ecompass_triad_quaternion": [_N, _P, _S, _P, _S, ctypes.c_int, _P],
 }
 
 _lib: ctypes.CDLL | None | bool = False

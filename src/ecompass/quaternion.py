@@ -134,8 +134,19 @@ def from_triad(down: np.ndarray, mag: np.ndarray, earth: str = "ned") -> np.ndar
     numpy.ndarray, shape (N, 4)
         NaN rows where the heading is undefined.
     """
+    from . import compiled
     from .heading import level_frame
 
+    lib = compiled.columns()
+    d_, m_ = np.atleast_2d(np.asarray(down, float)), np.atleast_2d(np.asarray(mag, float))
+    if lib is not None and d_.ndim == 2 and d_.shape == m_.shape and d_.shape[1] == 3:
+        # The same operations in the same order in one C pass (ecompass.compiled): the same bits.
+        d_, m_ = (a if a.strides[1] == 8 and a.strides[0] % 8 == 0 else np.ascontiguousarray(a) for a in (d_, m_))
+        q = np.empty((len(d_), 4))
+        if len(q):
+            lib.ecompass_triad_quaternion(len(q), compiled.address(d_), d_.strides[0] // 8, compiled.address(m_),
+                                          m_.strides[0] // 8, int(earth != "ned"), compiled.address(q))
+        return q
     n, e, d = level_frame(down, mag)
     rows = (n, e, d) if earth == "ned" else (e, n, -d)
     r = np.stack(rows, axis=1)   # earth-from-body: row i is earth axis i in body coordinates

@@ -1,7 +1,7 @@
 """``ecompass fleet PATH... --out fleet.parquet [--report fleet.html]``."""
 from __future__ import annotations
 
-from ..fit import MODELS
+from ..names import MODELS
 from .options import say
 
 
