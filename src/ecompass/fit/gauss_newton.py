@@ -104,7 +104,9 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
     cost = cost_of(f)
     js, fs = scaled(j, f)
     g = js.T.dot(fs)
-    scale_inv = np.sum(js ** 2, axis=0) ** 0.5
+    jtj = js.T @ js
+    # The column norms of the Jacobian (scipy's x_scale="jac") are the root of J^T J's diagonal.
+    scale_inv = np.sqrt(np.diag(jtj)).copy()
     scale_inv[scale_inv == 0] = 1
     delta = np.linalg.norm(x * scale_inv)
     if delta == 0:
@@ -115,9 +117,8 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
         if nfev >= max_nfev:
             return None
         d = 1.0 / scale_inv
-        jh = js * d
+        a = jtj * np.outer(d, d)               # (J D)^T (J D)
         g_h = d * g
-        a = jh.T @ jh
         w = np.linalg.eigvalsh(a)
         if not (w[0] > MIN_EIG_RATIO * w[-1] > 0):
             return None
@@ -125,9 +126,9 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
         step_h_norm = np.linalg.norm(step_h)
         if not step_h_norm <= delta:
             return None          # scipy would solve the trust-region problem here
-        jstep = jh.dot(step_h)
-        predicted = -(0.5 * np.dot(jstep, jstep) + np.dot(step_h, g_h))
         step = d * step_h
+        jstep = js.dot(step)
+        predicted = -(0.5 * np.dot(jstep, jstep) + np.dot(step_h, g_h))
         x_new = x + step
         f_new = np.asarray(fun(x_new), float)
         nfev += 1
@@ -156,4 +157,5 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
         j = np.asarray(jac(x), float)
         js, fs = scaled(j, f)
         g = js.T.dot(fs)
-        scale_inv = np.maximum(np.sum(js ** 2, axis=0) ** 0.5, scale_inv)
+        jtj = js.T @ js
+        scale_inv = np.maximum(np.sqrt(np.diag(jtj)), scale_inv)

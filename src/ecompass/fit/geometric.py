@@ -137,9 +137,7 @@ def unpack(p: np.ndarray, spec: Spec):
         m = _sym(p[3:9])
         j = 9
     if spec.align:
-        from scipy.spatial.transform import Rotation   # scipy only when fitting: start-up stays fast
-
-        m = Rotation.from_rotvec(p[j:j + 3]).as_matrix() @ m
+        m = _rodrigues(p[None, j:j + 3])[0] @ m
     return b, m, mu
 
 
@@ -515,20 +513,19 @@ def _linear_derivatives(spec: Spec):
     return jb, jm, jmu
 
 
-def _chain_linear(spec: Spec, gv, x, m, jb):
-    """``d(gv . M x)/dp`` minus the offset part, for the linear models (no 9-column outer product)."""
-    n = len(x)
-    out = np.zeros((n, jb.shape[1]))
+def _chain_linear(spec: Spec, gv, x, m, out) -> None:
+    """``d(gv . M x)/dp`` minus the offset part into ``out`` (zeroed), for the linear models."""
     if spec.model != "none":
-        out[:, :3] = -(gv @ m)
+        np.matmul(gv, -m, out=out[:, :3])
     if spec.model in ("none", "offset"):
         out[:, 0 if spec.model == "none" else 3] = np.einsum("ij,ij->i", gv, x)
     elif spec.model == "diagonal":
-        out[:, 3:6] = gv * x
+        np.multiply(gv, x, out=out[:, 3:6])
     else:
         for col, (i, j) in enumerate(zip(*_IU)):
-            out[:, 3 + col] = gv[:, i] * x[:, j] + (gv[:, j] * x[:, i] if i != j else 0.0)
-    return out
+            np.multiply(gv[:, i], x[:, j], out=out[:, 3 + col])
+            if i != j:
+                out[:, 3 + col] += gv[:, j] * x[:, i]
 
 
 def _scaled_rows(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool = False):
@@ -538,31 +535,36 @@ def _scaled_rows(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool
     r = np.concatenate([e.r1 / s1, e.r2 / w])
     if not want_jac:
         return r
+    k1 = len(e.r1)
+    out = np.zeros((k1 + len(e.r2), len(e.p)))
+    o1, o2 = out[:k1], out[k1:]
     if spec.model in _LINEAR and not spec.align:
         jb, jm, jmu = _linear_derivatives(spec)
 
-        def chain(gv, x):
-            return _chain_linear(spec, gv, x, m, jb)
+        def chain(gv, x, o):
+            _chain_linear(spec, gv, x, m, o)
     else:
         jb, jm, jmu = _param_derivatives(p, spec)
 
-        def chain(gv, x):
+        def chain(gv, x, o):
             dm = (gv[:, :, None] * x[:, None, :]).reshape(len(x), 9)
-            return dm @ jm - (gv @ m) @ jb
+            o[:] = dm @ jm - (gv @ m) @ jb
     dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)      # d det^(1/3) = g/3 tr(M^-1 dM)
+    cols = np.flatnonzero(dg)              # only M's parameters change the gain
     n1 = np.where(e.n1 > 0, e.n1, 1.0)
-    j1 = chain(e.c1 / n1[:, None], e.x1) / g - ((n1 - 1.0) / g ** 2)[:, None] * dg[None, :]
+    chain(e.c1 / n1[:, None], e.x1, o1)
+    o1 *= 1.0 / (g * s1)
+    o1[:, cols] -= np.outer((n1 - 1.0) / (g * g * s1), dg[cols])
     n2 = np.where(e.n2 > 0, e.n2, 1.0)
     u2 = e.c2 / n2[:, None]
     dd = np.clip(np.einsum("ij,ij->i", sub.down2, u2), -_XMAX, _XMAX)
     g2 = (sub.down2 - dd[:, None] * u2) / (n2 * np.sqrt(1.0 - dd * dd))[:, None]
-    j2 = chain(g2, e.x2) - jmu[None, :]
+    chain(g2, e.x2, o2)
+    o2[:, -1] -= jmu[-1]                   # d(-delta)/dp: the last column only
     # w depends on the gain: d(r2/w) = dr2/w - r2 dw / w^2
     dw = (s1 * s1 * g / w) * dg
-    j2s = j2 / w - (e.r2 / w ** 2)[:, None] * dw[None, :]
-    out = np.empty((len(j1) + len(j2s), j1.shape[1]))
-    out[:len(j1)] = j1 / s1
-    out[len(j1):] = j2s
+    o2 *= 1.0 / w
+    o2[:, cols] -= np.outer(e.r2 / (w * w), dw[cols])
     return r, out
 
 

@@ -8,6 +8,8 @@ field the fit found (its dip angle).
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..heading import heading_deg
@@ -30,6 +32,15 @@ def test_attitudes(tilt_deg: float, headings: int = 24, directions: int = 8):
     return Rotation.concatenate(rots)
 
 
+@functools.lru_cache(maxsize=8)
+def _inverse_attitudes(tilt_deg: float):
+    """NED-to-body rotations of :func:`test_attitudes` and gravity in body axes (the same every fit)."""
+    inv = test_attitudes(tilt_deg).inv()
+    down = inv.apply([0.0, 0.0, 1.0])
+    down.flags.writeable = False
+    return inv, down
+
+
 def _wrap(d):
     return (d + 180.0) % 360.0 - 180.0
 
@@ -42,8 +53,7 @@ def _test_readings(p: np.ndarray, spec: Spec, tilt_deg: float):
     b, m, mu = unpack(p, spec)
     dip = np.arcsin(np.clip(mu, -1.0, 1.0))
     f = np.array([np.cos(dip), 0.0, np.sin(dip)])
-    inv = test_attitudes(tilt_deg).inv()
-    down = inv.apply([0.0, 0.0, 1.0])
+    inv, down = _inverse_attitudes(float(tilt_deg))
     raw = inv.apply(f) @ np.linalg.inv(m).T + b
     return b, m, down, raw
 
@@ -60,12 +70,25 @@ def heading_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float) -> np.ndarra
     numpy.ndarray, shape (n_attitudes, n_params)
     """
     _, _, down, raw = _test_readings(p, spec, tilt_deg)
-
-    def heading(q):
-        b, m, _ = unpack(q, spec)
-        return heading_deg(down, (raw - b) @ m.T)
-
-    return central_difference(heading, p, 1e-6, diff=lambda a, b: _wrap(a - b))
+    p = np.asarray(p, float)
+    # Central differences as :func:`central_difference` (steps 1e-6 max(1, |p_j|), the last
+    # parameter's column 0), with every perturbed calibration's headings in one kernel call.
+    k = len(p) - 1
+    steps = [1e-6 * max(1.0, abs(p[j])) for j in range(k)]
+    cal = []
+    for j, h in enumerate(steps):
+        for sign in (1.0, -1.0):
+            q = p.copy()
+            q[j] += sign * h
+            b, m, _ = unpack(q, spec)
+            cal.append((raw - b) @ m.T)
+    out = np.zeros((len(down), len(p)))
+    if not k:
+        return out
+    hd = heading_deg(np.tile(down, (2 * k, 1)), np.concatenate(cal)).reshape(2 * k, len(down))
+    for j, h in enumerate(steps):
+        out[:, j] = _wrap(hd[2 * j] - hd[2 * j + 1]) / (2 * h)
+    return out
 
 
 def expected_heading_error(p: np.ndarray, spec: Spec, cov: np.ndarray, tilt_deg: float) -> float:
