@@ -188,3 +188,56 @@ def test_terminal_panel_shows_the_status():
     assert f"{st.kept} kept samples" in text and "reconnects 1" in text
     for m in st.motions:
         assert m["text"][:40] in text.replace("\n", " ")
+
+
+def test_health_is_safe_to_read_while_samples_arrive():
+    """The views read the rate and the counts from their own threads while the reader counts arrivals."""
+    import threading
+    import time
+
+    from ecompass.live.session import Session
+    from ecompass.live.sources import Source
+
+    class Lines(Source):
+        def __init__(self):
+            super().__init__("test:lines")
+            self.i = 0
+
+        def read(self, timeout):
+            self.i += 1
+            bad = b"boot text\n" if self.i % 7 == 0 else b""
+            return bad + b"".join(b"%d,0,0,1,0.2,0,0.4\n" % (self.i * 3 + k) for k in range(3))
+
+    session = Session(Lines(), {"interval_s": 60.0})
+    stop = threading.Event()
+    errors = []
+
+    def reader():
+        try:
+            while not stop.is_set():
+                session.step(0.0)
+        except Exception as e:        # pragma: no cover - reported below
+            errors.append(e)
+
+    import sys
+
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)          # switch threads as often as possible: races show up at once
+    th = threading.Thread(target=reader)
+    th.start()
+    try:
+        deadline = time.monotonic() + 20
+        while session.samples < 2000 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            h = session.health()
+            assert h["rate_hz"] > 0
+    finally:
+        stop.set()
+        th.join()
+        sys.setswitchinterval(switch)
+        if session.engine is not None:
+            session.engine.stop()
+    assert errors == []
+    assert session.samples > 0

@@ -58,6 +58,8 @@ class Session:
         self.samples = 0
         self.last_arrival = None
         self._arrivals = collections.deque()
+        # The reader thread counts arrivals while the views' threads read the rate and the counts.
+        self._counts_lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = None
         self.error = None
@@ -110,8 +112,9 @@ class Session:
             if self.source.finished:
                 lines += self.splitter.flush()
             fmt_before = self.decoder.format
-            batch = self.decoder.feed(lines) if lines else None
-            self.decoder.counts["overlong"] = self.splitter.overlong
+            with self._counts_lock:
+                batch = self.decoder.feed(lines) if lines else None
+                self.decoder.counts["overlong"] = self.splitter.overlong
             if fmt_before is None and self.decoder.format is not None:
                 self._make_engine(self.decoder.format.conventions)
         else:
@@ -128,18 +131,22 @@ class Session:
             self.engine.add(t, accel, batch.gyro, mag)
             self.samples += n
             self.last_arrival = now
-            self._arrivals.append((now, n))
+            with self._counts_lock:
+                self._arrivals.append((now, n))
         if self.recorder is not None and now - self.recorder._last >= 0.5:
             self.recorder.flush()
-        while self._arrivals and now - self._arrivals[0][0] > RATE_WINDOW_S:
-            self._arrivals.popleft()
+        with self._counts_lock:
+            while self._arrivals and now - self._arrivals[0][0] > RATE_WINDOW_S:
+                self._arrivals.popleft()
         return n
 
     def rate_hz(self) -> float:
-        if not self._arrivals:
+        with self._counts_lock:
+            arrivals = list(self._arrivals)
+        if not arrivals:
             return 0.0
-        span = max(time.monotonic() - self._arrivals[0][0], 1e-3)
-        return sum(n for _, n in self._arrivals) / max(span, RATE_WINDOW_S / 4)
+        span = max(time.monotonic() - arrivals[0][0], 1e-3)
+        return sum(n for _, n in arrivals) / max(span, RATE_WINDOW_S / 4)
 
     def stop(self) -> None:
         """Stop reading and refitting; flush and close the recording."""
@@ -163,7 +170,8 @@ class Session:
         return self.engine.refit()
 
     def health(self) -> dict:
-        d = self.decoder.counts
+        with self._counts_lock:
+            d = dict(self.decoder.counts)
         return {"source": self.source.describe(), "state": self.source.state, "rate_hz": self.rate_hz(),
                 "samples": self.samples, "skipped": dict((k, v) for k, v in d.items() if k != "samples"),
                 "reconnects": self.source.reconnects,
