@@ -11,7 +11,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -127,6 +127,7 @@ def test_random_json_is_refused_or_loaded(doc):
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.dictionaries(st.sampled_from(KEYS), JSON | VEC | st.lists(VEC, min_size=3, max_size=3), max_size=4),
        st.lists(st.sampled_from(KEYS), max_size=2))
+@example({"conventions": {"\n": None}}, [])          # a key with a newline: the message stays one line
 def test_random_edits_of_a_good_calibration_are_refused_or_loaded(edits, drop):
     d = good_calibration()
     d.update(edits)

@@ -240,7 +240,8 @@ def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
               "frame": Frame}
     for k, v in conv_d.items():
         if not hasattr(conv, k) or k == "detected":
-            raise UserError(f"{path}: unknown convention '{k}' in field 'conventions'")
+            # json.dumps: a key with a newline or a control character stays on one short line
+            raise UserError(f"{path}: unknown convention {json.dumps(k)[:40]} in field 'conventions'")
         if k in checks:
             try:
                 checks[k](v)
