@@ -73,3 +73,57 @@ def test_token_required_when_not_loopback():
     finally:
         web.stop()
         session.close()
+
+
+def test_send_button_sends_the_packet_to_the_device(tmp_path):
+    """A click on Send writes MotionCal's packet of the calibration on the page to the serial device."""
+    import time
+
+    from ecompass.export import motioncal
+    from live_device import PtyDevice, lines, stream
+
+    dev = PtyDevice(tmp_path)
+    n, rate = 3000, 1000
+    raw_lines = []
+    # The device speaks MotionCal's protocol: Raw: counts (8192/g, 16/(deg/s), 10/uT).
+    for ln in lines(n, rate, garbage_every=0):
+        t, ax, ay, az, mx, my, mz = (float(x) for x in ln.strip().split(","))
+        raw_lines.append("Raw:%d,%d,%d,0,0,0,%d,%d,%d\r\n" % (round(ax * 8192), round(ay * 8192), round(az * 8192),
+                                                                round(mx * 10), round(my * 10), round(mz * 10)))
+    session = Session(parse_source(f"serial:{dev.path}"), {"interval_s": 0.3})
+    web = WebView(session, port=0)
+    web.start()
+    session.start()
+    try:
+        dev.start_reader()
+        stream(dev, raw_lines, rate, chunk=5)
+        deadline = time.monotonic() + 60
+        while session.samples < n and time.monotonic() < deadline:
+            time.sleep(0.05)
+        session.stop()                                  # the reader and the refits; the port stays open
+        st = session.engine.refit()
+        assert st.run is not None, st.refused
+        with open_page(web.url) as b:
+            b.page.wait_for_selector(f"body[data-refit='{st.refit}']")
+            b.page.wait_for_selector("#send:not([disabled])")
+            b.page.click("#send")
+            b.page.wait_for_function("document.getElementById('result').textContent.length > 0")
+            assert b.page.text_content("#result").startswith("sent MotionCal's 68-byte calibration packet"), \
+                b.page.text_content("#result")
+            assert b.console_errors == [], b.console_errors
+        deadline = time.monotonic() + 10
+        while motioncal.SIGNATURE not in bytes(dev.received) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        got = dev.stop_reader()
+    finally:
+        session.stop()
+        web.stop()
+        session.close()
+        dev.close()
+    k = got.find(motioncal.SIGNATURE)
+    assert k >= 0 and len(got) - k >= motioncal.PACKET_BYTES, got
+    pkt = motioncal.decode_packet(got[k:k + motioncal.PACKET_BYTES])      # checks the CRC
+    want = motioncal.numbers(st.calibration)[0]
+    assert np.allclose(pkt["V"], want["V"], atol=1e-4)
+    assert np.allclose(pkt["invW"], want["invW"], atol=1e-6)
+    assert abs(pkt["B"] - want["B"]) <= 1e-6 * want["B"]
