@@ -101,8 +101,12 @@ def refit_time(capacity=400, repeats=5):
     eng.add(t[:2000], -down[:2000], gyro[:2000], raw[:2000])
     eng.refit()                           # sets the sphere; the buffer then refines
     eng.add(t, -down, gyro, raw)
-    times = [eng.refit().fit_seconds * 1e3 for _ in range(repeats)]
-    return np.array(times), eng.status.kept
+    times, cpu = [], []
+    for _ in range(repeats):
+        c0 = time.thread_time()             # the refit runs in this thread: its CPU time, beside the wall time
+        times.append(eng.refit().fit_seconds * 1e3)
+        cpu.append((time.thread_time() - c0) * 1e3)
+    return np.array(times), eng.status.kept, np.array(cpu)
 
 
 def long_run(rate, minutes):
@@ -166,10 +170,11 @@ def main():
     print(f"1. sample to screen at {a.rate} Hz: p50 {np.percentile(lat, 50):.0f} ms, p95 {np.percentile(lat, 95):.0f} ms, "
           f"max {lat.max():.0f} ms over {len(lat)} samples (target p95 <= {TARGETS['p95_ms']:.0f} ms: "
           f"{'met' if np.percentile(lat, 95) <= TARGETS['p95_ms'] else 'NOT met'}); {got} of {sent} received")
-    t, kept = refit_time()
+    t, kept, cpu = refit_time()
     print(f"2. one refit of a full buffer ({kept} of 400 kept samples): median {np.median(t):.0f} ms, max {t.max():.0f} ms "
           f"over {len(t)} refits (target <= {TARGETS['refit_ms']:.0f} ms: "
-          f"{'met' if np.median(t) <= TARGETS['refit_ms'] else 'NOT met'})")
+          f"{'met' if np.median(t) <= TARGETS['refit_ms'] else 'NOT met'}); CPU time median {np.median(cpu):.0f} ms "
+          f"(wall above CPU = waiting for a core; load average {os.getloadavg()[0]:.1f})")
     sent, rec, cpu, rss, wall = long_run(a.rate, a.minutes)
     print(f"3. {a.minutes:g} min at {a.rate} Hz over UDP, rich panel on a pty: sent {sent}, recorded {rec}, lost "
           f"{sent - rec} (target 0: {'met' if sent == rec else 'NOT met'})")
