@@ -1,4 +1,6 @@
 """The Gauss-Newton fast path stops where scipy's TRF stops, and hands over when it would not."""
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -112,6 +114,14 @@ def test_held_out_refits_each_fold_once(monkeypatch):
     other = select.held_out(prob.subset(np.arange(len(raw))), fit, fit.sigma1, fit.sigma2)
     assert len(calls) == 2 * select.FOLDS          # another problem is refitted
     np.testing.assert_allclose(other.total, first.total)
+    # A copy with other inliers (as the never-worse-than-none check makes) is refitted, not served these.
+    fewer = fit.inlier1.copy()
+    fewer[::3] = False
+    copy = dataclasses.replace(fit, inlier1=fewer)
+    assert copy.refits == {}
+    fresh = select.held_out(prob, copy, fit.sigma1, fit.sigma2)
+    assert len(calls) == 3 * select.FOLDS
+    assert not np.allclose(fresh.total, first.total)
 
 
 @pytest.mark.parametrize("align", ["off", "on"])

@@ -410,7 +410,9 @@ class GeometricFit:
     success: bool = True
     extra: dict = field(default_factory=dict)
     sigma_accel: float = 0.0
-    refits: dict = field(default_factory=dict, repr=False, compare=False)
+    # Not an __init__ argument: a copy (dataclasses.replace, say with other inliers) starts with
+    # no refits of its own rather than sharing these.
+    refits: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def calibration(self):
         """``(offset, M, mu)`` with ``|M (m - b)| ~ 1``."""

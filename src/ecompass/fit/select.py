@@ -88,7 +88,8 @@ def held_out(prob: Problem, fit: GeometricFit, scale1: float, scale2: float,
         test = fold == k
         # The refit does not depend on the scales, so a model compared twice is refitted once.
         hit = fit.refits.get((folds, k))
-        p = hit[2] if hit is not None and hit[0] is prob and hit[1] is priors else None
+        same = hit is not None and all(a is b for a, b in zip(hit[:4], (prob, priors, fit.inlier1, fit.inlier2)))
+        p = hit[4] if same else None
         if p is None:
             train = ~test
             sub = Problem(prob.mag[train], prob.down[train], prob.use_dip[train] & fit.inlier2[train])
@@ -98,7 +99,7 @@ def held_out(prob: Problem, fit: GeometricFit, scale1: float, scale2: float,
                 p = refine(sub, fit.spec, fit.p, priors, robust=False, max_nfev=50, params_only=True)
             except (ValueError, np.linalg.LinAlgError):
                 p = fit.p
-            fit.refits[(folds, k)] = (prob, priors, p)
+            fit.refits[(folds, k)] = (prob, priors, fit.inlier1, fit.inlier2, p)
         tp = prob.subset(np.flatnonzero(test))
         r1, r2 = residual_parts(p, fit.spec, tp)
         ok1 = fit.inlier1[test]
