@@ -60,6 +60,16 @@ def best(fn, repeat: int) -> float:
     return t
 
 
+def best_cpu(fn, repeat: int) -> tuple[float, float]:
+    """Best wall time and best CPU time (this process) of ``repeat`` calls, seconds."""
+    t = c = float("inf")
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        t, c = min(t, time.perf_counter() - t0), min(c, time.process_time() - c0)
+    return t, c
+
+
 def rate(n, t):
     return f"{n / t / 1e6:.1f} M/s"
 
@@ -266,7 +276,8 @@ def bench_fit(sizes, repeat):
     for n in sizes:
         down, raw, _ = synthetic(n, 7)
         r = 1 if n >= 1_000_000 else repeat
-        t = best(lambda: fit_calibration(down, raw), r)
+        # The fit runs on one thread (one BLAS thread): its CPU time is what it costs on an idle core.
+        t, cpu = best_cpu(lambda: fit_calibration(down, raw), r)
         pts.append((n, t))
         ref, ratio = "", ""
         if n == 1_000_000:
@@ -278,7 +289,7 @@ def bench_fit(sizes, repeat):
                 ref, ratio = "magcc not installed", "—"
         elif n == 10_000:
             ref, ratio = "a live refit needs 0.1 s", f"{t / 0.1:.2f}× (target ≤ 1)"
-        rows.append((f"default `auto` fit, N={n:.0e}", f"{t:.3f} s", ref, ratio))
+        rows.append((f"default `auto` fit, N={n:.0e}", f"{t:.3f} s (CPU {cpu:.3f} s)", ref, ratio))
     if len(pts) >= 2:
         x = np.log10([p[0] for p in pts])
         y = np.log10([p[1] for p in pts])
