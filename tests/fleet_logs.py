@@ -74,6 +74,9 @@ class LogSpec:
     rate_hz : float
         Their rate, Hz (the flight's turns are slow enough to be quasi-static at 10 Hz and 30 s).
     seed : int
+    cal_slot : int
+        ULog: the ``CAL_MAGn`` slot of the magnetometer's calibration (``CAL_MAGn_ID`` = its device id);
+        the slots before it belong to another device and hold other offsets.
     """
 
     name: str
@@ -98,6 +101,7 @@ class LogSpec:
     rate_hz: float = 10.0
     seed: int = 0
     expect: dict = field(default_factory=dict)
+    cal_slot: int = 0
 
 
 def field_ned(spec: LogSpec) -> np.ndarray:
@@ -184,16 +188,20 @@ def _ulog(spec, path, t, w, u, raw, acc):
         topics.append(("vehicle_gps_position", 0, VGPS,
                        [(int(a), utc0 + int(a - us[0]), int(round(spec.lat * 1e7)), int(round(spec.lon * 1e7)),
                          int(round(spec.alt_m * 1000)), 3) for a in us[::20]]))
-    params = {"CAL_MAG0_ID": MAG_DEV, "CAL_MAG0_ROT": -1, "SENS_BOARD_ROT": 0, "MAV_SYS_ID": int(spec.system_id),
-              "CAL_MAG_COMP_TYP": 0}
+    params = {"SENS_BOARD_ROT": 0, "MAV_SYS_ID": int(spec.system_id), "CAL_MAG_COMP_TYP": 0}
+    for slot in range(spec.cal_slot):            # another magnetometer's calibration (not logged)
+        params.update({f"CAL_MAG{slot}_ID": MAG_DEV + 256 * (slot + 1), f"CAL_MAG{slot}_ROT": 0,
+                       **{f"CAL_MAG{slot}_{a}OFF": 0.3 + 0.1 * j for j, a in enumerate("XYZ")}})
+    c = f"CAL_MAG{spec.cal_slot}_"
+    params.update({c + "ID": MAG_DEV, c + "ROT": -1})
     for name, v in zip(("XOFF", "YOFF", "ZOFF"), off):
-        params["CAL_MAG0_" + name] = float(v)
+        params[c + name] = float(v)
     for name, v in zip(("XSCALE", "YSCALE", "ZSCALE"), np.diag(s)):
-        params["CAL_MAG0_" + name] = float(v)
+        params[c + name] = float(v)
     for name, v in zip(("XODIAG", "YODIAG", "ZODIAG"), (s[0, 1], s[0, 2], s[1, 2])):
-        params["CAL_MAG0_" + name] = float(v)
+        params[c + name] = float(v)
     for name, v in zip(("XCOMP", "YCOMP", "ZCOMP"), comp):
-        params["CAL_MAG0_" + name] = float(v)
+        params[c + name] = float(v)
     write_ulog(path, topics, params, info={"sys_uuid": spec.vehicle})
 
 
@@ -318,7 +326,8 @@ def fleet_specs(count: int = 200, seed: int = 0, n: int = 300) -> list:
                        gps=kind != "no-gps", battery=kind not in ("no-power", "throttle-only"),
                        throttle=kind != "no-power",
                        broken=kind if kind in ("truncated", "garbage", "empty", "header") else None,
-                       n=n, seed=seed * 100000 + i, expect=dict(CLASSES[kind], kind=kind))
+                       n=n, seed=seed * 100000 + i, expect=dict(CLASSES[kind], kind=kind),
+                       cal_slot=1 if v["fmt"] == "ulog" and (i % len(vehicles)) % 4 == 2 else 0)
         specs.append(spec)
     return specs
 

@@ -193,3 +193,18 @@ def test_motor_without_battery_messages_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and log in err and "no battery current" in err and "--motor throttle" in err
     assert not (tmp_path / "c.json").exists()
+
+
+def test_hover_heading_error_known_answers():
+    """asin(|M k u_h| / H) at hover, level; 180 deg once the interference outgrows the horizontal field."""
+    from ecompass.fit.motor import MotorFit
+
+    def fit(k):
+        # Field 0.5 G at 60 deg inclination: H = 0.25 G; hover 20 A.
+        return MotorFit("current", np.array(k, float), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.eye(3),
+                        0.5, 60.0, 100, 0.0, 30.0, 20.0, 1.0, 0.5, "offset")
+
+    assert fit([0.25 * 0.5 / 20, 0.0, 0.01]).heading_error_deg() == pytest.approx(30.0)   # z does not turn it
+    assert fit([0.0, 0.25 * 0.999 / 20, 0.0]).heading_error_deg() == pytest.approx(np.degrees(np.arcsin(0.999)))
+    assert fit([0.0, 0.25 * 1.5 / 20, 0.0]).heading_error_deg() == 180.0
+    assert fit([0.0, 0.0, 0.0]).heading_error_deg() == 0.0

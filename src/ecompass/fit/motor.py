@@ -130,13 +130,16 @@ class MotorFit:
 
         A fixed body-frame vector ``delta`` added to a horizontal field of
         strength ``H`` turns it by at most ``asin(|delta_h| / H)``, where
-        ``delta_h`` is its horizontal part (default ``u``: the hover value).
+        ``delta_h`` is its horizontal part (default ``u``: the hover value);
+        when ``|delta_h| >= H`` the sum points anywhere at some heading: 180 deg.
         """
         u = self.u_hover if u is None else u
         d = self.interference(u)
         h = self.field_strength * np.cos(np.radians(self.inclination_deg))
         dh = float(np.hypot(d[0], d[1]))
-        return float(np.degrees(np.arcsin(min(1.0, dh / h)))) if h > 0 else float("nan")
+        if not h > 0:
+            return float("nan")
+        return 180.0 if dh >= h else float(np.degrees(np.arcsin(dh / h)))
 
     def to_dict(self) -> dict:
         """JSON-ready form for the calibration file (``details.motor``)."""

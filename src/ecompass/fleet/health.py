@@ -158,18 +158,32 @@ def _raw(path: str, fmt: str, inst: int, onboard):
     return onboard, ""
 
 
-def _onboard_offset_mg(fmt: str, params: dict, inst: int):
-    """The onboard hard-iron offsets as logged, mG (ArduPilot's sign turned to ecompass's ``b``)."""
+def _onboard_offset_mg(fmt: str, params: dict, inst: int, device_id: int | None = None):
+    """The onboard hard-iron offsets as logged, mG (ArduPilot's sign turned to ecompass's ``b``), and their names.
+
+    PX4 keeps a calibration in the slot ``n`` whose ``CAL_MAGn_ID`` is the
+    magnetometer's device id (``device_id``, from the log's ``sensor_mag`` or
+    ``vehicle_magnetometer``), which need not be the instance number; without a
+    device id the slot is the instance. ArduPilot's ``COMPASS_OFSn`` follow the
+    compass instance.
+    """
     if fmt == "dataflash":
         n = "" if inst == 0 else str(inst + 1)
         names = [f"COMPASS_OFS{n}_{a}" for a in "XYZ"]
         if all(k in params for k in names):
             return -np.array([params[k] for k in names], float), f"COMPASS_OFS{n}_X/Y/Z"
     if fmt == "ulog":
-        # PX4's slot is the one whose CAL_MAGn_ID is the device; ecompass takes slot = instance.
-        names = [f"CAL_MAG{inst}_{a}OFF" for a in "XYZ"]
+        slot, how = inst, f"slot {inst}: no device id in the log, the instance's"
+        if device_id is not None:
+            # PX4 stores the uint32 device id in an int32 parameter: compare modulo 2^32.
+            slots = sorted(int(k[7:-3]) for k, v in params.items() if k.startswith("CAL_MAG") and k.endswith("_ID")
+                           and k[7:-3].isdigit() and (int(v) & 0xFFFFFFFF) == device_id)
+            if not slots:
+                return None, ""
+            slot, how = slots[0], f"CAL_MAG{slots[0]}_ID = device {device_id}"
+        names = [f"CAL_MAG{slot}_{a}OFF" for a in "XYZ"]
         if all(k in params for k in names):
-            return np.array([params[k] for k in names], float) * 1000.0, f"CAL_MAG{inst}_X/Y/ZOFF"
+            return np.array([params[k] for k in names], float) * 1000.0, f"CAL_MAG{slot}_X/Y/ZOFF, {how}"
     return None, ""
 
 
@@ -251,12 +265,6 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
     else:
         notes.append("no GPS fix with a date in the log: the field is not compared with the World Magnetic Model")
 
-    ofs, ofs_names = _onboard_offset_mg(fmt, tel.params, inst)
-    if ofs is not None:
-        row["onboard_offset_x_mg"], row["onboard_offset_y_mg"], row["onboard_offset_z_mg"] = map(float, ofs)
-        row["onboard_offset_mg"] = float(np.linalg.norm(ofs))
-        check("offset_mg", row["onboard_offset_mg"], f"the onboard offsets ({ofs_names}) are long")
-        check("offset_max_mg", row["onboard_offset_mg"], "the onboard offsets exceed ArduPilot's pre-arm limit")
     row["onboard_motor_comp"] = _onboard_motor(fmt, tel.params)
 
     t = time.perf_counter()
@@ -264,6 +272,16 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
     if why:
         notes.append(why)
         raw = onboard
+    device = onboard.info.get("mag_device_id") or raw.info.get("mag_device_id")
+    ofs, ofs_names = _onboard_offset_mg(fmt, tel.params, inst, device)
+    if ofs is not None:
+        row["onboard_offset_x_mg"], row["onboard_offset_y_mg"], row["onboard_offset_z_mg"] = map(float, ofs)
+        row["onboard_offset_mg"] = float(np.linalg.norm(ofs))
+        check("offset_mg", row["onboard_offset_mg"], f"the onboard offsets ({ofs_names}) are long")
+        check("offset_max_mg", row["onboard_offset_mg"], "the onboard offsets exceed ArduPilot's pre-arm limit")
+        notes.append(f"onboard offsets from {ofs_names}")
+    elif fmt == "ulog" and device is not None:
+        notes.append(f"no onboard offsets: no CAL_MAGn_ID parameter equals the magnetometer's device id {device}")
     rn = normalise(raw)
     clock["read"] += time.perf_counter() - t
     t_cal = time.perf_counter()

@@ -316,6 +316,7 @@ def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = No
         raise UserError(f"{path}: no magnetometer in the ULog (topics with data: {', '.join(names) or 'none'}); "
                         "log sensor_combined, vehicle_magnetometer or sensor_mag")
     d = data[(src, mid)]
+    mag_device, _ = _device_id(d)
     if src in ("sensor_combined",):
         t_us = np.asarray(d["timestamp"], np.int64)
         rel = np.asarray(d["magnetometer_timestamp_relative"], np.int64) \
@@ -398,5 +399,5 @@ def read_ulog(path: str, instance: int | None = None, mag_topic: str | None = No
 
     al = align(t_mag, mag, t_imu, acc, gyro)
     info = {"format_detail": "PX4 ULog", "topics": {"mag": f"{src}[{mid}]", "accel": imu_src},
-            "notes": notes, "warnings": warnings}
+            "mag_device_id": mag_device, "notes": notes, "warnings": warnings}
     return to_recording(path, "ulog", al, CONVENTIONS, info)
