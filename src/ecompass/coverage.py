@@ -62,3 +62,65 @@ def azimuth_coverage_deg(hx: np.ndarray, hy: np.ndarray, bins: int = 72) -> floa
         return 0.0
     hit = np.unique((a / (2 * np.pi) * bins).astype(int) % bins)
     return float(360.0 * hit.size / bins)
+
+
+#: Samples the heading coverage is counted on (evenly thinned beyond this, so every command that
+#: prints it counts the same samples of the same data).
+HEADING_COVERAGE_SAMPLES = 50000
+
+
+def angle_coverage_deg(angles_rad: np.ndarray, bins: int = 72) -> float:
+    """Degrees of a circle (5-degree bins) visited by ``angles_rad``.
+
+    A bin counts when it holds at least 0.1 % of the samples (and at least
+    two), so a few samples swung out by a jolt do not count as coverage.
+    """
+    a = np.mod(angles_rad[np.isfinite(angles_rad)], 2 * np.pi)
+    if a.size == 0:
+        return 0.0
+    counts = np.bincount((a / (2 * np.pi) * bins).astype(int) % bins, minlength=bins)
+    need = max(2, int(np.ceil(0.001 * a.size)))
+    return float(360.0 * np.count_nonzero(counts >= need) / bins)
+
+
+def heading_coverage(down: np.ndarray, fields, static: np.ndarray | None = None) -> tuple[float, str, list]:
+    """The heading coverage every command prints: one definition.
+
+    Degrees of azimuth swept by the tilt-compensated horizontal field
+    (:func:`angle_coverage_deg`, 5-degree bins), on the quasi-static samples
+    (all samples when fewer than 10 are), thinned evenly to at most
+    :data:`HEADING_COVERAGE_SAMPLES`; the largest over ``fields`` (the raw
+    field and the best calibration available: a hard-iron offset larger than
+    the horizontal field hides the turns in the raw readings).
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, body axes, g.
+    fields : list of numpy.ndarray, shape (N, 3)
+        Field estimates (raw, calibrated), Gauss, body axes.
+    static : numpy.ndarray of bool, shape (N,), optional
+        Quasi-static rows.
+
+    Returns
+    -------
+    degrees : float
+    counted : str
+        What was counted, for example ``"6557 quasi-static samples"``.
+    each : list of float
+        The degrees of each field.
+    """
+    from .heading import horizontal_field
+
+    down = np.asarray(down, float)
+    rows = np.arange(len(down))
+    used_static = static is not None and np.count_nonzero(static) >= 10
+    if used_static:
+        rows = rows[np.asarray(static, bool)]
+    counted = f"{len(rows)} quasi-static samples" if used_static else f"all {len(rows)} samples"
+    rows = rows[::max(1, len(rows) // HEADING_COVERAGE_SAMPLES)]
+    each = []
+    for m in fields:
+        h = horizontal_field(down[rows], np.asarray(m, float)[rows])
+        each.append(angle_coverage_deg(np.arctan2(h[:, 1], h[:, 0])))
+    return max(each, default=0.0), counted, each

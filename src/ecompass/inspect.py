@@ -106,6 +106,8 @@ class Inspection:
     notes: list = field(default_factory=list)
     #: Accelerometer axis map the findings hold in (a handedness fix changes it).
     accel_axes: str = "x,y,z"
+    #: What the azimuth coverage counted (``"6557 quasi-static samples"``).
+    azimuth_counted: str = ""
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -143,8 +145,8 @@ class Inspection:
                    f"percentile of all {self.rows} rows); gravity direction varies by up to "
                    f"{t['spread_deg']:.0f} deg")
         out.append(f"coverage: {self.coverage_pct:.0f} % of the 100 equal-area regions of field directions; "
-                   f"azimuth of the horizontal field {self.azimuth_coverage_deg:.0f} of 360 deg (all rows, "
-                   "hard iron removed where found)")
+                   f"azimuth of the horizontal field {self.azimuth_coverage_deg:.0f} of 360 deg "
+                   f"({self.azimuth_counted}, raw or with the hard iron removed where found; as calibrate counts it)")
         for n in self.notes:
             out.append("note: " + n)
         out.append("suggested: " + self.suggested_command)
@@ -541,7 +543,11 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         conv_why += f"; dip angle {dip:+.1f} deg"
     m_cov = m_hand = m_corr
     cov = coverage_pct(m_cov)
-    az = azimuth_coverage_deg(hx, hy)
+    from .coverage import heading_coverage
+    from .fit.static import static_mask
+
+    # The heading coverage as calibrate counts it (one definition: coverage.heading_coverage).
+    az, az_counted, _ = heading_coverage(down, [m_axes, m_corr], static_mask(down, gyro))
     field_why = field_range_reason(field_g, m_units)
     if field_why:
         notes.append(field_why)
@@ -643,7 +649,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         mag_axes_ranking=[{"axes": format_axes(p), "spread_deg": s, "proper": bool(np.linalg.det(p) > 0)}
                           for p, s, _ in pairs[:6]],
         mag_axes_ambiguous=ambiguous, angle_spread_deg=spread_chosen, handedness=hand,
-        frame=frame, frame_reason=frame_why, tilt=tilt, coverage_pct=cov, azimuth_coverage_deg=az,
+        frame=frame, frame_reason=frame_why, tilt=tilt, coverage_pct=cov, azimuth_coverage_deg=az, azimuth_counted=az_counted,
         hard_iron_gauss=None if hard is None else [float(x) for x in hard],
         suggested_command=cmd, options=ropts, notes=notes,
         accel_axes=accel_axes_fix or accel_axes or rec.conventions.get("accel_axes") or "x,y,z")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .apply import apply_calibration
-from .coverage import coverage_pct
+from .coverage import angle_coverage_deg, coverage_pct, heading_coverage  # noqa: F401 (angle_coverage_deg: public here too)
 from .heading import horizontal_field
 
 #: Quasi-static tilts (95th percentile, degrees) below which data count as planar (as the fit's).
@@ -55,20 +55,6 @@ def _spread(a: np.ndarray) -> float:
     if a.size < 2:
         return float("nan")
     return float(np.std(a))
-
-
-def angle_coverage_deg(angles_rad: np.ndarray, bins: int = 72) -> float:
-    """Degrees of a circle (5-degree bins) visited by ``angles_rad``.
-
-    A bin counts when it holds at least 0.1 % of the samples (and at least
-    two), so a few samples swung out by a jolt do not count as coverage.
-    """
-    a = np.mod(angles_rad[np.isfinite(angles_rad)], 2 * np.pi)
-    if a.size == 0:
-        return 0.0
-    counts = np.bincount((a / (2 * np.pi) * bins).astype(int) % bins, minlength=bins)
-    need = max(2, int(np.ceil(0.001 * a.size)))
-    return float(360.0 * np.count_nonzero(counts >= need) / bins)
 
 
 def rotation_coverage(down: np.ndarray, mag_cal: np.ndarray, static: np.ndarray | None = None,
@@ -175,6 +161,8 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
     from .fit.static import static_mask
 
     qs = static_mask(down, gyro) if static is None else static
+    # The heading coverage every command prints (one definition, on all the samples).
+    vertical = heading_coverage(down, [mag, apply_calibration(mag, res.offset, res.matrix)], qs)
     # Coverage and dip statistics do not need every sample of a long log.
     step = max(1, len(mag) // DIAGNOSTIC_SAMPLES)
     down, mag, qs = down[::step], mag[::step], qs[::step]
@@ -184,6 +172,7 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
     dip_a = dip_angles_deg(down[qs], cal[qs]) if qs.any() else np.zeros(0)
     level = det.get("level_rotation")
     rot = rotation_coverage(down, cal, qs, None if level is None else np.asarray(level))
+    rot["vertical"], rot["counted"], rot["vertical_each"] = vertical
     cov_pct = coverage_pct(cal)
     sd_b, sd_m = _parameter_sigma(res, None if priors is None else priors.field_g)
     e0 = det.get("heading_error_level_deg")
@@ -230,8 +219,11 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
             add("planar", f"planar data: tilts within {tilt95:.0f} deg of level (95th percentile of {counted}); "
                           "the 2d model is right near level only", "info")
         if rot["vertical"] < FULL_TURN_DEG:
+            raw, calibrated = rot["vertical_each"]
+            both = (f"{raw:.0f} deg raw, {calibrated:.0f} deg with this calibration, whose own centre can widen "
+                    "the arc; " if abs(raw - calibrated) >= 10 else "")
             add("coverage", f"coverage: incomplete azimuth coverage: the heading turned through "
-                            f"{rot['vertical']:.0f} of 360 deg (azimuth of the calibrated horizontal field, "
+                            f"{rot['vertical']:.0f} of 360 deg (azimuth of the horizontal field, {both}"
                             f"{rot.get('counted', 'quasi-static samples')}): {MOTION['vertical']}")
         zmode = det.get("z_offset")
         zs = det.get("z_heading_deg_per_0.01G_at_30deg")
@@ -382,20 +374,19 @@ def refusal_reasons(down: np.ndarray, mag: np.ndarray, static: np.ndarray, plana
     Coverage is measured on the best calibration available (the failed fit,
     or the raw field when there is none).
     """
-    step = max(1, len(mag) // DIAGNOSTIC_SAMPLES)
-    down, mag, static = down[::step], mag[::step], static[::step]
-    cal = mag
+    fields = [mag]
     if fit is not None:
         from .fit.geometric import unpack
 
         b, m, _ = unpack(fit.p, fit.spec)
-        cal = apply_calibration(mag, b, m)
-    rot = rotation_coverage(down, cal, static)
-    # The raw heading coverage is a lower bound when a hard-iron offset exceeds the
-    # horizontal field; take the larger of raw and fitted.
-    if fit is not None:
-        raw = rotation_coverage(down, mag, static)
-        rot["vertical"] = max(rot["vertical"], raw["vertical"])
+        fields.append(apply_calibration(mag, b, m))
+    # The raw heading coverage is a lower bound when a hard-iron offset exceeds the horizontal
+    # field: the larger of raw and fitted, as every command prints it.
+    vertical = heading_coverage(down, fields, static)
+    step = max(1, len(mag) // DIAGNOSTIC_SAMPLES)
+    down, static = down[::step], static[::step]
+    rot = rotation_coverage(down, fields[-1][::step], static)
+    rot["vertical"], rot["counted"] = vertical[:2]
     out = []
     if planar:
         n_static = int(np.count_nonzero(static))

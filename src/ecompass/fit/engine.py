@@ -7,8 +7,7 @@ import numpy as np
 from ..apply import apply_calibration
 from ..blas import one_blas_thread
 from ..errors import UserError
-from ..heading import horizontal_field
-from ..quality import angle_coverage_deg
+from ..coverage import heading_coverage
 from . import choice, select
 from .ellipsoid import CHUNK
 from .fit2d import _fit_2d
@@ -154,13 +153,11 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         e0, e30 = select.heading_uncertainty(fit)
         table["2d"] = (e0, e30, e0 <= select.DETERMINED_DEG)
         b2, m2, _ = unpack(fit.p, fit.spec)
-        h = horizontal_field(prob.down[prob.use_dip] if prob.use_dip.any() else prob.down,
-                             apply_calibration(prob.mag[prob.use_dip] if prob.use_dip.any() else prob.mag, b2, m2))
-        az = angle_coverage_deg(np.arctan2(h[:, 1], h[:, 0]))
+        az, counted, _ = heading_coverage(down, [mag, apply_calibration(mag, b2, m2)], qs)
         if az < MIN_AZIMUTH_DEG:
             refusal.append(f"coverage: a 2-D calibration needs the heading to turn through at least "
                            f"{MIN_AZIMUTH_DEG:.0f} deg (a full circle for a good one); these data turn through "
-                           f"{az:.0f} deg")
+                           f"{az:.0f} deg (azimuth of the horizontal field, {counted})")
         elif e0 > select.DETERMINED_DEG:
             refusal.append(f"coverage: not even the 2d model is determined (the parameter uncertainty "
                            f"leaves {e0:.1f} deg of heading error at level)")
