@@ -65,9 +65,9 @@ def test_mpu9250_like_file(tmp_path, broad, capsys):
     assert ranking[0]["axes"] == "y,x,-z" and ranking[1]["spread_deg"] > 3 * ranking[0]["spread_deg"]
     assert out["handedness"]["checked"] and out["handedness"]["ok"]
     assert out["rates_hz"]["mag"] == pytest.approx(285.714 / STEP, rel=1e-3)
-    # The heading coverage as calibrate counts it: quasi-static samples (BROAD 01 turns through about 260 deg
-    # while still; all rows, moving ones included, swept 360).
-    assert out["coverage_pct"] > 60 and 240 <= out["azimuth_coverage_deg"] < 360
+    # The heading coverage as calibrate counts it: quasi-static samples, here with the file's gyro (140 deg;
+    # all rows, moving ones included, swept 360); tests/test_coverage_numbers.py checks the two agree.
+    assert out["coverage_pct"] > 60 and 90 <= out["azimuth_coverage_deg"] < 360
     assert 0.40 < out["field_strength_gauss"] < 0.47
     assert out["dip_deg"] == pytest.approx(70, abs=3)
 

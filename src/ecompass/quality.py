@@ -384,8 +384,8 @@ def refusal_reasons(down: np.ndarray, mag: np.ndarray, static: np.ndarray, plana
     # field: the larger of raw and fitted, as every command prints it.
     vertical = heading_coverage(down, fields, static)
     step = max(1, len(mag) // DIAGNOSTIC_SAMPLES)
-    down, static = down[::step], static[::step]
-    rot = rotation_coverage(down, fields[-1][::step], static)
+    down, static, cal = down[::step], static[::step], fields[-1][::step]
+    rot = rotation_coverage(down, cal, static)
     rot["vertical"], rot["counted"] = vertical[:2]
     out = []
     if planar:
