@@ -206,8 +206,9 @@ class _Refused(Exception):
 
 
 #: Files smaller than this are parsed by pyarrow even where polars is installed: importing polars
-#: costs more (0.2-0.5 s) than it saves on them (the two parse a 56 MB file within 0.02 s of each other).
-POLARS_MIN_BYTES = 1 << 28
+#: costs more (0.2-0.5 s) than it saves on them (on a 68 MB file polars' blocks took 1.48 s against
+#: pyarrow's 1.82 s, under load: about the break-even).
+POLARS_MIN_BYTES = 1 << 26
 
 
 def engine(file_bytes: int | None = None) -> str:
