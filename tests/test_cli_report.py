@@ -76,3 +76,28 @@ def test_refused_calibration_report_has_the_reasons(tmp_path, capsys):
     assert reasons and all(r.replace("'", "&#x27;") in html for r in reasons)
     assert "calibration refused" in html
     assert list(_figures(html)) == ["sphere", "magnitude"]
+
+
+def test_report_keeps_an_existing_default_page_unless_told(tmp_path, capsys):
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", demo_path(), *DEMO, "-o", str(cal)]) == 0
+    page = tmp_path / "cal.html"
+    page.write_text("my own notes")
+    capsys.readouterr()
+    assert main(["report", str(cal)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "cal.html exists" in err and "--force" in err and "-o" in err
+    assert page.read_text() == "my own notes"
+    assert main(["report", str(cal), "--force"]) == 0
+    assert "ecompass-figures" in page.read_text()
+    assert main(["report", str(cal), "-o", str(page)]) == 0        # a name typed by the user is written
+
+
+def test_report_with_data_of_a_forward_calibration(tmp_path, capsys):
+    """The recorded maps carry the calibration's --forward: the report applies it once, not twice."""
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", demo_path(), *DEMO, "--forward", "z", "-o", str(cal)]) == 0
+    capsys.readouterr()
+    assert main(["report", str(cal), demo_path(), "-o", str(tmp_path / "r.html")]) == 0
+    err = capsys.readouterr().err
+    assert "axis maps x,y,z / x,y,z become z,y,-x / z,y,-x" in err

@@ -4,6 +4,8 @@ from __future__ import annotations
 import os
 
 from ..atomic import check_output
+from ..conventions import board_axes
+from ..errors import UserError
 from . import lazy
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
@@ -21,6 +23,8 @@ def register(sub) -> None:
     p.add_argument("file", nargs="?", help="data file the calibration was made from (or any recording)")
     p.add_argument("-o", "--output", metavar="REPORT.html",
                    help="HTML file to write (default: CAL.json with .html in place of .json)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing default report (CAL.html); without it, an existing one is kept")
     p.add_argument("--plot", metavar="DIR", help="also write the figures as PNG files into DIR")
     p.add_argument("--inclination", type=float, metavar="DEG",
                    help="expected inclination at the site, degrees, positive down (drawn on the dip figures)")
@@ -32,6 +36,10 @@ def register(sub) -> None:
 def run(args) -> int:
     cal = calfile.load(args.calibration)
     out = args.output or os.path.splitext(args.calibration)[0] + ".html"
+    if not args.output and not args.force and os.path.lexists(out):
+        # A name the user did not type is never written over silently.
+        raise UserError(f"{out} exists (the default report name for {args.calibration}); give -o REPORT.html "
+                        "for another file, or --force to replace it")
     check_output(out, inputs=(args.calibration, args.file))
     site = site_from_args(args)
     incl = args.inclination if args.inclination is not None else (site.inclination_deg if site else None)
@@ -41,9 +49,13 @@ def run(args) -> int:
         lines = report_pages.calibration_file_outputs(cal, args.calibration, text, out, args.plot)
     else:
         opts = input_options(args)
-        for k, v in cal.conventions.to_dict().items():
+        cc = cal.conventions
+        for k, v in cc.to_dict().items():
             if opts.get(k) is None:
-                opts[k] = v
+                # The recorded maps have the calibration's --forward composed in; normalise composes it again.
+                opts[k] = board_axes(v, cc.forward) if k in ("accel_axes", "mag_axes") else v
+        if opts.get("forward") is None:
+            opts["forward"] = cc.forward
         norm, _ = pipeline.load_normalised(args.file, **opts)
         for m in norm.messages:
             say("note: " + m)
