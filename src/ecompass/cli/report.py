@@ -4,7 +4,6 @@ from __future__ import annotations
 import os
 
 from ..atomic import check_output
-from ..conventions import board_axes
 from ..errors import UserError
 from . import lazy
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
@@ -49,6 +48,8 @@ def run(args) -> int:
         lines = report_pages.calibration_file_outputs(cal, args.calibration, text, out, args.plot)
     else:
         opts = input_options(args)
+        from ..conventions import board_axes       # numpy: not at start-up (ecompass --help)
+
         cc = cal.conventions
         for k, v in cc.to_dict().items():
             if opts.get(k) is None:
