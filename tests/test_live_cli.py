@@ -52,3 +52,14 @@ def test_until_needs_an_output(capsys):
     assert main(["live", "-", "--until", "good"]) == 2
     err = capsys.readouterr().err
     assert "--until" in err and len(err.strip().splitlines()) == 1
+
+
+def test_live_takes_forward_into_the_calibration(tmp_path):
+    """``--forward`` is not accepted and then ignored: the live calibration records it."""
+    src = shared("broad/01_undisturbed_slow_rotation_A.csv")
+    out = tmp_path / "cal.json"
+    r = subprocess.run(ECOMPASS + ["live", f"replay:{src}@0", "--forward", "z", "-o", str(out), "--no-terminal"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    conv = json.loads(out.read_text())["conventions"]
+    assert conv["forward"] == "z" and conv["mag_axes"] == "z,y,-x"

@@ -21,7 +21,7 @@ REDRAW_HZ = 20
 
 def build_session(args, input_opts: dict) -> Session:
     conv = {k: v for k, v in input_opts.items()
-            if k in ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame")}
+            if k in ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame", "forward")}
     read_opts = {k: v for k, v in input_opts.items() if k in ("instance", "imu_topic", "mag_topic", "raw_mag")}
     serial = {"bytesize": args.bytesize, "parity": args.parity, "stopbits": args.stopbits, "rtscts": args.rtscts}
     if args.buffer < 30:
