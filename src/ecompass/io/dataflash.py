@@ -112,6 +112,23 @@ def _open(path: str):
     return reader, binary, "".join(printed)
 
 
+@contextlib.contextmanager
+def _decoding(path: str, reader):
+    """Close ``reader`` however decoding ends; pymavlink's own failures become one line."""
+    try:
+        yield
+    except UserError:
+        raise
+    except Exception as e:  # pymavlink raises bare Exceptions, struct and mmap errors on bad files
+        raise UserError(f"{path}: cannot decode the DataFlash messages ({_first_line(e)}); "
+                        "the log is truncated or corrupt") from None
+    finally:
+        try:
+            reader.close()
+        except Exception:
+            pass
+
+
 def _dtype(fmt):
     fields = []
     for name, ch in zip(fmt.columns, fmt.format):
@@ -242,7 +259,7 @@ def read_dataflash(path: str, instance: int | None = None, raw_mag: bool = False
     if bad:
         notes.append(f"the log holds corrupt bytes ({len(bad)} notices from pymavlink, first: {bad[0]}); "
                      "messages after an unknown type are lost")
-    try:
+    with _decoding(path, reader):
         with _quiet([]):
             mag_all = table(reader, "MAG")
             if mag_all is not None and "I" in mag_all:
@@ -275,16 +292,6 @@ def read_dataflash(path: str, instance: int | None = None, raw_mag: bool = False
                                        for k, v in gyr_tab.items()}
                         break
             params = _params(table(reader, "PARM"))
-    except UserError:
-        raise
-    except Exception as e:
-        raise UserError(f"{path}: cannot decode the DataFlash messages ({_first_line(e)}); "
-                        "the log is truncated or corrupt") from None
-    finally:
-        try:
-            reader.close()
-        except Exception:
-            pass
 
     if mag_tab is None or len(next(iter(mag_tab.values()), [])) == 0:
         if mag_all is None and "MAG" not in reader.name_to_id:

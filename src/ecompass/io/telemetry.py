@@ -196,26 +196,17 @@ def _ulog(path: str) -> Telemetry:
 # ---------------------------------------------------------------- DataFlash
 
 def _dataflash(path: str) -> Telemetry:
-    from .dataflash import _first_line, _open, _params, _quiet, _table_binary, _table_text
+    from .dataflash import _decoding, _open, _params, _quiet, _table_binary, _table_text
 
     reader, binary, _ = _open(path)
     table = _table_binary if binary else _table_text
-    try:
-        with _quiet([]):
-            gps = table(reader, "GPS")
-            bat = table(reader, "BAT")
-            curr = None if bat is not None else table(reader, "CURR")
-            ctun = table(reader, "CTUN")
-            rcou = table(reader, "RCOU") if ctun is None or "ThO" not in ctun else None
-            params = _params(table(reader, "PARM"))
-    except Exception as e:
-        raise UserError(f"{path}: cannot decode the DataFlash messages ({_first_line(e)}); "
-                        "the log is truncated or corrupt") from None
-    finally:
-        try:
-            reader.close()
-        except Exception:
-            pass
+    with _decoding(path, reader), _quiet([]):
+        gps = table(reader, "GPS")
+        bat = table(reader, "BAT")
+        curr = None if bat is not None else table(reader, "CURR")
+        ctun = table(reader, "CTUN")
+        rcou = table(reader, "RCOU") if ctun is None or "ThO" not in ctun else None
+        params = _params(table(reader, "PARM"))
     tel = Telemetry(params=params)
     if "SYSID_THISMAV" in params:
         tel.system_id = int(params["SYSID_THISMAV"])
