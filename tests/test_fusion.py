@@ -121,6 +121,21 @@ def test_units_axes_and_offset_detection_on_broad():
         resolve_gyro(norm.t, norm.down, norm.mag, g[:, [1, 0, 2]] * [1, 1, -1], axes_map="x,y,z")
 
 
+
+def test_given_gyro_units_that_disagree_with_the_data_are_refused():
+    from ecompass.gyro_conventions import resolve_gyro
+    from ecompass.errors import UserError
+
+    base, _, _ = _broad("01_undisturbed_slow_rotation_A")
+    norm, _ = pipeline.load_normalised(base + ".csv")
+    g = np.loadtxt(base + "_gyr.csv", delimiter=",", skiprows=1)[:, 1:]     # rad/s
+    with pytest.raises(UserError, match="--gyro-units deg/s disagrees.*give --gyro-units rad/s"):
+        resolve_gyro(norm.t, norm.down, norm.mag, g, units="deg/s")
+    with pytest.raises(UserError, match="--gyro-units rad/s disagrees.*give --gyro-units deg/s"):
+        resolve_gyro(norm.t, norm.down, norm.mag, np.degrees(g), units="rad/s")
+    _, info = resolve_gyro(norm.t, norm.down, norm.mag, g, units="rad/s")
+    assert info.units == "rad/s"
+
 def test_no_gyro_says_share_not_quasi_static():
     rng = np.random.default_rng(0)
     from ecompass.normalise import normalise

@@ -234,8 +234,11 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
         info.units = units
         if enough and abs(np.log(info.scale_observed / UNITS[units])) > np.log(3.0):
             other = min(UNITS, key=lambda u: abs(np.log(info.scale_observed / UNITS[u])))
-            info.messages.append(f"warning: --gyro-units {units} disagrees with the data: the rotation seen by "
-                                 f"the accelerometer and magnetometer fits {other}")
+            # A factor of 3 or more is never noise over MIN_WINDOWS windows; fusing it would turn the
+            # heading with a wrong rate, so the disagreement is refused, not flagged.
+            raise UserError(f"--gyro-units {units} disagrees with the data: the integrated rate has to be scaled "
+                            f"by {info.scale_observed:.4g} to match the accelerometer/magnetometer rotation over "
+                            f"{m} windows, which fits {other}; give --gyro-units {other} (or leave it out to detect)")
     k = UNITS[info.units]
     g = gyro * k
 
