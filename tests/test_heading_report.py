@@ -82,6 +82,18 @@ def test_heading_report_on_the_demo(tmp_path, capsys):
     assert "add --report" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("spec", ["nope", "{tmp}/truth.csv:missing", "{tmp}/notruth.csv"])
+def test_a_bad_reference_is_refused_before_any_work(tmp_path, capsys, spec):
+    (tmp_path / "truth.csv").write_text("t,heading_x_deg\n0,1\n1,2\n")
+    (tmp_path / "notruth.csv").write_text("t,yaw\n0,1\n")
+    spec = spec.format(tmp=tmp_path)
+    out, page = tmp_path / "h.csv", tmp_path / "h.html"
+    assert main(["heading", demo_path(), *DEMO, "-o", str(out), "--reference", spec, "--report", str(page)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and f"--reference {spec}" in err and "Traceback" not in err
+    assert not out.exists() and not page.exists()       # nothing written: refused before the headings
+
+
 def test_disturbed_spans_on_broad_32_cover_the_magnet():
     path = shared("broad/32_disturbed_attached_magnet_1cm.csv")
     norm, _ = pipeline.load_normalised(path)

@@ -97,8 +97,51 @@ def circular_interp(t_new: np.ndarray, t: np.ndarray, deg: np.ndarray) -> np.nda
     return out
 
 
-def load_reference(spec: str, data_path: str, t: np.ndarray) -> Reference:
-    """The reference heading for the data's rows (see the module docstring for SPEC)."""
+@dataclass
+class ReferenceSource:
+    """A checked ``--reference`` SPEC: where the reference heading comes from.
+
+    Attributes
+    ----------
+    spec : str
+        The SPEC as given.
+    path : str
+        The file read (the data file itself for a column of it).
+    column : str
+        The heading column, degrees.
+    in_data : bool
+        A column of the data file, row for row (else a file with a ``t`` column).
+    t, deg : numpy.ndarray or None
+        The reference file's times (s) and headings (degrees), read when checked.
+    """
+
+    spec: str
+    path: str
+    column: str
+    in_data: bool
+    t: np.ndarray | None = None
+    deg: np.ndarray | None = None
+
+
+def check_reference(spec: str, data_path: str) -> ReferenceSource:
+    """Check a ``--reference`` SPEC before any work (see the module docstring for SPEC).
+
+    A reference file is read here (it is small: one heading per row of the
+    truth); a column of the data file is only looked up in its header, and
+    read with the data's rows by :func:`load_reference`.
+
+    Parameters
+    ----------
+    spec : str
+        ``COLUMN``, ``FILE`` or ``FILE:COLUMN``.
+    data_path : str
+        The data file.
+
+    Raises
+    ------
+    ecompass.errors.UserError
+        One line naming the option, the file and the column.
+    """
     option = f"--reference {spec}"
     path, col = spec, None
     if not os.path.exists(spec) and ":" in spec and os.path.exists(spec.rsplit(":", 1)[0]):
@@ -109,11 +152,7 @@ def load_reference(spec: str, data_path: str, t: np.ndarray) -> Reference:
         if spec not in names:
             raise UserError(f"{option}: not a file, and {data_path} has no column {spec!r} (its columns: "
                             f"{', '.join(names[:20])}); give a column of the data file or FILE[:COLUMN]")
-        v = _read_columns(data_path, [spec], option)[spec]
-        if len(v) != len(t):
-            raise UserError(f"{option}: {data_path} column {spec!r} has {len(v)} values for {len(t)} rows read; "
-                            "give the reference as a file with a t column instead")
-        return Reference(np.where(np.isfinite(v), v % 360.0, np.nan), f"{data_path}:{spec}")
+        return ReferenceSource(spec, data_path, spec, True)
     names = _header(path, option)
     if col is None:
         col = next((c for c in HEADING_COLUMNS if c in names), None)
@@ -124,4 +163,27 @@ def load_reference(spec: str, data_path: str, t: np.ndarray) -> Reference:
         missing = col if col not in names else "t"
         raise UserError(f"{option}: {path} has no column {missing!r} (its columns: {', '.join(names[:20])})")
     d = _read_columns(path, ["t", col], option)
-    return Reference(circular_interp(np.asarray(t, float), d["t"], d[col]), f"{path}:{col}")
+    return ReferenceSource(spec, path, col, False, d["t"], d[col])
+
+
+def load_reference(spec, data_path: str, t: np.ndarray) -> Reference:
+    """The reference heading for the data's rows.
+
+    Parameters
+    ----------
+    spec : str or ReferenceSource
+        The SPEC (checked here) or the result of :func:`check_reference`.
+    data_path : str
+        The data file.
+    t : numpy.ndarray, shape (N,)
+        The data's times, seconds.
+    """
+    src = spec if isinstance(spec, ReferenceSource) else check_reference(spec, data_path)
+    if src.in_data:
+        option = f"--reference {src.spec}"
+        v = _read_columns(src.path, [src.column], option)[src.column]
+        if len(v) != len(t):
+            raise UserError(f"{option}: {src.path} column {src.column!r} has {len(v)} values for {len(t)} rows "
+                            "read; give the reference as a file with a t column instead")
+        return Reference(np.where(np.isfinite(v), v % 360.0, np.nan), f"{src.path}:{src.column}")
+    return Reference(circular_interp(np.asarray(t, float), src.t, src.deg), f"{src.path}:{src.column}")

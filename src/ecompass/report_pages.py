@@ -168,8 +168,8 @@ def heading_report(path: str, cal, cal_path, options: dict, inclination_deg=None
         Convention and reader options, as for :func:`ecompass.pipeline.load_normalised`.
     inclination_deg : float, optional
         Degrees, positive down.
-    reference : str, optional
-        ``--reference`` SPEC (:mod:`ecompass.reference`).
+    reference : str or ecompass.reference.ReferenceSource, optional
+        ``--reference`` SPEC (:mod:`ecompass.reference`), or the SPEC already checked.
     html_path, png_dir : str, optional
     inputs : tuple of str
     result, norm : optional

@@ -7,8 +7,8 @@ from ..names import FUSION_CHOICES
 from . import lazy
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
-calfile, heading_run, pipeline, report_pages, wmm = (
-    lazy.module(f"ecompass.{m}") for m in ("calfile", "heading_run", "pipeline", "report_pages", "wmm"))
+calfile, heading_run, pipeline, reference, report_pages, wmm = (
+    lazy.module(f"ecompass.{m}") for m in ("calfile", "heading_run", "pipeline", "reference", "report_pages", "wmm"))
 stream_heading = lazy.function("ecompass.stream", "stream_heading")
 stream_writer = lazy.function("ecompass.write_columns", "stream_writer")
 
@@ -64,6 +64,8 @@ def run(args) -> int:
     if args.reference and not (args.report or args.plot):
         raise UserError(f"--reference {args.reference}: the reference is drawn in the report; add --report "
                         "REPORT.html or --plot DIR")
+    # A bad SPEC is found now, not after the headings are written.
+    ref = reference.check_reference(args.reference, args.file) if args.reference else None
     cal = calfile.load(args.cal) if args.cal else None
     opts = input_options(args)
     site = site_from_args(args)
@@ -86,7 +88,7 @@ def run(args) -> int:
         say(f"{res.rows} rows, {res.unusable} unusable (NaN)" +
             ("" if args.output == "-" else f"; wrote {args.output}"))
     if args.report or args.plot:
-        for line in report_pages.heading_report(args.file, cal, args.cal, opts, incl, args.reference, args.report,
+        for line in report_pages.heading_report(args.file, cal, args.cal, opts, incl, ref, args.report,
                                                 args.plot, inputs=(args.file, args.cal, args.output),
                                                 result=run, norm=fused_norm, lines=lines):
             say(line)
