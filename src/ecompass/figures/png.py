@@ -128,10 +128,38 @@ def render(fig: Figure):
         if labels:
             uniq = dict(zip(labels, handles))
             ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="best", markerscale=3)
-    cap = "\n".join(textwrap.wrap(fig.caption, width=int(110 * n)))
-    mf.get_layout_engine().set(rect=(0, 0.08, 1, 0.92))
-    mf.text(0.5, 0.01, cap, ha="center", va="bottom", fontsize=8, color="#333333")
+    _caption(mf, fig.caption)
     return mf
+
+
+#: Fraction of the figure's width the caption may fill, and its font size (points).
+CAPTION_WIDTH = 0.96
+CAPTION_FONT = 8
+
+
+def _caption(mf, text: str) -> None:
+    """Put ``text`` under the panels, wrapped so that its drawn extent fits the figure's width.
+
+    Characters per line are only a guess at the width (letters differ), so
+    the caption is measured with the renderer and wrapped narrower until it
+    fits; the panels are then laid out above the height it takes.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if mf.canvas is None or not hasattr(mf.canvas, "get_renderer"):
+        FigureCanvasAgg(mf)
+    renderer = mf.canvas.get_renderer()
+    fig_w, fig_h = mf.bbox.width, mf.bbox.height
+    t = mf.text(0.5, 0.01, "", ha="center", va="bottom", fontsize=CAPTION_FONT, color="#333333")
+    width = max(20, int(len(text)) + 1)
+    while True:
+        t.set_text("\n".join(textwrap.wrap(text, width=width)) if text else "")
+        box = t.get_window_extent(renderer)
+        if box.width <= CAPTION_WIDTH * fig_w or width <= 20:
+            break
+        width = max(20, int(width * CAPTION_WIDTH * fig_w / box.width) - 1)
+    bottom = min(0.4, (box.height + 0.02 * fig_h) / fig_h + 0.02)
+    mf.get_layout_engine().set(rect=(0, bottom, 1, 1 - bottom))
 
 
 def save(fig: Figure, path: str, dpi: int = DPI) -> str:
