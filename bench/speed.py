@@ -13,7 +13,9 @@ Rows (N = samples or rows):
 * the heading CSV writer against polars ``write_csv`` at the same 4 decimals
   (time ratio <= 1.2), and the Parquet writer;
 * ``ecompass heading`` end to end (a fresh process, 10^6 rows) against the
-  fastest read (pandas, polars, pyarrow) plus the fastest write (<= 2);
+  fastest read (pandas, polars, pyarrow) plus the fastest write (ecompass's
+  writer, polars) of the same data, the command's nine output columns
+  (<= 2); and, as the table had it before, of four heading columns;
 * start-up: ``ecompass --help`` and ``ecompass inspect`` on a small file
   (<= 0.15 s) beside ``python -c "import numpy"``;
 * the default ``auto`` fit at each N, its growth as a log-log slope, and
@@ -227,30 +229,44 @@ def fastest_read(path: str, repeat: int):
     return times
 
 
+def output_columns(path: str) -> dict:
+    """The columns of a CSV that ``ecompass heading`` wrote, as float64 arrays."""
+    import pyarrow.csv as pc
+
+    t = pc.read_csv(path)
+    return {name: np.asarray(t.column(name).to_numpy(), float) for name in t.column_names}
+
+
 def bench_end_to_end(repeat, tmp, n=1_000_000):
     exe = [sys.executable, "-m", "ecompass"]
     path = os.path.join(tmp, "in.csv")
     write_input_csv(path, n)
     reads = fastest_read(path, repeat)
-    cols = heading_columns(n)
-    try:
-        import polars as pl
-        df = pl.DataFrame(cols)
-        t_w = best(lambda: df.write_csv(os.path.join(tmp, "p.csv"), float_precision=4), repeat)
-        wname = "polars write_csv"
-    except ImportError:
-        from ecompass.write_columns import write_table
-        t_w = best(lambda: write_table(os.path.join(tmp, "p.csv"), cols), repeat)
-        wname = "ecompass writer"
-    from ecompass.write_columns import write_table
-    t_w = min(t_w, best(lambda: write_table(os.path.join(tmp, "p.csv"), cols), repeat))
     rname, t_r = min(reads.items(), key=lambda kv: kv[1]) if reads else ("none", float("nan"))
     out = os.path.join(tmp, "h.csv")
     cmd = exe + ["heading", path, "--accel-convention", "specific-force", "--mag-units", "gauss", "-o", out]
     t_e = best(lambda: run(cmd), repeat)
-    rows = [(f"`ecompass heading`, {n:.0e} rows (process)", f"{t_e:.2f} s",
-             f"fastest read ({rname}) {t_r:.2f} s + fastest write {t_w:.2f} s = {t_r + t_w:.2f} s",
-             f"{t_e / (t_r + t_w):.2f}× (target ≤ 2)")]
+    from ecompass.write_columns import write_table
+
+    rows = []
+    # The write of the same data: the command's own output columns (all nine), and, as before
+    # this reference was made the same data, four heading columns.
+    for what, cols, prec in (("its 9 output columns", output_columns(out), {"mag_disturbed": 0}),
+                             ("4 heading columns", heading_columns(n), None)):
+        writes = {"ecompass writer": best(lambda: write_table(os.path.join(tmp, "p.csv"), cols, prec), repeat)}
+        try:
+            import polars as pl
+            df = pl.DataFrame(cols)
+            writes["polars write_csv"] = best(lambda: df.write_csv(os.path.join(tmp, "p.csv"),
+                                                                   float_precision=4), repeat)
+        except ImportError:
+            pass
+        wname, t_w = min(writes.items(), key=lambda kv: kv[1])
+        lib = {k: v for k, v in writes.items() if k != "ecompass writer"}
+        lib_note = "".join(f"; with {k} {v:.2f} s: {t_e / (t_r + v):.2f}×" for k, v in lib.items())
+        rows.append((f"`ecompass heading`, {n:.0e} rows (process), against a write of {what}", f"{t_e:.2f} s",
+                     f"fastest read ({rname}) {t_r:.2f} s + fastest write ({wname}) {t_w:.2f} s = "
+                     f"{t_r + t_w:.2f} s", f"{t_e / (t_r + t_w):.2f}× (target ≤ 2){lib_note}"))
     if reads:
         from ecompass import io
         t_io = best(lambda: io.read(path), repeat)

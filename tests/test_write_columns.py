@@ -74,3 +74,43 @@ def test_streamed_write_is_atomic(tmp_path):
     assert target.read_text() == "old\n" and not list(tmp_path.glob(".*.tmp"))
     wc.write_table(str(target), {"t": np.array([1.0]), "h": np.array([np.nan])})
     assert target.read_text() == "t,h\n1.000000,nan\n"
+
+
+def _block_text(cols: dict, prec: dict, compiled: bool) -> str:
+    names = list(cols)
+    dec = wc.decimals_for(names, prec)
+    return wc.format_csv_block([np.asarray(cols[k], float) for k in names], dec, compiled=compiled).decode()
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("p", [0, 1, 4, 6, 9, 17])
+def test_edge_values_both_writers(p, compiled):
+    # The compiled kernel (c/host/fixed_text.c) and the numpy code each give printf's text.
+    cols = {"a": EDGE, "b": EDGE[::-1], "c": np.concatenate([EDGE[:-3], [99999999.5, 100000000.4, 4.5e15]])}
+    prec = dict.fromkeys(cols, p)
+    assert _block_text(cols, prec, compiled) == savetxt_text(cols, prec).split("\n", 1)[1]
+
+
+def test_compiled_writer_is_used_where_built():
+    from ecompass import compiled
+
+    if compiled.columns() is None:
+        pytest.skip("compiled kernels not built (no C compiler at install)")
+    x = np.array([1.5, -0.0, np.nan, -np.inf, 359.99995])
+    assert wc._compiled_block([x, x], [4, 0]) == b"1.5000,2\n-0.0000,-0\nnan,nan\n-inf,-inf\n360.0000,360\n"
+    # |x| 10^p at 2^52 or more: the kernel declines and the numpy code (then printf) writes the block.
+    assert wc._compiled_block([np.array([2.0 ** 52])], [0]) is None
+    assert wc._compiled_block([x], [18]) is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(arrays(float, st.integers(1, 40), elements=st.floats(allow_nan=True, allow_infinity=True)),
+       st.integers(0, 17), st.integers(-12, 12))
+def test_compiled_and_numpy_writers_agree(x, p, e):
+    # Any double at any scale, and values on half-way points of the chosen decimals.
+    with np.errstate(all="ignore"):
+        x = np.concatenate([x, np.round(x * 10.0 ** e) / 10.0 ** e, (np.floor(x * 10.0 ** p) + 0.5) / 10.0 ** p])
+    cols = {"v": x, "w": x[::-1]}
+    prec = {"v": p, "w": min(p + 1, 17)}
+    assert _block_text(cols, prec, True) == _block_text(cols, prec, False) == \
+        savetxt_text(cols, prec).split("\n", 1)[1]

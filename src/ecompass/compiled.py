@@ -1,4 +1,4 @@
-"""The compiled column kernels (``c/host/columns.c``), loaded with ctypes.
+"""The compiled column kernels (``c/host/columns.c``, ``c/host/fixed_text.c``), loaded with ctypes.
 
 They are built at install into the package as the file ``_columns`` plus the
 interpreter's extension suffix (``setup.py``; a plain C library, not a Python
@@ -24,6 +24,7 @@ _SIGNATURES = {
     "ecompass_heading_finish": [_N, _D, _P],
     "ecompass_attitude_finish": [_N, _D, _P, _P, _P],
     "ecompass_triad_quaternion": [_N, _P, _S, _P, _S, ctypes.c_int, _P],
+    "ecompass_fixed_csv": ([_N, _N, _P, _P, _P], _S),
 }
 
 _lib: ctypes.CDLL | None | bool = False
@@ -47,10 +48,11 @@ def _load() -> ctypes.CDLL | None:
         return None
     try:
         lib = ctypes.CDLL(str(path))
-        for name, argtypes in _SIGNATURES.items():
+        for name, sig in _SIGNATURES.items():
+            argtypes, restype = sig if isinstance(sig, tuple) else (sig, None)
             fn = getattr(lib, name)
             fn.argtypes = argtypes
-            fn.restype = None
+            fn.restype = restype
     except (OSError, AttributeError):
         return None       # a stale or foreign build: the numpy code is as right, only slower
     return lib

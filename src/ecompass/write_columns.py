@@ -10,9 +10,14 @@ is the correctly rounded one. ``nan`` and ``inf`` are written as
 ``nan``, ``inf`` and ``-inf``.
 
 Rows are formatted in blocks of :data:`BLOCK_ROWS`, so a writer can stream a
-table of any length in bounded memory (:func:`csv_blocks`).
+table of any length in bounded memory (:func:`csv_blocks`). Where the
+package's compiled kernels are built (:mod:`ecompass.compiled`), a block is
+written by ``c/host/fixed_text.c``, the same arithmetic value by value, in
+one pass instead of one numpy pass per digit; the text is the same.
 """
 from __future__ import annotations
+
+import ctypes
 
 import numpy as np
 
@@ -22,6 +27,8 @@ BLOCK_ROWS = 65536
 DEFAULT_DECIMALS = 4
 TIME_DECIMALS = 6
 _PAD = 0
+# ECOMPASS_FIXED_MAX_DECIMALS in c/include/ecompass_fixed_text.h.
+_MAX_COMPILED_DECIMALS = 17
 # Beyond this the scaled value is no longer an exact float64 integer.
 _EXACT = 2.0 ** 52
 
@@ -44,7 +51,8 @@ def _fixed_field(x: np.ndarray, p: int) -> np.ndarray | None:
     n = len(x)
     finite = np.isfinite(x)
     a = np.where(finite, np.abs(x), 0.0)
-    y = a * (10.0 ** p)
+    with np.errstate(over="ignore"):          # a huge value becomes inf here and takes printf's path
+        y = a * (10.0 ** p)
     if n and y.max() >= _EXACT:
         return None
     q = np.rint(y)
@@ -93,11 +101,42 @@ def _fixed_field(x: np.ndarray, p: int) -> np.ndarray | None:
     return out
 
 
-def format_csv_block(arrs: list, decimals: list) -> bytes:
-    """CSV rows (no header) for equal-length 1-D float columns, as bytes."""
+def _compiled_block(arrs: list, decimals: list) -> bytes | None:
+    """:func:`format_csv_block` by the compiled kernel, or None (not built, or a value it leaves to printf)."""
+    from . import compiled
+
+    lib = compiled.columns()
+    if lib is None or not all(0 <= p <= _MAX_COMPILED_DECIMALS for p in decimals):
+        return None
+    cols = [np.ascontiguousarray(x, np.float64) for x in arrs]
+    ptrs = (ctypes.c_void_p * len(cols))(*[compiled.address(c) for c in cols])
+    decs = (ctypes.c_int * len(cols))(*decimals)
+    # '-' + up to 16 digits (the scaled value is below 2**52) or p + 1 of them, '.', separator;
+    # and 8 bytes that the kernel may write past the last field.
+    out = np.empty(len(cols[0]) * sum(max(p + 1, 16) + 3 for p in decimals) + 8, np.uint8)
+    m = lib.ecompass_fixed_csv(len(cols[0]), len(cols), ptrs, decs, compiled.address(out))
+    return None if m < 0 else out[:m].tobytes()
+
+
+def format_csv_block(arrs: list, decimals: list, compiled: bool = True) -> bytes:
+    """CSV rows (no header) for equal-length 1-D float columns, as bytes.
+
+    Parameters
+    ----------
+    arrs : list of numpy.ndarray
+        Equal-length columns (any unit; written as given).
+    decimals : list of int
+        Decimals per column.
+    compiled : bool
+        Use the compiled kernel where it is built (False: the numpy code, same text).
+    """
     n = len(arrs[0]) if arrs else 0
     if n == 0:
         return b""
+    if compiled:
+        text = _compiled_block(arrs, decimals)
+        if text is not None:
+            return text
     fields = []
     for x, p in zip(arrs, decimals):
         f = _fixed_field(np.asarray(x, float), p)
