@@ -420,11 +420,11 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     acc, mag = acc[ok], mag[ok]
     gyro = None if gyro is None else gyro[ok]
 
-    # Quasi-static samples measure gravity alone; they make the angle test sharp.
+    # Quasi-static samples measure gravity alone; they make the angle test sharp. No gyro gate: the
+    # mappings are ranked on the same samples, so motion's error is common to all of them, while the
+    # ranking needs the tilted orientations that a hand-turned log visits only while turning.
     an = np.linalg.norm(acc, axis=1)
     qs = np.abs(an - 1.0) < 0.05
-    if gyro is not None:
-        qs &= np.linalg.norm(gyro, axis=1) < 1.0
     if qs.sum() < 50:
         qs = np.ones(len(acc), dtype=bool)
         notes.append("few quasi-static samples (|a| within 5 % of 1 g); the axis search uses all samples")
@@ -544,10 +544,10 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     m_cov = m_hand = m_corr
     cov = coverage_pct(m_cov)
     from .coverage import heading_coverage
-    from .fit.static import static_mask
+    from .fit.static import orientation_mask
 
     # The heading coverage as calibrate counts it (one definition: coverage.heading_coverage).
-    az, az_counted, _ = heading_coverage(down, [m_axes, m_corr], static_mask(down, gyro))
+    az, az_counted, _ = heading_coverage(down, [m_axes, m_corr], orientation_mask(down))
     field_why = field_range_reason(field_g, m_units)
     if field_why:
         notes.append(field_why)

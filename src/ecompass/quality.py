@@ -137,7 +137,8 @@ def _parameter_sigma(res, field_g):
     return sd[:3], sd[3:].reshape(3, 3)
 
 
-def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, static=None) -> dict:
+def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, static=None,
+           orientation=None) -> dict:
     """Quality report of a fitted calibration on the samples it was fitted to.
 
     Parameters
@@ -151,27 +152,32 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
         Body rates, rad/s.
     priors : ecompass.fit.geometric.Priors, optional
     static : numpy.ndarray of bool, optional
-        Quasi-static rows (computed when not given).
+        Quasi-static rows (computed when not given): the dip statistics.
+    orientation : numpy.ndarray of bool, optional
+        Rows whose accelerometer says which orientation the sensor was in (the
+        coverage and planarity figures; :func:`ecompass.fit.static.orientation_mask`
+        when not given).
 
     Returns
     -------
     dict
         Numbers, ``reasons`` (list of {code, severity, text}) and ``report_lines``.
     """
-    from .fit.static import static_mask
+    from .fit.static import orientation_mask, static_mask
 
     qs = static_mask(down, gyro) if static is None else static
+    vis = (orientation_mask(down) if gyro is not None else qs) if orientation is None else orientation
     # The heading coverage every command prints (one definition, on all the samples).
-    vertical = heading_coverage(down, [mag, apply_calibration(mag, res.offset, res.matrix)], qs)
+    vertical = heading_coverage(down, [mag, apply_calibration(mag, res.offset, res.matrix)], vis)
     # Coverage and dip statistics do not need every sample of a long log.
     step = max(1, len(mag) // DIAGNOSTIC_SAMPLES)
-    down, mag, qs = down[::step], mag[::step], qs[::step]
+    down, mag, qs, vis = down[::step], mag[::step], qs[::step], vis[::step]
     det = res.details or {}
     cal = apply_calibration(mag, res.offset, res.matrix)
     dip_b = dip_angles_deg(down[qs], mag[qs]) if qs.any() else np.zeros(0)
     dip_a = dip_angles_deg(down[qs], cal[qs]) if qs.any() else np.zeros(0)
     level = det.get("level_rotation")
-    rot = rotation_coverage(down, cal, qs, None if level is None else np.asarray(level))
+    rot = rotation_coverage(down, cal, vis, None if level is None else np.asarray(level))
     rot["vertical"], rot["counted"], rot["vertical_each"] = vertical
     cov_pct = coverage_pct(cal)
     sd_b, sd_m = _parameter_sigma(res, None if priors is None else priors.field_g)
@@ -208,9 +214,9 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
         if tilt95 is None:
             from .fit.planar import level_rotation, tilt_deg
 
-            dq = down[qs] if np.count_nonzero(qs) >= 10 else down
+            dq = down[vis] if np.count_nonzero(vis) >= 10 else down
             tilt95 = float(np.percentile(tilt_deg(dq, level_rotation(dq)), 95)) if len(dq) else float("nan")
-        counted = f"{np.count_nonzero(qs)} quasi-static samples" if np.count_nonzero(qs) >= 10 else "all samples"
+        counted = f"{np.count_nonzero(vis)} quasi-static samples" if np.count_nonzero(vis) >= 10 else "all samples"
         if np.isfinite(tilt95) and tilt95 >= PLANAR_TILT_DEG:
             add("planar", f"not planar: tilts reach {tilt95:.0f} deg from level (95th percentile of {counted}), "
                           f"but the {res.model} model assumes level turns: headings off level are wrong; use "

@@ -18,7 +18,7 @@ from .residual import _inflation, _norm_residual_pct, residual_pct
 from .result import CalibrationRefused, FitResult, _final_matrix, _polar
 from .robust import REJECT_SIGMA
 from .samples import MAX_FIT, thin_rows, valid_rows
-from .static import static_mask, unit_down
+from .static import orientation_mask, static_mask, unit_down
 from .uncertainty import noise_heading_error, z_offset_sensitivity
 
 from ..names import ALIGN, MODELS  # noqa: E402,F401 (the command line reads them without loading the fit)
@@ -58,7 +58,9 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     align : {"auto", "on", "off"}
         Magnetometer-to-accelerometer rotation.
     gyro : numpy.ndarray, shape (N, 3), optional
-        Body rates, rad/s (sharpens the quasi-static gate).
+        Body rates, rad/s (sharpens the quasi-static gate of the dip residual and the
+        alignment; planarity and coverage take every sample near 1 g, see
+        :func:`ecompass.fit.static.orientation_mask`).
     max_fit : int
         Samples in the nonlinear fits (thinned in time beyond this).
     assess : bool
@@ -103,15 +105,25 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         return res
 
     qs = static_mask(down, gyro)
+    # Which orientations were visited needs no still sensor (a hand-turned log tilts while it turns).
+    vis = orientation_mask(down) if gyro is not None else qs
     rows = thin_rows(n, max_fit)
     prob = Problem(mag[rows], unit_down(down[rows]), qs[rows])
     log = []
-    dq = down[qs] if np.count_nonzero(qs) >= 10 else down
+    dq = down[vis] if np.count_nonzero(vis) >= 10 else down
     dq = dq[::max(1, len(dq) // 20000)]
     tilts = tilt_deg(dq, level_rotation(dq))
     tilt95 = float(np.percentile(tilts, 95))
     planar = tilt95 < PLANAR_TILT_DEG
+    still_tilt95 = None
+    if vis is not qs and np.count_nonzero(qs) >= 10:
+        # The gyro's still samples may all be level rests: then they cannot determine an alignment.
+        ds = down[qs][::max(1, np.count_nonzero(qs) // 20000)]
+        still_tilt95 = float(np.percentile(tilt_deg(ds, level_rotation(ds)), 95))
     details = {"tilt95_deg": tilt95, "static_samples": int(np.count_nonzero(qs)), "fit_samples": int(len(rows))}
+    if vis is not qs:
+        details["orientation_samples"] = int(np.count_nonzero(vis))
+        details["static_tilt95_deg"] = still_tilt95
     fit = None
     table = {}
     infl = 1.0
@@ -121,10 +133,10 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         refusal.append(f"coverage: the tilts stay within {tilt95:.1f} deg of level (95th percentile), which "
                        f"cannot determine the 3-D {model} model; use --model 2d (or auto), or tilt the "
                        "sensor through large angles")
-        raise _refuse(down, mag, qs, f"cannot fit the {model} model", refusal, planar, None, tilt95)
+        raise _refuse(down, mag, vis, f"cannot fit the {model} model", refusal, planar, None, tilt95)
     if model in ("offset", "diagonal", "full") or (model == "auto" and not planar):
         models = ("none", "offset", "diagonal", "full") if model == "auto" else (model,)
-        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log, choices)
+        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log, choices, still_tilt95)
         if model == "auto":
             for name, (e0, e30, det) in table.items():
                 log.insert(0, f"{name}: expected heading error from parameter uncertainty {e0:.2f} deg level, "
@@ -137,7 +149,7 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
                            f"error {e0:.0f} deg at level)")
             fit = None
         if fit is None and model != "auto":
-            raise _refuse(down, mag, qs, f"cannot fit the {model} model", refusal, planar, None, tilt95)
+            raise _refuse(down, mag, vis, f"cannot fit the {model} model", refusal, planar, None, tilt95)
     elif model == "2d":
         log.append("2d model (--model 2d)")
     else:
@@ -148,12 +160,12 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
                        "the vertical from a heading offset)")
         fit, info = _fit_2d(down, mag, qs, prob, priors, log, rows, choices)
         if fit is None:
-            raise _refuse(down, mag, qs, "cannot calibrate these data", refusal, planar, None, tilt95)
+            raise _refuse(down, mag, vis, "cannot calibrate these data", refusal, planar, None, tilt95)
         infl = _inflation(np.where(fit.inlier1, residual_parts(fit.p, fit.spec, prob)[0], np.nan))
         e0, e30 = select.heading_uncertainty(fit)
         table["2d"] = (e0, e30, e0 <= select.DETERMINED_DEG)
         b2, m2, _ = unpack(fit.p, fit.spec)
-        az, counted, _ = heading_coverage(down, [mag, apply_calibration(mag, b2, m2)], qs)
+        az, counted, _ = heading_coverage(down, [mag, apply_calibration(mag, b2, m2)], vis)
         if az < MIN_AZIMUTH_DEG:
             refusal.append(f"coverage: a 2-D calibration needs the heading to turn through at least "
                            f"{MIN_AZIMUTH_DEG:.0f} deg (a full circle for a good one); these data turn through "
@@ -162,7 +174,7 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
             refusal.append(f"coverage: not even the 2d model is determined (the parameter uncertainty "
                            f"leaves {e0:.1f} deg of heading error at level)")
         if az < MIN_AZIMUTH_DEG or e0 > select.DETERMINED_DEG:
-            raise _refuse(down, mag, qs, "cannot calibrate these data", refusal, planar, fit, tilt95)
+            raise _refuse(down, mag, vis, "cannot calibrate these data", refusal, planar, fit, tilt95)
     fit, choices = _never_worse_than_none(prob, fit, model, priors, log, choices)
     if fit.spec.model == "none" and "none" not in table:
         table["none"] = (*select.heading_uncertainty(fit), True)
@@ -213,14 +225,14 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
                     int(n - np.count_nonzero(inl)), fit.spec.align, details, {}, fit)
     if res.residual_pct > MAX_RESIDUAL_PCT:
         # No calibration of a magnetometer in a steady field leaves this much: the data are something else.
-        raise _refuse(down, mag, qs, "cannot calibrate these data", [
+        raise _refuse(down, mag, vis, "cannot calibrate these data", [
             f"residual: the field magnitude still varies by {res.residual_pct:.0f} % after the best fit "
             f"({res.model}); a magnetometer in a steady field varies by a few percent at most: check that "
             "the columns are the magnetometer's (and --mag-axes, --mag-units), and that nothing magnetic "
             "moved near the sensor during the recording"], planar, fit, tilt95)
     if assess:
         from ..quality import assess as _assess
-        res.quality = _assess(down, mag, res, gyro=gyro, priors=priors, static=qs)
+        res.quality = _assess(down, mag, res, gyro=gyro, priors=priors, static=qs, orientation=vis)
     return res
 
 
@@ -276,10 +288,10 @@ def _choice_details(prob, fit, choices, log) -> dict:
     return out
 
 
-def _refuse(down, mag, qs, summary, reasons, planar, fit=None, tilt95=None):
+def _refuse(down, mag, vis, summary, reasons, planar, fit=None, tilt95=None):
     from ..quality import refusal_reasons
 
-    out = list(reasons) + refusal_reasons(down, mag, qs, planar, fit, tilt95)
+    out = list(reasons) + refusal_reasons(down, mag, vis, planar, fit, tilt95)
     seen = []
     for r in out:
         if r not in seen:

@@ -11,6 +11,9 @@ from .robust import robust_algebraic_fit
 
 #: Least quasi-static samples for the dip residual and the alignment.
 MIN_STATIC = 30
+#: Tilt (95th percentile of the quasi-static samples, degrees) below which the
+#: alignment is not fitted (the planarity threshold of the fit's engine).
+STATIC_TILT_ALIGN_DEG = 12.0
 #: chi-square (3 degrees of freedom) an alignment rotation must exceed: p = 0.001.
 ROTATION_CHI2 = 16.3
 
@@ -28,8 +31,13 @@ def _with_align(p: np.ndarray, spec: Spec) -> tuple[Spec, np.ndarray]:
     return s, np.concatenate([p[:-1], [0.0, 0.0, 0.0], p[-1:]])
 
 
-def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: list, choices: list | None = None):
+def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: list, choices: list | None = None,
+            static_tilt95_deg: float | None = None):
     """Robust fits of the 3-D ``models``, selection, alignment.
+
+    ``static_tilt95_deg`` (degrees; given where a gyro gates the quasi-static
+    samples) is how far those samples tilt: below
+    :data:`STATIC_TILT_ALIGN_DEG` the alignment is not fitted.
 
     Returns ``(fit, table, inflation)`` where ``table`` maps names to
     ``(E_level, E_30, determined)``; ``fit`` is ``None`` when no model is
@@ -93,6 +101,11 @@ def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: lis
         log.append("alignment: off (--align off)")
     elif n_static < MIN_STATIC:
         log.append(f"alignment: not fitted, only {n_static} quasi-static samples")
+    elif static_tilt95_deg is not None and static_tilt95_deg < STATIC_TILT_ALIGN_DEG:
+        # At one tilt a rotation about the vertical leaves every dip angle as it is.
+        log.append(f"alignment: not fitted, the {n_static} quasi-static samples (the gyro's still ones) stay "
+                   f"within {static_tilt95_deg:.1f} deg of level (95th percentile), which cannot determine a "
+                   "rotation; pause at several tilts to fit one, or give --align off")
     else:
         spec_a, p_a = _with_align(chosen.p, chosen.spec)
         try:
