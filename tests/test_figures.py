@@ -180,3 +180,20 @@ def test_figures_are_json_ready_and_list_every_figure(synthetic):
     dip = figs[names.index("dip")]
     assert dip.panels[1].vlines[0][0] == 60.0
     assert "scene" in to_plotly(figs[0])["layout"] and "scene2" in to_plotly(figs[0])["layout"]
+
+
+def test_a_calibration_file_draws_the_same_tilt_curve_as_the_fit(synthetic):
+    from ecompass import calfile
+    from ecompass.figures.calibration import tilt_error_figure
+
+    run, _ = synthetic
+    fresh = tilt_error_figure(run.calibration, run.fit.fit)
+    back = calfile.loads(calfile.dumps(run.calibration))
+    stored = tilt_error_figure(back)                # no fit: the file's parameters and covariance
+    assert stored.panels[0].traces[0].kind == "line"
+    assert np.allclose(stored.panels[0].traces[0].y, fresh.panels[0].traces[0].y, rtol=1e-9)
+    assert "stored in the calibration file" in stored.notes[0]
+    # a file from before: only its two points, and the caption says so
+    back.extra.pop("fit_parameters")
+    old = tilt_error_figure(back)
+    assert old.panels[0].traces[0].x.tolist() == [0.0, 30.0] and old.caption.startswith("Only two points are known")

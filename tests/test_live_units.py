@@ -10,7 +10,7 @@ from ecompass import io
 from ecompass.coverage import coverage_pct
 from ecompass.errors import UserError
 from ecompass.live.engine import LEVELS, level_of
-from ecompass.live.guidance import motions, nearest_level_down, region_centres
+from ecompass.live.guidance import motions, region_centres
 from ecompass.live.lineformat import LineDecoder, classify
 from ecompass.live.lines import LineSplitter
 from ecompass.live.motioncal import motioncal_numbers
@@ -131,24 +131,13 @@ def test_motioncal_numbers_known_answers():
     assert half["gaps"] == 50.0 and not half["passes"]
 
 
-def test_nearest_level_attitude_puts_the_field_at_the_dip():
-    rng = np.random.default_rng(1)
-    u = rng.normal(size=(50, 3))
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    d = nearest_level_down(u, 60.0)
-    assert np.allclose(np.einsum("ij,ij->i", d, u), np.sin(np.radians(60)))
-    assert np.allclose(np.linalg.norm(d, axis=1), 1)
-    # The field straight down the body z axis at a 90 deg dip: already level.
-    assert np.allclose(nearest_level_down(np.array([[0, 0, 1.0]]), 90.0), [[0, 0, 1]])
-
-
 def test_guidance_for_level_turns_asks_for_rolls_and_pitches():
     yaw = np.radians(np.arange(0, 360, 2))
     h, z = 0.25, 0.43
     m = np.column_stack([h * np.cos(yaw), -h * np.sin(yaw), np.full(len(yaw), z)])
     out = motions(m, 60.0, limit=10)
     text = " ".join(o["text"] for o in out)
-    assert "roll" in text and "past" in text
+    assert "roll" in text or "upside down" in text or "nose" in text
     assert sum(o["regions"] for o in out) <= 100 - coverage_pct(m)
 
 

@@ -22,7 +22,8 @@ def _caption_inside(fig: Figure):
         FigureCanvasAgg(mf)          # what savefig(..., format="png") draws with
     mf.canvas.draw()                 # the layout engine runs on draw
     r = mf.canvas.get_renderer()
-    cap = [t for t in mf.texts if t.get_text().replace("\n", " ") == " ".join(fig.caption.split())]
+    want = " ".join(" ".join([fig.caption, *fig.key]).split())
+    cap = [t for t in mf.texts if t.get_text().replace("\n", " ") == want]
     assert len(cap) == 1, [t.get_text() for t in mf.texts]
     box, page = cap[0].get_window_extent(r), mf.bbox
     assert page.x0 <= box.x0 and box.x1 <= page.x1 and page.y0 <= box.y0 and box.y1 <= page.y1, (box, page)
@@ -40,6 +41,20 @@ def test_captions_of_the_broad_32_heading_figures_fit():
     assert [f.name for f in figs] == ["heading", "attitude", "error"]
     for f in figs:
         _caption_inside(f)
+
+
+def test_the_coverage_key_fits_under_its_caption():
+    from ecompass.figures.calibration import coverage_map
+    from ecompass.figures.data import coverage_cells
+    from ecompass.motion_needed import motions_for_field
+
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(3000, 3))
+    u = u[np.abs(u[:, 1]) < 0.7 * np.linalg.norm(u, axis=1)]        # two empty caps, around +y and -y
+    fig = coverage_map(coverage_cells(u), "test", motions_for_field(u, 60.0))
+    assert len(fig.key) >= 2
+    text = _caption_inside(fig)
+    assert all(k.split(":")[1].strip()[:10] in text.replace("\n", " ") for k in fig.key)
 
 
 @pytest.mark.parametrize("panels", [1, 2])

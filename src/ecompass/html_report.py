@@ -86,8 +86,9 @@ def _figure_html(fig: Figure, plotted: dict) -> str:
         plotted[fig.name] = to_plotly(fig)
         h = plotted[fig.name]["layout"]["height"]
         out.append(f'<div class="plot" id="plot-{fig.name}" style="height:{h}px"></div>')
-    if fig.notes:
-        out.append('<ul class="notes">' + "".join(f"<li>{html.escape(n)}</li>" for n in fig.notes) + "</ul>")
+    if fig.key or fig.notes:
+        out.append('<ul class="notes">' + "".join(f"<li>{html.escape(n)}</li>" for n in [*fig.key, *fig.notes])
+                   + "</ul>")
     out.append("</section>")
     return "\n".join(out)
 

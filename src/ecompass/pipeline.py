@@ -261,6 +261,12 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                    f"would mix them. Calibrated on segment {k}{with_same}; choose another with --segment N")
         q.setdefault("segment_lines", [sg.describe(i + 1) for i, sg in enumerate(segs)])
     _physical_checks(norm, rows, res, q, inclination_deg, reference_field_g)
+    from .motion_needed import motions_for_field
+
+    # On every row fitted (the coverage figure counts the same rows), at the fitted dip.
+    q["motion_needed"] = [m.to_dict() for m in motions_for_field(
+        apply_calibration(norm.mag[rows], res.offset, res.matrix), q.get("dip_deg"),
+        norm.conventions.frame or "z-down")]
     q["report_lines"] = report_lines(q, res)
     if "field_ratio_wmm" in q:
         q["report_lines"].append(f"field: the data measure {q['field_measured_g']:.4f} G, "
@@ -268,6 +274,11 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                                  f"{reference_field_g:.4f} G (M scales it to the model's)")
     if "handedness" in q:
         q["report_lines"].append("handedness (gyro): " + q["handedness"]["reason"])
+    if getattr(res, "fit", None) is not None:
+        from .fit.uncertainty import stored_fit
+
+        # The heading error against tilt can then be drawn from the file alone (ecompass report).
+        res.details["fit_parameters"] = stored_fit(res.fit)
     cal = Calibration(offset=res.offset, matrix=res.matrix, model=res.model,
                       conventions=norm.conventions, field_strength=res.field_strength,
                       residual_pct=res.residual_pct, samples=res.samples,

@@ -330,6 +330,10 @@ def report_lines(q: dict, res) -> list:
     rc = q["rotation_coverage_deg"]
     lines.append(f"coverage: {q['coverage_pct']:.0f} % of 100 equal-area regions of field directions; "
                  f"rotation seen about x {rc['x']:.0f} deg, y {rc['y']:.0f} deg, vertical {rc['vertical']:.0f} deg")
+    if q.get("motion_needed") is not None:
+        from .motion_needed import report_lines as motion_lines
+
+        lines += motion_lines(q["motion_needed"], three_d=q.get("model") not in ("2d", "note-2d"))
     lines.append(f"dip angle: {_fmt(q['dip_deg'], '{:.2f}')} deg, spread (std) {_fmt(q['dip_spread_deg'], '{:.2f}')} "
                  f"deg after calibration ({_fmt(q['dip_spread_before_deg'], '{:.2f}')} deg before) on "
                  f"{q['static_samples']} quasi-static samples")

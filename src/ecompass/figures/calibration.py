@@ -191,22 +191,44 @@ def sphere_figure(v: CalibrationView) -> Figure:
 
 
 def coverage_figure(v: CalibrationView) -> Figure:
-    """The equal-area coverage map of the calibrated field directions, empty regions marked."""
-    used = v.classes.used & ~v.classes.rejected
-    cells = fd.coverage_cells(v.mag_cal[used])
-    fig = coverage_map(cells, "calibrated field directions of the samples calibrated on")
-    q = v.calibration.quality or {}
+    """The equal-area coverage map of the calibrated field directions, each empty region numbered.
+
+    The rows are the calibration's own (every sample calibrated on, as the
+    text report's coverage counts them) and the motions come from
+    :func:`ecompass.motion_needed.motions_for_field` at the fitted dip, so the
+    key says what the text report's "motion still needed" lines say.
+    """
+    from ..motion_needed import motions_for_field
+
+    cal = v.calibration
+    q = cal.quality or {}
+    mag = v.mag_cal[v.classes.used]
+    frame = getattr(cal.conventions, "frame", None) or "z-down"
+    motions = motions_for_field(mag, q.get("dip_deg"), frame)
+    fig = coverage_map(fd.coverage_cells(mag), "calibrated field directions of the samples calibrated on", motions,
+                       three_d=cal.model not in ("2d", "note-2d"))
     hints = [r["text"] for r in q.get("reasons", []) if r.get("code") in ("coverage", "uncertain")]
-    fig.notes = (["motion still needed: " + h for h in hints] or ["motion still needed: none (coverage "
-                                                                 "does not limit this calibration)"]) + fig.notes
+    fig.notes = ["warning: " + h for h in hints] + fig.notes
     return fig
 
 
-def coverage_map(cells, what: str) -> Figure:
+def coverage_map(cells, what: str, motions=None, three_d: bool = True) -> Figure:
     """An equal-area (Lambert cylindrical) map of coverage cells: longitude against z of the direction.
 
     Shared with the live view: ``cells`` from :func:`ecompass.figures.data.coverage_cells`.
+
+    Parameters
+    ----------
+    cells : list of ecompass.figures.data.CoverageCell
+    what : str
+        What the directions are (the panel's title).
+    motions : list of ecompass.motion_needed.MotionNeeded, optional
+        The empty regions and their motions: each region is numbered on the map and listed in the key.
+    three_d : bool
+        False for a 2-D calibration (the key says the motions are for a 3-D one).
     """
+    from ..motion_needed import cell_centres, report_lines
+
     counts = np.array([c.count for c in cells], float)
     empty = np.array([c.empty for c in cells])
     tr = Trace("cells", "samples per region", "#1f77b4",
@@ -214,20 +236,32 @@ def coverage_map(cells, what: str) -> Figure:
                           y0=np.array([c.z0 for c in cells]), y1=np.array([c.z1 for c in cells]),
                           values=counts, empty=empty,
                           text=[f"region {c.index}: {c.count} samples" for c in cells]))
+    traces = [tr]
+    key = []
+    if motions is not None:
+        key = report_lines([m.to_dict() for m in motions], three_d, listed=None)
+        by_index = {c.index: c for c in cells}
+        xs, ys = [], []
+        for m in motions:
+            # the label sits on the region's cell nearest its centre direction
+            c = by_index[int(m.cells[np.argmax(cell_centres()[m.cells] @ m.centre)])]
+            xs.append(0.5 * (c.lon0 + c.lon1))
+            ys.append(0.5 * (c.z0 + c.z1))
+        if motions:
+            traces.append(Trace("labels", "", "#000000", np.array(xs), np.array(ys),
+                                extra=dict(text=[str(m.number) for m in motions],
+                                           hover=[m.label() for m in motions])))
     n_empty = int(empty.sum())
-    by_axis = {}
-    for c in cells:
-        if c.empty:
-            k = fd.direction_name(c.centre())
-            by_axis[k] = by_axis.get(k, 0) + 1
-    where = ", ".join(f"{n} near {k}" for k, n in sorted(by_axis.items(), key=lambda kv: -kv[1]))
     return Figure("coverage", "Coverage of the sphere of field directions",
-                  "Each cell is 1 % of the sphere (equal area); pink cells (marked x) were never visited: "
-                  "turn the sensor so the field points there.",
+                  "Each cell is 1 % of the sphere (equal area); pink cells (marked x) were never visited"
+                  + ("; each numbered empty region is listed with the motion that fills it."
+                     if motions else ": turn the sensor so the field points there."),
                   [Panel("map", what, xlabel="longitude of the field direction (deg, from +x towards +y)",
-                         ylabel="z of the unit field direction", traces=[tr])],
-                  notes=[f"{100 - n_empty} of 100 regions visited; empty regions by nearest body axis of the "
-                         f"field direction: {where or 'none'}"])
+                         ylabel="z of the unit field direction", traces=traces)],
+                  notes=[f"{100 - n_empty} of 100 regions visited, {n_empty} empty"
+                         + (f" in {len(motions)} connected region{'s' if len(motions) != 1 else ''}"
+                            if motions else "")],
+                  key=key)
 
 
 def magnitude_figure(v: CalibrationView) -> Figure:
@@ -315,19 +349,28 @@ def tilt_error_figure(cal, fit=None) -> Figure:
     ----------
     cal : ecompass.calfile.Calibration
     fit : ecompass.fit.geometric.GeometricFit, optional
-        The fit behind ``cal``; without it only the level and 30-degree numbers stored in the file are drawn.
+        The fit behind ``cal``. Without it, the parameters and covariance the
+        file stores (``fit_parameters``) give the same curve; a file without
+        them has only its level and 30-degree numbers, and the caption says so.
     """
+    from ..fit.uncertainty import fit_from_stored
+
     e = (cal.quality or {}).get("expected_heading_error_deg", {})
-    if fit is not None:
+    source = "the fit"
+    if fit is None:
+        fit = fit_from_stored((cal.extra or {}).get("fit_parameters"))
+        source = "the parameters and covariance stored in the calibration file"
+    known_only = fit is None
+    if not known_only:
         infl = float((cal.extra or {}).get("inflation", 1.0))
         t, err = fd.heading_error_vs_tilt(fit, infl)
         tr = Trace("line", "parameter uncertainty", "#1f77b4", t, err, size=2)
-        note = []
+        note = [f"curve from {source}"]
     else:
         t = np.array([0.0, 30.0])
         err = np.array([e.get("level", np.nan), e.get("tilt30", np.nan)], float)
         tr = Trace("points", "parameter uncertainty (from the file)", "#1f77b4", t, err, size=8)
-        note = ["from the calibration file: level and 30 deg only (the fit is not repeated)"]
+        note = []
     p = Panel("2d", "", xlabel="tilt (deg)", ylabel="expected heading error (deg RMS)", traces=[tr])
     noise = e.get("per_sample_noise")
     top = float(np.nanmax(err)) if np.isfinite(err).any() else 1.0
@@ -335,9 +378,13 @@ def tilt_error_figure(cal, fit=None) -> Figure:
         p.hlines.append((float(noise), "#7f7f7f", f"per-sample field noise {noise:.1f} deg"))
         top = max(top, float(noise))
     p.yrange = (0.0, 1.15 * top if top > 0 else 1.0)
-    return Figure("tilt-error", "Expected heading error against tilt",
-                  "What the calibration's parameter uncertainty alone does to the heading at each tilt; the "
-                  "grey line is the per-sample scatter on top of it.", [p], notes=note)
+    cap = ("What the calibration's parameter uncertainty alone does to the heading at each tilt; the grey "
+           "line is the per-sample scatter on top of it.")
+    if known_only:
+        cap = ("Only two points are known: the calibration file stores the expected heading error level and at "
+               "30 deg tilt but not the parameter covariance (a file from an older ecompass), so no curve is "
+               "drawn between them; the grey line is the per-sample scatter on top of it.")
+    return Figure("tilt-error", "Expected heading error against tilt", cap, [p], notes=note)
 
 
 def selection_figure(cal) -> Figure:

@@ -21,6 +21,7 @@ TRACE_KINDS = {
     "surface": "a wireframe/surface from 2-D grids x, y, z",
     "mesh": "triangles: vertices x, y, z and faces i, j, k (0-based)",
     "cells": "rectangles [x0, x1] x [y0, y1] filled by `values`; `empty` ones are marked",
+    "labels": "short texts `text` centred at (x, y), with `hover` texts (the numbered coverage regions)",
 }
 PANEL_KINDS = ("2d", "3d", "map", "table")
 
@@ -45,7 +46,7 @@ class Trace:
         0..1.
     extra : dict
         Kind-specific arrays: ``width`` (bars); ``i, j, k`` (mesh);
-        ``x0, x1, y0, y1, values, empty, text`` (cells).
+        ``x0, x1, y0, y1, values, empty, text`` (cells); ``text, hover`` (labels).
     """
 
     kind: str
@@ -129,7 +130,10 @@ class Figure:
         One line saying what to look for.
     panels : list of Panel
     notes : list of str
-        Lines shown under the figure (for example the motion still needed).
+        Lines shown under the figure in the HTML report.
+    key : list of str
+        Lines that explain marks drawn in the figure (the motion for each numbered empty region):
+        under the caption in the PNG file too.
     """
 
     name: str
@@ -137,6 +141,7 @@ class Figure:
     caption: str
     panels: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    key: list = field(default_factory=list)
 
     def point_count(self) -> int:
         """Markers drawn over all panels."""

@@ -73,6 +73,11 @@ def _trace(tr: Trace, kind: str, axes: dict, show_legend: bool) -> list:
                             marker={"symbol": "x", "size": 7, "color": "#d62728"}, name="empty region",
                             hoverinfo="skip", showlegend=show_legend, **axes))
         return out
+    if tr.kind == "labels":
+        e = tr.extra
+        return [dict(type="scatter", mode="text", x=_list(tr.x), y=_list(tr.y), text=list(e["text"]),
+                     hovertext=list(e.get("hover", e["text"])), hoverinfo="text", showlegend=False,
+                     textfont={"size": 14, "color": tr.colour}, **axes)]
     raise ValueError(tr.kind)
 
 

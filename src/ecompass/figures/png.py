@@ -55,6 +55,10 @@ def _draw_2d(ax, p: Panel) -> None:
             ax.set_xlim(0, 360)
             ax.set_ylim(-1, 1)
             ax.set_xticks(range(0, 361, 45))
+        elif tr.kind == "labels":
+            for x, y, s in zip(tr.x, tr.y, tr.extra["text"]):
+                ax.text(x, y, s, ha="center", va="center", fontsize=9, fontweight="bold", color=tr.colour,
+                        bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "alpha": 0.8, "lw": 0})
     for x, colour, label in p.vlines:
         ax.axvline(x, color=colour, ls="--", lw=0.9, label=label)
     for y, colour, label in p.hlines:
@@ -128,7 +132,7 @@ def render(fig: Figure):
         if labels:
             uniq = dict(zip(labels, handles))
             ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="best", markerscale=3)
-    _caption(mf, fig.caption)
+    _caption(mf, fig.caption, fig.key)
     return mf
 
 
@@ -137,8 +141,8 @@ CAPTION_WIDTH = 0.96
 CAPTION_FONT = 8
 
 
-def _caption(mf, text: str) -> None:
-    """Put ``text`` under the panels, wrapped so that its drawn extent fits the figure's width.
+def _caption(mf, text: str, key=()) -> None:
+    """Put ``text`` (and the ``key`` lines) under the panels, wrapped so that the drawn extent fits the width.
 
     Characters per line are only a guess at the width (letters differ), so
     the caption is measured with the renderer and wrapped narrower until it
@@ -151,9 +155,10 @@ def _caption(mf, text: str) -> None:
     renderer = mf.canvas.get_renderer()
     fig_w, fig_h = mf.bbox.width, mf.bbox.height
     t = mf.text(0.5, 0.01, "", ha="center", va="bottom", fontsize=CAPTION_FONT, color="#333333")
-    width = max(20, int(len(text)) + 1)
+    paragraphs = [p for p in [text, *key] if p]
+    width = max(20, max((len(p) for p in paragraphs), default=0) + 1)
     while True:
-        t.set_text("\n".join(textwrap.wrap(text, width=width)) if text else "")
+        t.set_text("\n".join(line for p in paragraphs for line in textwrap.wrap(p, width=width)))
         box = t.get_window_extent(renderer)
         if box.width <= CAPTION_WIDTH * fig_w or width <= 20:
             break

@@ -9,6 +9,7 @@ field the fit found (its dip angle).
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -127,3 +128,45 @@ def z_offset_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float = 30.0, dz_g
     h0 = heading_deg(down, (raw - b) @ m.T)
     h1 = heading_deg(down, (raw - b - shift) @ m.T)
     return float(np.sqrt(np.mean(_wrap(h1 - h0) ** 2)))
+
+
+def stored_fit(fit) -> dict:
+    """What :func:`expected_heading_error` needs of a fit, JSON-ready (the calibration file's ``fit_parameters``).
+
+    Parameters
+    ----------
+    fit : ecompass.fit.geometric.GeometricFit
+
+    Returns
+    -------
+    dict
+        ``p`` (parameters), ``cov`` (their covariance, before the inflation) and ``spec``.
+    """
+    s = fit.spec
+    return {"p": [float(x) for x in fit.p], "cov": np.asarray(fit.cov, float).tolist(),
+            "spec": {"model": s.model, "align": bool(s.align),
+                     "level": None if s.level is None else np.asarray(s.level, float).tolist(),
+                     "bz": None if s.bz is None else float(s.bz), "soft2d": bool(s.soft2d)}}
+
+
+@dataclass
+class StoredFit:
+    """A fit read back from a calibration file: parameters, covariance and spec, as the fit's."""
+
+    p: np.ndarray
+    spec: Spec
+    cov: np.ndarray
+
+
+def fit_from_stored(d: dict | None) -> StoredFit | None:
+    """The inverse of :func:`stored_fit`; None when ``d`` is missing or not what it wrote."""
+    try:
+        s = d["spec"]
+        spec = Spec(s["model"], bool(s["align"]), None if s["level"] is None else np.asarray(s["level"], float),
+                    None if s["bz"] is None else float(s["bz"]), bool(s["soft2d"]))
+        p, cov = np.asarray(d["p"], float), np.asarray(d["cov"], float)
+    except (KeyError, TypeError, ValueError):
+        return None
+    if cov.shape != (p.size, p.size) or not np.all(np.isfinite(cov)):
+        return None
+    return StoredFit(p, spec, cov)
