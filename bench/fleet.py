@@ -1,23 +1,25 @@
 """Fleet throughput: logs per second serially and on a local Dask cluster of 2 workers, in one run.
 
-Usage: ``python bench/fleet.py [--logs N] [--samples N]``. Writes a generated fleet
-(``tests/fleet_logs.py``: ULog and DataFlash, 20 vehicles, the test fleet's mix of
-faults) into a temporary folder, then
+Usage: ``python bench/fleet.py [--logs N] [--samples N]`` (run it with ``nice -n 19`` on a
+shared machine). Writes a generated fleet (``tests/fleet_logs.py``: ULog and DataFlash, 20
+vehicles, the test fleet's mix of faults) into a temporary folder, then
 
 1. checks every log serially in this process (one BLAS thread, as a worker has),
    with the per-log cost split into read, calibrate and report;
-2. checks them again with ``ecompass fleet``'s engine on a LocalCluster of 2 worker
-   processes (started first; its start-up time is printed apart);
-3. prints the speedup (target: 1.7x on 2 cores) and the projection to 10^4 and 10^6
-   logs in worker-hours.
+2. checks them again in two plain processes at once, half the logs each (no Dask):
+   the speedup this machine itself allows for two processes, and their CPU per log;
+3. checks them with ``ecompass fleet``'s engine on a LocalCluster of 2 worker processes,
+   once with the engine's worker settings (``engine.LOCAL_WORKER_CONFIG``) and once with
+   Dask's defaults (profiler on, ``MALLOC_TRIM_THRESHOLD_`` set), start-up not included;
+4. prints the speedups (target: 1.7x on 2 cores), the CPU seconds per log of every run
+   (workers, split into the task thread and the rest, and this process) and the
+   projection to 10^4 and 10^6 logs in worker-hours.
 
-Both runs are measured the same way: one log is checked before the clock starts (in
-this process, and on each worker), so neither pays the first imports; each worker's
-and this process's BLAS thread count is printed. The machine's load average is
-printed before and after: on a shared machine the wall-clock ratio means little under
-load, so the CPU seconds per log of both runs are printed too (workers and this
-process), with the speedup they would allow on 2 otherwise idle cores.
-Times are measured on this machine, as it is loaded; nothing is asserted.
+Every run checks one log before its clock starts (in each process and on each worker), so
+none pays the first imports. The machine's load average is printed beside every run: on a
+shared machine the wall clock says more about the others than about the engine, the CPU
+seconds per log do not. Times are measured on this machine, as it is loaded; nothing is
+asserted.
 """
 from __future__ import annotations
 
@@ -58,87 +60,155 @@ def warm(path: str) -> str:
     return blas_threads()
 
 
-def cpu_s() -> float:
-    """CPU seconds this process has used (runs on a worker too)."""
-    return time.process_time()
+def cpu_split() -> dict:
+    """CPU seconds of this process: all threads, and the threads that run Dask tasks (runs on a worker)."""
+    import threading
+
+    tasks = {t.native_id for t in threading.enumerate() if "Dask-Default-Threads" in t.name}
+    tck = os.sysconf("SC_CLK_TCK")
+    task_s = 0.0
+    for tid in os.listdir("/proc/self/task"):
+        if int(tid) in tasks:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                rest = f.read().rsplit(")", 1)[1].split()
+            task_s += (int(rest[11]) + int(rest[12])) / tck      # utime + stime, clock ticks
+    return {"all": time.process_time(), "task": task_s}
+
+
+def check_serially(paths) -> dict:
+    """Check ``paths`` one after another in this process; wall and CPU seconds and the per-log split."""
+    from ecompass.fleet.health import file_hash, log_health
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    parts = {"read": [], "calibrate": [], "report": []}
+    for path in paths:
+        rows = log_health(path, file_hash(path))
+        for k in parts:
+            parts[k].append(sum(r.get(f"{k}_s") or 0.0 for r in rows))
+    return {"wall": time.perf_counter() - t0, "cpu": time.process_time() - c0, "parts": parts}
+
+
+def two_processes(paths) -> dict:
+    """Half the logs each in two plain Python processes started at once (no Dask): wall and CPU seconds."""
+    import json
+    import subprocess
+
+    procs = [subprocess.Popen([sys.executable, __file__, "--_serial", json.dumps(paths[i::2])],
+                              stdout=subprocess.PIPE, text=True) for i in (0, 1)]
+    got = [json.loads(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+    return {"wall": max(g["wall"] for g in got), "cpu": sum(g["cpu"] for g in got)}
+
+
+def on_cluster(logdir: Path, out: Path, first: str, settings: dict) -> dict:
+    """Check the fleet with the engine on a fresh LocalCluster of 2 workers started under ``settings``."""
+    import logging
+
+    import dask
+    from distributed import Client, LocalCluster
+
+    from ecompass.fleet.engine import run_fleet
+
+    t = time.perf_counter()
+    with dask.config.set(settings):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                               silence_logs=logging.ERROR)
+    client = Client(cluster)
+    start_s = time.perf_counter() - t
+    try:
+        blas = client.run(warm, first)
+        w0, m0 = client.run(cpu_split), time.process_time()
+        res = run_fleet([str(logdir)], str(out), scheduler=cluster.scheduler_address, progress=False)
+        w1, m1 = client.run(cpu_split), time.process_time()
+    finally:
+        client.close()
+        cluster.close()
+    return {"res": res, "start_s": start_s, "blas": blas,
+            "worker_cpu": sum(w1[w]["all"] - w0[w]["all"] for w in w1),
+            "task_cpu": sum(w1[w]["task"] - w0[w]["task"] for w in w1), "client_cpu": m1 - m0}
+
+
+def load() -> str:
+    return f"{os.getloadavg()[0]:.1f}"
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--logs", type=int, default=40, help="logs in the generated fleet (default 40)")
     ap.add_argument("--samples", type=int, default=300, help="magnetometer samples per log (default 300, 30 s)")
+    ap.add_argument("--_serial", help=argparse.SUPPRESS)         # a child of two_processes: JSON list of logs
     args = ap.parse_args(argv)
+    if args._serial:
+        import json
 
-    from distributed import Client, LocalCluster
+        paths = json.loads(args._serial)
+        warm(paths[0])
+        r = check_serially(paths)
+        print(json.dumps({"wall": r["wall"], "cpu": r["cpu"]}))
+        return 0
+
     import numpy as np
 
-    from ecompass.fleet.engine import run_fleet
-    from ecompass.fleet.health import file_hash, log_health
+    from ecompass.fleet.engine import LOCAL_WORKER_CONFIG
     from fleet_logs import write_fleet
 
-    load0 = os.getloadavg()
+    rows = []                      # (run, logs, wall s, CPU s per log, load before, after)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         t = time.perf_counter()
         logs = write_fleet(tmp / "logs", args.logs, n=args.samples)
-        print(f"generated {len(logs)} logs ({args.samples} samples each) in {time.perf_counter() - t:.1f} s")
-        first = next(p for p, s in logs if not s.broken)
+        paths = [str(p) for p, _ in logs]
+        n = len(paths)
+        print(f"generated {n} logs ({args.samples} samples each) in {time.perf_counter() - t:.1f} s")
+        first = next(str(p) for p, s in logs if not s.broken)
         print(f"BLAS threads, this process: {warm(first)}")
 
-        t0, c0 = time.perf_counter(), time.process_time()
-        parts = {"read": [], "calibrate": [], "report": []}
-        for path, _ in logs:
-            rows = log_health(path, file_hash(path))
-            for k in parts:
-                parts[k].append(sum(r.get(f"{k}_s") or 0.0 for r in rows))
-        serial_s = time.perf_counter() - t0
-        serial_cpu = time.process_time() - c0
-        serial_rate = len(logs) / serial_s
+        l0 = load()
+        serial = check_serially(paths)
+        rows.append(("serial, this process", n, serial["wall"], serial["cpu"] / n, l0, load()))
+        l0 = load()
+        pair = two_processes(paths)
+        rows.append(("2 plain processes at once, half the logs each (no Dask)", n, pair["wall"], pair["cpu"] / n,
+                     l0, load()))
+        runs = {}
+        for name, settings in (("engine's worker settings", LOCAL_WORKER_CONFIG), ("Dask's defaults", {})):
+            l0 = load()
+            r = runs[name] = on_cluster(tmp / "logs", tmp / f"out{len(runs)}.parquet", first, settings)
+            done = r["res"].processed
+            rows.append((f"LocalCluster, 2 workers, {name} (start-up {r['start_s']:.1f} s not included)", done,
+                         r["res"].seconds, (r["worker_cpu"] + r["client_cpu"]) / done, l0, load()))
+        for w, threads in runs["engine's worker settings"]["blas"].items():
+            print(f"BLAS threads, worker {w}: {threads}")
 
-        t = time.perf_counter()
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None)
-        client = Client(cluster)
-        start_s = time.perf_counter() - t
-        try:
-            for w, threads in client.run(warm, first).items():
-                print(f"BLAS threads, worker {w}: {threads}")
-            addr = cluster.scheduler_address
-            w0, m0 = client.run(cpu_s), time.process_time()
-            res = run_fleet([str(tmp / "logs")], str(tmp / "out.parquet"), scheduler=addr, progress=False)
-            w1, m1 = client.run(cpu_s), time.process_time()
-            worker_cpu = sum(w1[w] - w0[w] for w in w1)
-            client_cpu = m1 - m0
-        finally:
-            client.close()
-            cluster.close()
-        cluster_rate = res.processed / res.seconds
-    load1 = os.getloadavg()
-
-    per = {k: float(np.mean(v)) for k, v in parts.items()}
-    total = sum(per.values())
     print()
-    print("| run | logs | wall (s) | logs/s |")
-    print("|---|---|---|---|")
-    print(f"| serial, this process | {len(logs)} | {serial_s:.1f} | {serial_rate:.3f} |")
-    print(f"| LocalCluster, 2 workers (start-up {start_s:.1f} s not included) | {res.processed} | "
-          f"{res.seconds:.1f} | {cluster_rate:.3f} |")
-    print(f"\nspeedup: {cluster_rate / serial_rate:.2f}x wall clock (target 1.7x on 2 cores)")
-    # Under others' load the wall clock says more about them than about the engine; CPU seconds per log do not.
-    per_serial, per_cluster = serial_cpu / len(logs), (worker_cpu + client_cpu) / res.processed
-    print(f"CPU per log: serial {per_serial:.3f} s; cluster {per_cluster:.3f} s (workers "
-          f"{worker_cpu / res.processed:.3f} s + this process {client_cpu / res.processed:.3f} s); "
-          f"on 2 otherwise idle cores the speedup could be at most {2 * per_serial / per_cluster:.2f}x")
-    print(f"load average (1, 5, 15 min) before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}; "
-          f"after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    print("| run | logs | wall (s) | logs/s | speedup | CPU per log (s) | load before, after |")
+    print("|---|---|---|---|---|---|---|")
+    base = n / serial["wall"]
+    for name, k, wall, cpu, la, lb in rows:
+        print(f"| {name} | {k} | {wall:.1f} | {k / wall:.3f} | {k / wall / base:.2f}x | {cpu:.3f} | {la}, {lb} |")
+    print("\nspeedup target: 1.7x on 2 cores (the LocalCluster rows against the serial row)")
+    per_serial = serial["cpu"] / n
+    print(f"the machine's own ceiling for 2 processes: {n / pair['wall'] / base:.2f}x wall clock; "
+          f"CPU per log {pair['cpu'] / n:.3f} s against {per_serial:.3f} s alone "
+          f"({100 * (pair['cpu'] / serial['cpu'] - 1):+.0f} %)")
+    for name, r in runs.items():
+        done = r["res"].processed
+        per = (r["worker_cpu"] + r["client_cpu"]) / done
+        print(f"CPU per log, {name}: {per:.3f} s = task threads {r['task_cpu'] / done:.3f} s + the workers' other "
+              f"threads {(r['worker_cpu'] - r['task_cpu']) / done:.3f} s + this process (client, scheduler) "
+              f"{r['client_cpu'] / done:.3f} s; on 2 otherwise idle cores at most {2 * per_serial / per:.2f}x")
+
+    per = {k: float(np.mean(v)) for k, v in serial["parts"].items()}
+    total = sum(per.values())
     print("\nper-log cost (serial, mean):")
     for k, v in per.items():
         print(f"  {k:9s} {v:.3f} s ({100 * v / total:.0f} %)")
-    per_worker_hour = 3600.0 * cluster_rate / 2
-    print(f"\nthroughput: {per_worker_hour:.0f} logs per worker-hour (cluster rate / 2 workers)")
-    for n in (10 ** 4, 10 ** 6):
-        print(f"  {n:>9,d} logs: {n / per_worker_hour:,.1f} worker-hours "
-              f"({n / per_worker_hour / 2:,.1f} h on these 2 workers)")
+    res = runs["engine's worker settings"]["res"]
+    per_worker_hour = 3600.0 * res.processed / res.seconds / 2
+    print(f"\nthroughput: {per_worker_hour:.0f} logs per worker-hour (engine's cluster rate / 2 workers)")
+    for k in (10 ** 4, 10 ** 6):
+        print(f"  {k:>9,d} logs: {k / per_worker_hour:,.1f} worker-hours "
+              f"({k / per_worker_hour / 2:,.1f} h on these 2 workers)")
     return 0
 
 

@@ -128,7 +128,19 @@ def check_row(r, path, spec) -> None:
         assert r["motor_kind"] == "throttle", where
 
 
-def test_rerun_skips_by_content_hash_and_force_redoes(fleet, tmp_path):
+@pytest.fixture
+def dask_port_taken():
+    """Dask's default HTTP port 8787 held (unless someone else holds it already), released after the test."""
+    with socket.socket() as held:
+        try:
+            held.bind(("127.0.0.1", 8787))
+            held.listen()
+        except OSError:
+            pass
+        yield
+
+
+def test_rerun_skips_by_content_hash_and_force_redoes(fleet, tmp_path, dask_port_taken):
     root, logs, _, _, _ = fleet
     sub = tmp_path / "few"
     sub.mkdir()
@@ -156,6 +168,8 @@ def _run(sub, out, *extra):
     code = subprocess.run([sys.executable, "-m", "ecompass", "fleet", str(sub), "--out", str(out), "--workers", "1",
                            "--no-progress", *extra], capture_output=True, text=True, timeout=600)
     assert code.returncode == 0, code.stderr
+    # The local cluster picks a free port on 127.0.0.1 for its HTTP server: no "Port 8787 is already in use".
+    assert "already in use" not in code.stderr, code.stderr
     return code.stdout
 
 

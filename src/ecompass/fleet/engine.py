@@ -64,6 +64,17 @@ class FleetRun:
                 f"rows: {self.rows} ({v}); {self.seconds:.1f} s, {rate:.2f} logs/s; {len(self.files)} partitions written"]
 
 
+#: Dask settings of the local cluster's workers, measured with ``bench/fleet.py`` (README, fleet throughput):
+#: the statistical profiler walks the task thread's stack every 10 ms in the worker's event loop (CPU and the
+#: GIL taken from the task), and ``MALLOC_TRIM_THRESHOLD_`` (set by the nanny to return memory to the OS early)
+#: turns the fits' short-lived arrays into page faults. A task here is one small log: neither is needed.
+#: An existing cluster (``--scheduler``) keeps its own settings.
+LOCAL_WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,   # None unsets it
+}
+
+
 def task(path: str, digest: str, model: str) -> list:
     """One log's rows, stamped with the time they were made (runs on a worker)."""
     from .health import log_health
@@ -104,9 +115,15 @@ def _client(scheduler: str | None, workers: int | None):
     # and one BLAS thread per process avoids oversubscribing the cores (the nanny sets OMP_NUM_THREADS=1).
     import logging
 
+    import dask
+
     # silence_logs: the workers' shutdown notices are not the user's business; errors still show.
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    # The scheduler's HTTP server (health and metrics routes; no dashboard here) would try port 8787 and warn
+    # when it is taken: a free port on 127.0.0.1 instead.
+    with dask.config.set(LOCAL_WORKER_CONFIG):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                               silence_logs=logging.ERROR)
     return Client(cluster), cluster, f"a local cluster of {n} worker processes"
 
 
