@@ -126,6 +126,13 @@ def check_row(r, path, spec) -> None:
         assert np.all(np.abs(k - kt) < 5 * s + 0.02 * np.abs(kt).max() + 0.05), (where, k, kt, s)
     else:
         assert r["motor_kind"] == "throttle", where
+    if r["motor_kind"] is not None:
+        # The hover heading error is graded, and a graded one says so in words.
+        from ecompass.fleet.limits import grade
+
+        g = grade("motor_heading_deg", r["motor_heading_error_deg"])
+        assert r["check_motor_heading_deg"] == g, where
+        assert g == "ok" or any("at hover" in x and "turns a level heading" in x for x in r["reasons"]), where
 
 
 @pytest.fixture
@@ -284,6 +291,7 @@ def test_limits_grade_and_worst():
     assert grade("offset_mg", 501.0) == "fail" and grade("offset_mg", float("nan")) == "ok"
     assert grade("field_diff_g", 0.19) == "ok" and grade("field_diff_g", 0.21) == "fail"     # no warn level
     assert worst(["ok", "warn", "ok"]) == "warn" and worst([]) == "ok"
+    assert [grade("motor_heading_deg", x) for x in (8.5, 8.7, 17.1, 17.3)] == ["ok", "warn", "warn", "fail"]
     table = markdown_table()
     assert all(f"`{k}`" in table for k in LIMITS) and "EKF2_MAG_CHK_STR" in table and "LogAnalyzer" in table
 

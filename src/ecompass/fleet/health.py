@@ -364,6 +364,10 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
                 row[f"motor_k_{a}_sigma_mg"] = float(sv * 1000)
             check("interference_pct", row["motor_interference_pct"],
                   f"motor {kind} bends the field ({row['motor_heading_error_deg']:.1f} deg of heading at hover)")
+            hover = (f"{row['motor_hover']:.3g} A" if kind == "current" else
+                     f"{100 * row['motor_hover']:.0f} % throttle")
+            check("motor_heading_deg", row["motor_heading_error_deg"],
+                  f"the motor {kind} at hover ({hover}) turns a level heading")
         except MotorRefused as e:
             notes.append(f"no motor-interference fit: {e}")
     else:

@@ -27,6 +27,9 @@ LIMITS = {
     "interference_pct": (30.0, 60.0, "interference at the largest current / field, %",
                          "ArduPilot compassmot guidance: below 30 % acceptable, 31-60 % grey zone, above 60 % "
                          "unacceptable"),
+    "motor_heading_deg": (8.6, 17.2, "worst level heading error from the interference at hover, deg",
+                          "PX4 EKF2_HEAD_NOISE default (0.3 rad = 17.2 deg), the heading noise the estimator assumes: "
+                          "a bias the motors add at hover beyond it fails; warn at half of it (ecompass)"),
     "onboard_heading_deg": (5.0, 10.0, "RMS heading difference, deg",
                             "ecompass's own: the heading the onboard calibration gives against a fresh ecompass "
                             "calibration of the same log (the calibration no longer holds)"),
