@@ -63,10 +63,25 @@ def load_for_calibration(path: str, inclination_deg: float | None = None, **opti
     norm : Normalised
     rec : Recording
     """
-    from .inspect import inspect_recording
-
     conv, rd = split_options(options)
     rec = io.read(path, **rd)
+    return normalise_for_calibration(rec, inclination_deg, conv, rd), rec
+
+
+def normalise_for_calibration(rec, inclination_deg: float | None, conv: dict, rd: dict) -> Normalised:
+    """The conventions and normalisation of :func:`load_for_calibration` for a recording already read.
+
+    Parameters
+    ----------
+    rec : Recording
+    inclination_deg : float, optional
+        Expected inclination, degrees, positive down.
+    conv, rd : dict
+        Convention and reader options the user gave (:func:`split_options`).
+    """
+    from .inspect import inspect_recording
+
+    conv = dict(conv)
     notes, detected = [], {}
     if conv.get("mag_axes") in (None, "auto") and "mag_axes" not in rec.conventions:
         try:
@@ -100,7 +115,7 @@ def load_for_calibration(path: str, inclination_deg: float | None = None, **opti
 
         south = hemisphere_warning(norm.conventions.accel_convention, inclination_deg)
         norm.warnings += [south] if south else []
-    return norm, rec
+    return norm
 
 
 def load_for_heading(path: str, cal: Calibration, cal_path: str = "the calibration",
@@ -186,7 +201,8 @@ class CalibrationRun:
 
 def calibrate(norm: Normalised, model: str = "auto", field_strength: float | None = None,
               messages: list | None = None, inclination_deg: float | None = None,
-              align: str = "auto", segment="auto", reference_field_g: float | None = None) -> CalibrationRun:
+              align: str = "auto", segment="auto", reference_field_g: float | None = None,
+              algebraic=None) -> CalibrationRun:
     """Fit a calibration to normalised data and wrap it with its conventions.
 
     Step changes of the distortion are looked for first
@@ -209,6 +225,10 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
     reference_field_g : float, optional
         The World Magnetic Model's field at the site, Gauss: the fitted field's ratio to it is
         recorded and warned past :data:`ecompass.physical.WMM_RATIO_WARN`.
+    algebraic : callable, optional
+        The algebraic start streamed over every sample of the file when ``norm`` is a thinned set of it
+        (:mod:`ecompass.calibrate_stream`); used only when no step change splits the log (it holds all
+        the segments' samples together).
 
     Raises
     ------
@@ -238,7 +258,8 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
         rows = idx[np.concatenate([np.arange(sg.start, sg.stop) for sg in chosen])]
         gyro = None if norm.gyro is None else norm.gyro[rows]
         res = fit_calibration(norm.down[rows], norm.mag[rows], model=model, field_strength=field_strength,
-                              inclination_deg=inclination_deg, align=align, gyro=gyro)
+                              inclination_deg=inclination_deg, align=align, gyro=gyro,
+                              algebraic=algebraic if len(segs) == 1 else None)
     except np.linalg.LinAlgError as e:
         # Degenerate samples (all alike, or collinear) leave the fit's linear algebra without a solution.
         raise CalibrationRefused("the samples are numerically degenerate",

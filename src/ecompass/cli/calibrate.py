@@ -8,7 +8,8 @@ from ..names import ALIGN, MODELS
 from . import lazy
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
 
-calfile, pipeline, report_pages = (lazy.module(f"ecompass.{m}") for m in ("calfile", "pipeline", "report_pages"))
+calfile, pipeline, report_pages, calibrate_stream = (lazy.module(f"ecompass.{m}") for m in
+                                                     ("calfile", "pipeline", "report_pages", "calibrate_stream"))
 fit = lazy.module("ecompass.fit")
 calibration_report = lazy.function("ecompass.report", "calibration_report")
 
@@ -47,6 +48,10 @@ def register(sub) -> None:
                    help="also fit the motor interference: the field change per amp of battery current or per "
                         "unit of throttle, from the log's own battery/throttle messages (ULog, DataFlash), jointly "
                         "with the static calibration; exported as COMPASS_MOT* / CAL_MAGn_*COMP")
+    p.add_argument("--chunk-rows", type=int, metavar="N",
+                   help="read the file in chunks of N rows, keeping a bounded, evenly thinned set of rows for the "
+                        "fit and its checks and streaming the algebraic stage over every row (0: read it whole; "
+                        "default: chunks of 1000000 rows for a text, .npy or Parquet file over 256 MB)")
     p.add_argument("-v", "--verbose", action="store_true", help="also print the model-selection log")
     p.add_argument("-o", "--output", metavar="CAL.json", help="write the calibration file here (- for stdout)")
     add_input_options(p)
@@ -63,7 +68,9 @@ def run(args) -> int:
             f"inclination {incl:+.2f} deg (used as priors; override with --field/--inclination)")
         args.field = field if args.field is None else args.field
         args.inclination = incl if args.inclination is None else args.inclination
-    norm, rec = pipeline.load_for_calibration(args.file, inclination_deg=args.inclination, **input_options(args))
+    # --motor needs the whole log (its telemetry, at every sample).
+    norm, rec, thinned = calibrate_stream.load(args.file, 0 if args.motor else args.chunk_rows,
+                                               inclination_deg=args.inclination, **input_options(args))
     for w in norm.warnings:
         say("warning: " + w)
     # Read the current/throttle first: a log without them fails before the fit.
@@ -73,10 +80,10 @@ def run(args) -> int:
         print(f"note: wrote {len(files)} figures of the application note's method to {args.note_plot}",
               file=sys.stderr)
     try:
-        result = pipeline.calibrate(norm, model=args.model, field_strength=args.field,
-                                    inclination_deg=args.inclination, align=args.align,
-                                    segment=args.segment,
-                                    reference_field_g=site.intensity_gauss if site is not None else None)
+        result = calibrate_stream.calibrate(norm, thinned, model=args.model, field_strength=args.field,
+                                            inclination_deg=args.inclination, align=args.align,
+                                            segment=args.segment,
+                                            reference_field_g=site.intensity_gauss if site is not None else None)
     except fit.CalibrationRefused as e:
         for m in norm.messages:
             print("note: " + m, file=sys.stderr)

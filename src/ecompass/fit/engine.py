@@ -39,7 +39,7 @@ MAX_RESIDUAL_PCT = 15.0
 def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
                     field_strength: float | None = None, inclination_deg: float | None = None,
                     align: str = "auto", gyro: np.ndarray | None = None,
-                    max_fit: int = MAX_FIT, assess: bool = True) -> FitResult:
+                    max_fit: int = MAX_FIT, assess: bool = True, algebraic=None) -> FitResult:
     """Fit a calibration.
 
     Parameters
@@ -65,6 +65,10 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         Samples in the nonlinear fits (thinned in time beyond this).
     assess : bool
         Compute the quality report (:func:`ecompass.quality.assess`).
+    algebraic : callable, optional
+        ``algebraic(model) -> (offset, M)`` or None, Gauss and 1/Gauss: the 3-D fits' algebraic start
+        when it was computed elsewhere (over every sample of a file read in chunks, while ``mag`` holds
+        a thinned set of it); default: the algebraic fit of ``mag``.
 
     Returns
     -------
@@ -136,7 +140,7 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         raise _refuse(down, mag, vis, f"cannot fit the {model} model", refusal, planar, None, tilt95)
     if model in ("offset", "diagonal", "full") or (model == "auto" and not planar):
         models = ("none", "offset", "diagonal", "full") if model == "auto" else (model,)
-        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log, choices, still_tilt95)
+        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log, choices, still_tilt95, algebraic)
         if model == "auto":
             for name, (e0, e30, det) in table.items():
                 log.insert(0, f"{name}: expected heading error from parameter uncertainty {e0:.2f} deg level, "

@@ -32,12 +32,17 @@ def _with_align(p: np.ndarray, spec: Spec) -> tuple[Spec, np.ndarray]:
 
 
 def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: list, choices: list | None = None,
-            static_tilt95_deg: float | None = None):
+            static_tilt95_deg: float | None = None, algebraic=None):
     """Robust fits of the 3-D ``models``, selection, alignment.
 
     ``static_tilt95_deg`` (degrees; given where a gyro gates the quasi-static
     samples) is how far those samples tilt: below
     :data:`STATIC_TILT_ALIGN_DEG` the alignment is not fitted.
+
+    The geometric fits start from the algebraic fit of ``mag_all``
+    (:func:`ecompass.fit.robust.robust_algebraic_fit`), or from
+    ``algebraic(model)`` when given (the same stage streamed over a file:
+    :class:`ecompass.fit.robust.AlgebraicStream`).
 
     Returns ``(fit, table, inflation)`` where ``table`` maps names to
     ``(E_level, E_30, determined)``; ``fit`` is ``None`` when no model is
@@ -46,7 +51,7 @@ def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: lis
     """
     init = None
     for m0 in ("full", "diagonal", "offset"):
-        init = robust_algebraic_fit(mag_all, m0)
+        init = robust_algebraic_fit(mag_all, m0) if algebraic is None else algebraic(m0)
         if init is not None:
             break
     if init is None:

@@ -68,22 +68,58 @@ def robust_algebraic_fit(mag: np.ndarray, model: str = "full", iterations: int =
         of that model.
     """
     mag = np.asarray(mag, float)
+    centre, scale = conditioning(mag)
+    best = _irls(mag, centre, scale, model, iterations)[2]
+    if best is None:
+        return None
+    b, q = best
+    return centre + scale * b, sqrt_spd(q) / scale
+
+
+def conditioning(mag: np.ndarray) -> tuple[np.ndarray, float]:
+    """Rough centre (Gauss) and radius (Gauss) that keep the scatter matrix well conditioned."""
     step = max(1, len(mag) // 20000)
     centre = np.median(mag[::step], axis=0)
     scale = float(np.median(np.linalg.norm(mag[::step] - centre, axis=1))) or 1.0
+    return centre, scale
+
+
+def scatter(mag: np.ndarray, centre: np.ndarray, scale: float, model: str, v=None, sig=None,
+            s: np.ndarray | None = None) -> np.ndarray:
+    """Add the (Tukey-weighted, when ``v`` is given) scatter matrix of ``mag`` to ``s``, in chunks.
+
+    Parameters
+    ----------
+    mag : numpy.ndarray, shape (N, 3)
+        Field, Gauss (any units: the same as ``centre`` and ``scale``).
+    centre, scale : numpy.ndarray, float
+        Conditioning shift and scale, Gauss.
+    model : {"offset", "diagonal", "full"}
+    v, sig : numpy.ndarray, float, optional
+        The previous quadric and its robust algebraic residual scale (dimensionless).
+    s : numpy.ndarray, optional
+        Scatter matrix to add to (a new one when not given).
+    """
+    k = n_coefficients(model)
+    s = np.zeros((k, k)) if s is None else s
+    for i in range(0, len(mag), CHUNK):
+        d = design((mag[i:i + CHUNK] - centre) / scale, model)
+        if v is not None:
+            w = tukey_weights((d @ v) / sig)
+            s += (d * w[:, None]).T @ d
+        else:
+            s += d.T @ d
+    return s
+
+
+def _irls(mag, centre, scale, model, iterations):
+    """The reweighted passes of :func:`robust_algebraic_fit`: ``(v, sig, (b, Q) or None)`` in conditioned units."""
+    step = max(1, len(mag) // 20000)
     v = None
     sig = None
     best = None
     for it in range(iterations + 1):
-        k = n_coefficients(model)
-        s = np.zeros((k, k))
-        for i in range(0, len(mag), CHUNK):
-            d = design((mag[i:i + CHUNK] - centre) / scale, model)
-            if v is not None:
-                w = tukey_weights((d @ v) / sig)
-                s += (d * w[:, None]).T @ d
-            else:
-                s += d.T @ d
+        s = scatter(mag, centre, scale, model, v, sig)
         vals, vecs = np.linalg.eigh(s)
         v = vecs[:, 0]
         out = quadric_to_calibration(v, model)
@@ -94,7 +130,83 @@ def robust_algebraic_fit(mag: np.ndarray, model: str = "full", iterations: int =
         sig = mad_sigma(ra - np.median(ra))
         if sig <= 0:
             break
-    if best is None:
-        return None
-    b, q = best
-    return centre + scale * b, sqrt_spd(q) / scale
+    return v, sig, best
+
+
+#: Rows of the ``full`` design that make the ``diagonal`` and ``offset`` designs (``offset``'s first
+#: coefficient multiplies ``x^2 + y^2 + z^2``).
+_FROM_FULL = {"full": np.eye(10), "diagonal": np.eye(10)[[0, 1, 2, 6, 7, 8, 9]],
+              "offset": np.vstack([np.eye(10)[:3].sum(axis=0), np.eye(10)[6:]])}
+
+
+class AlgebraicStream:
+    """The reweighted algebraic fit over a file read in chunks: every sample is seen once.
+
+    The first :attr:`start_rows` rows get the whole reweighted fit of
+    :func:`robust_algebraic_fit` (they also fix the conditioning centre and
+    scale); each later chunk is added to the ``full`` scatter matrix with
+    Tukey weights under the quadric of the chunks before it, so a disturbed
+    stretch loses its pull as in the whole-array fit, in one pass. The
+    ``diagonal`` and ``offset`` fits are projections of the same matrix.
+
+    Parameters
+    ----------
+    iterations : int
+        Reweighting passes on the first rows.
+    start_rows : int
+        Rows gathered before the first fit.
+    """
+
+    #: A conditioned sample farther than this from the centre (radii) is not a field reading: it
+    #: would overflow the fourth powers (the plausibility screen sets such rows aside later).
+    FAR = 1e3
+
+    def __init__(self, iterations: int = 2, start_rows: int = 20000):
+        self.iterations, self.start_rows = iterations, start_rows
+        self.pending, self.held = [], 0
+        self.centre = self.scale = self.v = self.sig = None
+        self.s = np.zeros((10, 10))
+        self.samples = 0
+
+    def add(self, mag: np.ndarray) -> None:
+        """Add rows of the raw field (any units, finite rows only)."""
+        mag = np.asarray(mag, float)
+        if self.centre is None:
+            self.pending.append(mag)
+            self.held += len(mag)
+            if self.held >= self.start_rows:
+                self._start()
+            return
+        x = np.max(np.abs(mag - self.centre), axis=1) / self.scale
+        mag = mag[x < self.FAR]
+        self.s = scatter(mag, self.centre, self.scale, "full", self.v, self.sig, self.s)
+        self.samples += len(mag)
+        if self.sig is not None:
+            self.v = np.linalg.eigh(self.s)[1][:, 0]
+
+    def _start(self) -> None:
+        mag = np.concatenate(self.pending) if self.pending else np.zeros((0, 3))
+        self.pending, self.held = [], 0
+        if len(mag) < 10:
+            return
+        self.centre, self.scale = conditioning(mag)
+        mag = mag[np.max(np.abs(mag - self.centre), axis=1) / self.scale < self.FAR]
+        v, sig, best = _irls(mag, self.centre, self.scale, "full", self.iterations)
+        if best is not None and sig is not None and sig > 0:
+            self.v, self.sig = v, sig
+        self.s = scatter(mag, self.centre, self.scale, "full", self.v, self.sig)
+        self.samples = len(mag)
+
+    def result(self, model: str = "full"):
+        """``(offset, M)`` of ``model`` in the units of the rows added, as :func:`robust_algebraic_fit`; or None."""
+        if self.centre is None:
+            self._start()
+        if self.centre is None:
+            return None
+        t = _FROM_FULL[model]
+        v = np.linalg.eigh(t @ self.s @ t.T)[1][:, 0]
+        out = quadric_to_calibration(v, model)
+        if out is None:
+            return None
+        b, q = out
+        return self.centre + self.scale * b, sqrt_spd(q) / self.scale
