@@ -142,16 +142,18 @@ def read_thinned(path: str, rows: int = CHUNK_ROWS, keep: int = KEEP_ROWS, block
                   & np.any(rec.mag != 0, axis=1) & np.any(rec.accel != 0, axis=1))
         stream.add(rec.mag[ok])
         sel = (r // block) % every == 0
-        parts.append((r[sel], rec.t[sel], rec.accel[sel], rec.mag[sel], None if rec.gyro is None else rec.gyro[sel]))
-        kept += int(sel.sum())
-        total += len(rec)
-        chunks += 1
-        while kept > keep:
-            # Twice as sparse: the blocks kept so far that stay are those of the new stride.
+        while kept + int(np.count_nonzero(sel)) > keep:
+            # Twice as sparse, before this chunk's rows are copied: of the blocks kept so far, those of
+            # the new stride stay.
             every *= 2
             parts = [tuple(None if a is None else a[(p[0] // block) % every == 0] for a in p) for p in parts]
             kept = sum(len(p[0]) for p in parts)
-        del rec
+            sel = (r // block) % every == 0
+        parts.append((r[sel], rec.t[sel], rec.accel[sel], rec.mag[sel], None if rec.gyro is None else rec.gyro[sel]))
+        kept += int(np.count_nonzero(sel))
+        total += len(rec)
+        chunks += 1
+        del rec, ok, sel, r
     if meta is None:
         raise UserError(f"{path}: no data rows")
 
