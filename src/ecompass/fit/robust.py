@@ -177,10 +177,11 @@ class AlgebraicStream:
             if self.held >= self.start_rows:
                 self._start()
             return
-        x = np.max(np.abs(mag - self.centre), axis=1) / self.scale
-        mag = mag[x < self.FAR]
-        self.s = scatter(mag, self.centre, self.scale, "full", self.v, self.sig, self.s)
-        self.samples += len(mag)
+        for i in range(0, len(mag), CHUNK):          # no chunk-sized temporaries
+            m = mag[i:i + CHUNK]
+            m = m[np.max(np.abs(m - self.centre), axis=1) < self.FAR * self.scale]
+            self.s = scatter(m, self.centre, self.scale, "full", self.v, self.sig, self.s)
+            self.samples += len(m)
         if self.sig is not None:
             self.v = np.linalg.eigh(self.s)[1][:, 0]
 
@@ -190,7 +191,7 @@ class AlgebraicStream:
         if len(mag) < 10:
             return
         self.centre, self.scale = conditioning(mag)
-        mag = mag[np.max(np.abs(mag - self.centre), axis=1) / self.scale < self.FAR]
+        mag = mag[np.max(np.abs(mag - self.centre), axis=1) < self.FAR * self.scale]
         v, sig, best = _irls(mag, self.centre, self.scale, "full", self.iterations)
         if best is not None and sig is not None and sig > 0:
             self.v, self.sig = v, sig
