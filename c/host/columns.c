@@ -79,6 +79,44 @@ static void gather(size_t k, const double *v, ptrdiff_t stride, double *out)
     }
 }
 
+/* |v| of each row: sqrt((x^2 + y^2) + z^2), the order of np.linalg.norm(v, axis=1). */
+ECOMPASS_CLONES
+static void norm_rows(size_t n, const double *restrict v, double *restrict out)
+{
+    for (size_t i = 0; i < n; i++) {
+        const double x = v[3 * i], y = v[3 * i + 1], z = v[3 * i + 2];
+        out[i] = sqrt((x * x + y * y) + z * z);
+    }
+}
+
+void ecompass_row_norms(size_t n, const double *v, ptrdiff_t stride, double *out)
+{
+    if (stride == 3) {
+        norm_rows(n, v, out);
+        return;
+    }
+    double b[3 * ECOMPASS_BLOCK];
+    for (size_t i = 0; i < n; i += ECOMPASS_BLOCK) {
+        const size_t k = n - i < ECOMPASS_BLOCK ? n - i : ECOMPASS_BLOCK;
+        gather(k, v + (ptrdiff_t)i * stride, stride, b);
+        norm_rows(k, b, out + i);
+    }
+}
+
+/* Largest |component| of each row, NaN skipped, 0 for a row of NaN:
+ * np.nanmax(np.abs(v), axis=1, initial=0.0) (a maximum: no rounding). */
+void ecompass_row_max_abs(size_t n, const double *v, ptrdiff_t stride, double *out)
+{
+    for (size_t i = 0; i < n; i++, v += stride) {
+        double m = 0.0;
+        for (int k = 0; k < 3; k++) {
+            const double a = fabs(v[k]);
+            m = a > m ? a : m;      /* false for NaN: skipped */
+        }
+        out[i] = m;
+    }
+}
+
 void ecompass_heading_args(size_t n, const double *down, ptrdiff_t down_stride,
                            const double *mag, ptrdiff_t mag_stride, double h2,
                            double *y, double *x)

@@ -51,6 +51,13 @@ void ecompass_attitude_finish(size_t n, double deg, double *h, double *roll, dou
 void ecompass_triad_quaternion(size_t n, const double *down, ptrdiff_t down_stride,
                                const double *mag, ptrdiff_t mag_stride, int enu, double *q);
 
+/* |v| of each row, sqrt((x^2 + y^2) + z^2): the bits of np.linalg.norm(v, axis=1). */
+void ecompass_row_norms(size_t n, const double *v, ptrdiff_t stride, double *out);
+
+/* Largest |component| of each row, NaN skipped, 0 for a row of NaN: the
+ * value of np.nanmax(np.abs(v), axis=1, initial=0.0). */
+void ecompass_row_max_abs(size_t n, const double *v, ptrdiff_t stride, double *out);
+
 #ifdef __cplusplus
 }
 #endif

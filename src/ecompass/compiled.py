@@ -25,6 +25,8 @@ _SIGNATURES = {
     "ecompass_attitude_finish": [_N, _D, _P, _P, _P],
     "ecompass_triad_quaternion": [_N, _P, _S, _P, _S, ctypes.c_int, _P],
     "ecompass_fixed_csv": ([_N, _N, _P, _P, _P], _S),
+    "ecompass_row_norms": [_N, _P, _S, _P],
+    "ecompass_row_max_abs": [_N, _P, _S, _P],
 }
 
 _lib: ctypes.CDLL | None | bool = False

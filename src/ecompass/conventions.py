@@ -13,6 +13,7 @@ from enum import Enum
 import numpy as np
 
 from .errors import UserError
+from .rows import row_norm
 
 
 class AccelConvention(str, Enum):
@@ -216,7 +217,7 @@ def detect_mag_units(mag: np.ndarray) -> Detection:
     mag : numpy.ndarray, shape (N, 3)
         Raw magnetometer readings in unknown units.
     """
-    norm = np.linalg.norm(np.asarray(mag, float), axis=1)
+    norm = row_norm(mag)
     norm = norm[np.isfinite(norm) & (norm > 0)]
     if norm.size == 0:
         raise UserError("magnetometer: no finite, non-zero samples to decide the units from; pass --mag-units")
@@ -234,7 +235,7 @@ def detect_mag_units(mag: np.ndarray) -> Detection:
 
 def detect_accel_units(accel: np.ndarray) -> Detection:
     """Decide between g and m/s^2 from the median magnitude (1 against 9.81)."""
-    norm = np.linalg.norm(np.asarray(accel, float), axis=1)
+    norm = row_norm(accel)
     norm = norm[np.isfinite(norm)]
     if norm.size == 0:
         raise UserError("accelerometer: no finite samples")
@@ -250,8 +251,7 @@ def dip_angle_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
     """
     down = np.asarray(down, float)
     mag = np.asarray(mag, float)
-    c = np.einsum("ij,ij->i", down, mag) / (
-        np.linalg.norm(down, axis=1) * np.linalg.norm(mag, axis=1))
+    c = np.einsum("ij,ij->i", down, mag) / (row_norm(down) * row_norm(mag))
     return np.degrees(np.arcsin(np.clip(c, -1.0, 1.0)))
 
 
@@ -275,7 +275,7 @@ def detect_accel_convention(accel: np.ndarray, mag: np.ndarray,
         Expected inclination at the site, degrees, positive down.
     """
     ok = np.all(np.isfinite(accel), axis=1) & np.all(np.isfinite(mag), axis=1)
-    ok &= (np.linalg.norm(accel, axis=1) > 0) & (np.linalg.norm(mag, axis=1) > 0)
+    ok &= (row_norm(accel) > 0) & (row_norm(mag) > 0)
     if not ok.any():
         raise UserError("cannot decide the accelerometer sign: no finite samples; pass --accel-convention")
     dip = float(np.median(dip_angle_deg(np.asarray(accel)[ok], np.asarray(mag)[ok])))

@@ -128,13 +128,14 @@ def spans(t: np.ndarray, flag: np.ndarray, merge_gap_s: float = MERGE_GAP_S) -> 
         return []
     d = np.diff(np.concatenate([[0], flag.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
-    out = []
-    for a, b in zip(starts, stops):
-        if out and t[a] - out[-1][1] < merge_gap_s:
-            out[-1][1] = float(t[b])
-        else:
-            out.append([float(t[a]), float(t[b])])
-    return [tuple(s) for s in out]
+    t = np.asarray(t)
+    # A run joins the one before it when the gap from that run's last sample is short
+    # (whole arrays: a disturbed log has ~10^5 runs per 10^6 rows). A NaN time does not join.
+    joins = np.zeros(len(starts), bool)
+    joins[1:] = (t[starts[1:]] - t[stops[:-1]]) < merge_gap_s
+    first = np.flatnonzero(~joins)
+    last = np.append(first[1:] - 1, len(starts) - 1)
+    return [(float(a), float(b)) for a, b in zip(t[starts[first]], t[stops[last]])]
 
 
 def dip_deg(down_unit: np.ndarray, mag: np.ndarray) -> np.ndarray:

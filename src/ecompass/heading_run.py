@@ -16,6 +16,7 @@ from .conventions import STANDARD_GRAVITY, AccelConvention, AccelUnits, parse_ax
 from .errors import UserError
 from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, fuse, spans
 from .normalise import Normalised
+from .rows import row_norm
 from .segment_calibration import calibrated_field
 
 from .names import FUSION_CHOICES  # noqa: E402 (the command line reads it without loading numpy)
@@ -163,7 +164,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     mag, usable, seg_msgs = calibrated_field(norm, cal)
     msgs += seg_msgs
     raw_gyro = gyro if gyro is not None else (None if rec is None else rec.gyro)
-    qs = np.abs(np.linalg.norm(norm.down, axis=1) - 1.0) <= QUASI_STATIC_TOL_G
+    down_norm = row_norm(norm.down)       # g; shared by the quasi-static share and the dip
+    qs = np.abs(down_norm - 1.0) <= QUASI_STATIC_TOL_G
     qs_frac = float(np.mean(qs)) if len(qs) else float("nan")
     f_ref = cal.field_strength if cal is not None else None
     incl, incl_source = inclination_deg, "World Magnetic Model at --location"
@@ -235,8 +237,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     h = np.where(usable, hr.heading_deg, np.nan)
     q = quat.from_triad(norm.down, mag, earth)
     q[~usable] = np.nan
-    norm_m = np.linalg.norm(mag, axis=1)
-    dips = dip_deg(norm.down / np.linalg.norm(norm.down, axis=1, keepdims=True), mag)
+    norm_m = row_norm(mag)
+    dips = dip_deg(norm.down / down_norm[:, None], mag)
     ok = usable & np.isfinite(norm_m)
     f0 = f_ref if f_ref else (float(np.median(norm_m[ok])) if ok.any() else np.nan)
     i0 = incl if incl is not None else (float(np.median(dips[ok & qs])) if (ok & qs).any() else np.nan)

@@ -135,8 +135,13 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
                                    "--accel-scale")
     conv.mag_scale = parse_scale(mag_scale if mag_scale is not None else fmt.get("mag_scale", 1.0),
                                  "--mag-scale")
-    accel = rec.accel @ pa.T / conv.accel_scale
-    mag = rec.mag @ pm.T / conv.mag_scale
+    accel = rec.accel @ pa.T
+    mag = rec.mag @ pm.T
+    # x / 1 and x * 1 are x exactly: a pass over the arrays saved for each factor that is 1.
+    if conv.accel_scale != 1.0:
+        accel = accel / conv.accel_scale
+    if conv.mag_scale != 1.0:
+        mag = mag / conv.mag_scale
     gyro = None if rec.gyro is None else rec.gyro @ pa.T
 
     au = pick("accel_units", accel_units)
@@ -156,7 +161,9 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
         conv.detected["mag_units"] = det.reason
         msgs.append(det.message("mag-units"))
     conv.mag_units = _choice("mag_units", mu, MagUnits)
-    mag = mag * TO_GAUSS[MagUnits(conv.mag_units)]
+    to_gauss = TO_GAUSS[MagUnits(conv.mag_units)]
+    if to_gauss != 1.0:
+        mag = mag * to_gauss
 
     ac = pick("accel_convention", accel_convention)
     if ac == "auto":

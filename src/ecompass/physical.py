@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .conventions import STANDARD_GRAVITY, TO_GAUSS, MagUnits
+from .rows import row_norm
 
 #: |dip| (degrees) from which its sign is trusted; nearer the magnetic equator either sign is real.
 DIP_SIGN_MIN_DEG = 10.0
@@ -196,7 +197,7 @@ def mixed_units_reason(v: np.ndarray, what: str, option: str) -> str | None:
     option : str
         The units option to name.
     """
-    n = np.linalg.norm(np.asarray(v, float), axis=1)
+    n = row_norm(v)
     n = n[np.isfinite(n) & (n > 0)]
     if n.size < 20:
         return None
@@ -225,7 +226,7 @@ def field_tilt_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
     d = np.asarray(down, float)
     m = np.asarray(mag, float)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        c = np.abs(np.einsum("ij,ij->i", d, m)) / (np.linalg.norm(d, axis=1) * np.linalg.norm(m, axis=1))
+        c = np.abs(np.einsum("ij,ij->i", d, m)) / (row_norm(d) * row_norm(m))
     return np.degrees(np.arccos(np.clip(c, 0.0, 1.0)))
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import UserError
+from .rows import row_max_abs
 
 #: |m| beyond this (Gauss) is no magnetometer reading: the widest common parts (AK09916, MMC5983,
 #: LIS3MDL) saturate at 16-49 G; the calibration loader uses the same bound for offsets.
@@ -50,10 +51,9 @@ def screen(down: np.ndarray, mag: np.ndarray, gyro: np.ndarray | None = None,
     """
     with np.errstate(over="ignore", invalid="ignore"):
         # max |component| instead of the norm: the norm of 1e300 overflows to inf.
-        m_big = np.nanmax(np.abs(mag), axis=1, initial=0.0) > MAX_FIELD_GAUSS
-        a_big = np.nanmax(np.abs(down), axis=1, initial=0.0) > MAX_ACCEL_G
-        g_big = (np.zeros(len(mag), bool) if gyro is None
-                 else np.nanmax(np.abs(gyro), axis=1, initial=0.0) > MAX_GYRO_RAD_S)
+        m_big = row_max_abs(mag) > MAX_FIELD_GAUSS
+        a_big = row_max_abs(down) > MAX_ACCEL_G
+        g_big = np.zeros(len(mag), bool) if gyro is None else row_max_abs(gyro) > MAX_GYRO_RAD_S
     bad = m_big | a_big | g_big
     n_bad = int(bad.sum())
     if n_bad == 0:

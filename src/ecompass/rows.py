@@ -1,0 +1,71 @@
+"""Per-row sizes of (N, 3) arrays of vectors: the norm and the largest component.
+
+The heading path takes them many times per row (units, mixed-unit and
+tilt checks, the quasi-static share, the disturbance test). The compiled
+kernels (:mod:`ecompass.compiled`) give the very numbers of the numpy
+expressions they stand for, in one pass without temporaries; without them
+the numpy expressions run.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _rows(v) -> np.ndarray | None:
+    """``v`` as float64 rows of 3 contiguous values (a copy only when needed), or None for another shape."""
+    a = np.asarray(v, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 3:
+        return None
+    if a.strides[1] != 8 or a.strides[0] % 8:
+        a = np.ascontiguousarray(a)
+    return a
+
+
+def _kernel(name: str, v) -> np.ndarray | None:
+    from . import compiled
+
+    lib = compiled.columns()
+    a = None if lib is None else _rows(v)
+    if a is None:
+        return None
+    out = np.empty(len(a))
+    if len(a):
+        getattr(lib, name)(len(a), compiled.address(a), a.strides[0] // 8, compiled.address(out))
+    return out
+
+
+def row_norm(v) -> np.ndarray:
+    """Euclidean norm of each row: exactly ``np.linalg.norm(v, axis=1)``.
+
+    Parameters
+    ----------
+    v : array_like, shape (N, 3)
+        Vectors, any unit (the norm has the same unit).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+    """
+    out = _kernel("ecompass_row_norms", v)
+    return np.linalg.norm(np.asarray(v, float), axis=1) if out is None else out
+
+
+def row_max_abs(v) -> np.ndarray:
+    """Largest absolute component of each row, NaN skipped, 0 for a row of NaN.
+
+    Exactly ``np.nanmax(np.abs(v), axis=1, initial=0.0)``.
+
+    Parameters
+    ----------
+    v : array_like, shape (N, 3)
+        Vectors, any unit (the result has the same unit).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+    """
+    out = _kernel("ecompass_row_max_abs", v)
+    if out is None:
+        with np.errstate(invalid="ignore"):
+            out = np.nanmax(np.abs(np.asarray(v, float)), axis=1, initial=0.0)
+    return out

@@ -1,0 +1,90 @@
+"""Row norms and largest components (ecompass.rows): the numbers of the numpy expressions they replace.
+
+The compiled kernels stand in for ``np.linalg.norm(v, axis=1)`` and
+``np.nanmax(np.abs(v), axis=1, initial=0.0)`` on the heading path: they must
+give the same bits (signs of zero and NaN included), or the heading, its
+refusals and the disturbance flags would move.
+"""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from ecompass import compiled
+from ecompass.fusion import MERGE_GAP_S, spans
+from ecompass.rows import row_max_abs, row_norm
+
+
+def same_bits(a, b):
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return a.shape == b.shape and np.array_equal(np.isnan(a), np.isnan(b)) and \
+        np.array_equal(a.view(np.int64)[~np.isnan(a)], b.view(np.int64)[~np.isnan(b)])
+
+
+def numpy_max_abs(v):
+    with np.errstate(invalid="ignore"):
+        return np.nanmax(np.abs(np.asarray(v, float)), axis=1, initial=0.0)
+
+
+ANY = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from([0.0, -0.0, 5e-324, 1e-200, 1e200])
+
+
+@settings(max_examples=150, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(0, 60), st.just(3)), elements=ANY))
+def test_row_norm_and_max_are_the_numpy_bits(v):
+    with np.errstate(all="ignore"):
+        ref = np.linalg.norm(v, axis=1)
+    assert same_bits(row_norm(v), ref)
+    assert same_bits(row_max_abs(v), numpy_max_abs(v))
+
+
+def test_random_rows_strided_and_other_layouts():
+    rng = np.random.default_rng(4)
+    v = rng.standard_normal((100_000, 3)) * rng.uniform(1e-3, 1e3, (100_000, 1))
+    v[::997] = np.nan
+    v[1::991, 2] = -np.inf
+    ref = np.linalg.norm(v, axis=1)
+    for w, r in ((v, ref), (v[::3], ref[::3]), (v[::-1], ref[::-1]), (np.asfortranarray(v), ref),
+                 (np.broadcast_to(v[5], (7, 3)), np.full(7, ref[5])), (v.tolist()[:50], ref[:50])):
+        assert same_bits(row_norm(w), r)
+        assert same_bits(row_max_abs(w), numpy_max_abs(w))
+    assert row_norm(np.zeros((0, 3))).shape == (0,)
+    # Not rows of 3: the numpy expression itself.
+    assert same_bits(row_norm(v[:, :2]), np.linalg.norm(v[:, :2], axis=1))
+
+
+def test_kernels_are_used_where_built():
+    if compiled.columns() is None:
+        pytest.skip("compiled kernels not built (no C compiler at install)")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # the kernel: no overflow warning from the squares
+        assert row_norm(np.array([[1e200, 0.0, 0.0]]))[0] == np.inf
+
+
+def loop_spans(t, flag, merge_gap_s=MERGE_GAP_S):
+    """The span merge as a loop over runs (the code before it worked on whole arrays)."""
+    flag = np.asarray(flag, bool)
+    if not flag.any():
+        return []
+    d = np.diff(np.concatenate([[0], flag.astype(np.int8), [0]]))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
+    out = []
+    for a, b in zip(starts, stops):
+        if out and t[a] - out[-1][1] < merge_gap_s:
+            out[-1][1] = float(t[b])
+        else:
+            out.append([float(t[a]), float(t[b])])
+    return [tuple(s) for s in out]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.booleans(), min_size=0, max_size=80), st.floats(0.0, 3.0),
+       st.lists(st.floats(0.0, 2.0) | st.just(float("nan")), min_size=80, max_size=80))
+def test_spans_match_the_loop(bits, gap, steps):
+    t = np.cumsum(np.asarray(steps[:len(bits)], float))
+    flag = np.asarray(bits, bool)
+    got, want = spans(t, flag, gap), loop_spans(t, flag, gap)
+    assert len(got) == len(want) and np.array_equal(np.array(got, float), np.array(want, float), equal_nan=True)
