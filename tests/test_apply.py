@@ -27,3 +27,16 @@ def test_blocks_equal_the_plain_expression(n):
     m[::7] = np.nan                                # NaN stays in its own row
     got = apply_calibration(m, b, M)
     assert np.isnan(got[::7]).all() and np.isfinite(np.delete(got, np.s_[::7], axis=0)).all()
+
+
+@pytest.mark.parametrize("n", [CHUNK + 1, 2 * CHUNK + 1, 2 * CHUNK + 2, 5 * CHUNK - 1])
+def test_no_block_of_one_row(n):
+    # A one-row block is a vector product in numpy (another rounding than the rows of
+    # the whole product): the blocks must still give (m - b) @ M.T bit for bit.
+    for seed in range(8):
+        rng = np.random.default_rng(100 + seed)
+        m = rng.normal(size=(n, 3)) * 37.0
+        b = rng.normal(size=3)
+        M = np.eye(3) + 0.3 * rng.normal(size=(3, 3))
+        np.testing.assert_array_equal(apply_calibration(m, b, M), (m - b) @ M.T)
+        np.testing.assert_array_equal(apply_calibration(m[::2], b, M), (m[::2] - b) @ M.T)

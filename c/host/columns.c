@@ -117,6 +117,31 @@ void ecompass_row_max_abs(size_t n, const double *v, ptrdiff_t stride, double *o
     }
 }
 
+/* out = m - b for each row: one IEEE subtraction per value, so the bits of numpy's (m - b). */
+ECOMPASS_CLONES
+static void subtract_rows(size_t n, const double *restrict m, double b0, double b1, double b2,
+                          double *restrict out)
+{
+    for (size_t i = 0; i < n; i++) {
+        out[3 * i] = m[3 * i] - b0;
+        out[3 * i + 1] = m[3 * i + 1] - b1;
+        out[3 * i + 2] = m[3 * i + 2] - b2;
+    }
+}
+
+void ecompass_subtract_rows(size_t n, const double *m, ptrdiff_t stride, const double *b, double *out)
+{
+    if (stride == 3) {
+        subtract_rows(n, m, b[0], b[1], b[2], out);
+        return;
+    }
+    for (size_t i = 0; i < n; i++, m += stride) {
+        out[3 * i] = m[0] - b[0];
+        out[3 * i + 1] = m[1] - b[1];
+        out[3 * i + 2] = m[2] - b[2];
+    }
+}
+
 void ecompass_heading_args(size_t n, const double *down, ptrdiff_t down_stride,
                            const double *mag, ptrdiff_t mag_stride, double h2,
                            double *y, double *x)

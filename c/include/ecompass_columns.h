@@ -51,6 +51,10 @@ void ecompass_attitude_finish(size_t n, double deg, double *h, double *roll, dou
 void ecompass_triad_quaternion(size_t n, const double *down, ptrdiff_t down_stride,
                                const double *mag, ptrdiff_t mag_stride, int enu, double *q);
 
+/* out = m - b for each row (rows of m `stride` doubles apart; out contiguous, 3 per row):
+ * the bits of numpy's m - b, without its slow broadcast over rows of 3. */
+void ecompass_subtract_rows(size_t n, const double *m, ptrdiff_t stride, const double *b, double *out);
+
 /* |v| of each row, sqrt((x^2 + y^2) + z^2): the bits of np.linalg.norm(v, axis=1). */
 void ecompass_row_norms(size_t n, const double *v, ptrdiff_t stride, double *out);
 

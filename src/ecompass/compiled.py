@@ -26,6 +26,7 @@ _SIGNATURES = {
     "ecompass_triad_quaternion": [_N, _P, _S, _P, _S, ctypes.c_int, _P],
     "ecompass_fixed_csv": ([_N, _N, _P, _P, _P], _S),
     "ecompass_row_norms": [_N, _P, _S, _P],
+    "ecompass_subtract_rows": [_N, _P, _S, _P, _P],
     "ecompass_row_max_abs": [_N, _P, _S, _P],
 }
 
