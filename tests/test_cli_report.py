@@ -101,3 +101,22 @@ def test_report_with_data_of_a_forward_calibration(tmp_path, capsys):
     assert main(["report", str(cal), demo_path(), "-o", str(tmp_path / "r.html")]) == 0
     err = capsys.readouterr().err
     assert "axis maps x,y,z / x,y,z become z,y,-x / z,y,-x" in err
+
+
+def test_outputs_get_the_usual_mode_from_the_umask(tmp_path):
+    """Reports, PNG figures and the calibration file are readable by others under umask 022 (mkstemp makes 0600)."""
+    import os
+    import stat
+
+    pytest.importorskip("plotly")
+    pytest.importorskip("matplotlib")
+    old = os.umask(0o022)
+    try:
+        cal, page, plots = tmp_path / "cal.json", tmp_path / "cal-report.html", tmp_path / "png"
+        assert main(["calibrate", demo_path(), *DEMO, "-o", str(cal), "--report", str(page), "--plot", str(plots)]) == 0
+        assert main(["report", str(cal), "-o", str(tmp_path / "again.html")]) == 0
+    finally:
+        os.umask(old)
+    made = [cal, page, tmp_path / "again.html", *plots.glob("*.png")]
+    assert len(made) > 5
+    assert {p.name: stat.S_IMODE(p.stat().st_mode) for p in made} == {p.name: 0o644 for p in made}

@@ -126,5 +126,6 @@ def test_the_coverage_figure_numbers_each_region_with_the_report_words():
     r = np.sqrt(1 - labels.y ** 2)
     u = np.column_stack([r * np.cos(np.radians(labels.x)), r * np.sin(np.radians(labels.x)), labels.y])
     assert all(k in m["cells"] for k, m in zip(region_index(u), q["motion_needed"]))
-    (drawn,) = [d for d in to_plotly(fig)["data"] if d.get("mode") == "text"]
-    assert drawn["text"] == labels.extra["text"]
+    drawn = [a for a in to_plotly(fig)["layout"]["annotations"] if a.get("hovertext")]
+    assert [a["text"] for a in drawn] == [f"<b>{t}</b>" for t in labels.extra["text"]]
+    assert [a["hovertext"] for a in drawn] == labels.extra["hover"]

@@ -74,11 +74,15 @@ def _trace(tr: Trace, kind: str, axes: dict, show_legend: bool) -> list:
                             hoverinfo="skip", showlegend=show_legend, **axes))
         return out
     if tr.kind == "labels":
-        e = tr.extra
-        return [dict(type="scatter", mode="text", x=_list(tr.x), y=_list(tr.y), text=list(e["text"]),
-                     hovertext=list(e.get("hover", e["text"])), hoverinfo="text", showlegend=False,
-                     textfont={"size": 14, "color": tr.colour}, **axes)]
+        return []                   # layout annotations (a white box over the cell's marker): _labels
     raise ValueError(tr.kind)
+
+
+def _labels(tr: Trace, xref: str, yref: str) -> list:
+    e = tr.extra
+    return [dict(x=float(x), y=float(y), xref=xref, yref=yref, text=f"<b>{t}</b>", hovertext=h, showarrow=False,
+                 bgcolor="#ffffff", opacity=0.9, borderpad=1, font={"size": 13, "color": tr.colour})
+            for x, y, t, h in zip(tr.x, tr.y, e["text"], e.get("hover", e["text"]))]
 
 
 def _cell_shapes(tr: Trace, xref: str, yref: str) -> list:
@@ -161,6 +165,8 @@ def to_plotly(fig: Figure, height: int | None = None) -> dict:
             data += _trace(tr, "2d", axes, show_legend=True)
             if tr.kind == "cells":
                 shapes += _cell_shapes(tr, xa, ya)
+            if tr.kind == "labels":
+                annotations += _labels(tr, xa, ya)
         seen = set()
         for x0, x1, colour, label in p.spans:
             shapes.append(dict(type="rect", xref=xa, yref=f"{ya} domain", x0=x0, x1=x1, y0=0, y1=1,
