@@ -7,8 +7,10 @@ For each BROAD trial in ``../shared/data/broad`` (01: undisturbed; 32: a
 magnet attached 1 cm from the sensor from 38 to 95 s) it scores, side by
 side in one run:
 
-- ecompass fused: ``ecompass calibrate`` on the trial, then ``heading --cal
-  --gyro`` with the gyro sidecar, through the very calls the CLI makes
+- ecompass fused: ``ecompass calibrate`` on the trial with its gyro columns
+  joined inline (so the gyro ranks the candidate models,
+  :mod:`ecompass.calibration_gyro_ranking`), then ``heading --cal --gyro``
+  with the gyro sidecar, through the very calls the CLI makes
   (:func:`ecompass.pipeline.load_for_calibration`, :func:`ecompass.pipeline.calibrate`,
   the calibration file, :func:`ecompass.heading_run.heading_of_file`); the
   distorted form is written to ``build/bench/fusion/`` and run the same way;
@@ -105,6 +107,17 @@ def trial_files(name: str, distort_seed=None):
     return str(path), str(gpath)
 
 
+def with_gyro_inline(path: str, gpath: str) -> str:
+    """The trial's table with the gyro sidecar's columns joined onto each row, under build/bench/fusion."""
+    out = ROOT / "build" / "bench" / "fusion" / (Path(path).stem + "_with_gyro.csv")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tab = np.loadtxt(path, delimiter=",", skiprows=1)
+    gyr = np.loadtxt(gpath, delimiter=",", skiprows=1)
+    np.savetxt(out, np.column_stack([tab, gyr[:, 1:]]), delimiter=",", fmt="%.6f",
+               header="t,ax,ay,az,mx,my,mz,gx,gy,gz", comments="")
+    return str(out)
+
+
 def ecompass_calibrate(path: str):
     """``ecompass calibrate PATH -o CAL.json``, through the calls the CLI makes; None when it refuses."""
     norm, _ = pipeline.load_for_calibration(path)
@@ -172,10 +185,15 @@ def run_trial(name, distort_seed=None, with_imufusion=True, sensor_cal=None):
     g = np.ascontiguousarray(gyr)
     m = np.ascontiguousarray(mag)
     rows = {}
-    cal, cal_path = ecompass_calibrate(path)
+    cal, cal_path = ecompass_calibrate(with_gyro_inline(path, gpath))
     if cal is not None:
         what = f"own calibration, model {cal.model}" + (
             f", {len(cal.segments['spans'])} segment calibrations" if getattr(cal, "segments", None) else "")
+        gm = (cal.quality or {}).get("gyro_model_check")
+        if gm:
+            sc = ", ".join(f"{k} {v:.2f}" for k, v in gm["scatter_deg"].items())
+            what += (f" (gyro ranking, azimuth scatter deg RMS: {sc}; the fit chose {gm['fit_choice']}, the gyro "
+                     f"{gm['used']}: {100 * (1 - gm['ratio']):.0f} % less scatter)")
     elif sensor_cal is not None and sensor_cal[0] is not None:
         what = f"own calibration refused ({cal_path}); --cal {Path(sensor_cal[1]).name} (the same sensor)"
         cal, cal_path = sensor_cal

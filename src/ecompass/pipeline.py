@@ -257,9 +257,16 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
         chosen, k = choose(segs, segment)
         rows = idx[np.concatenate([np.arange(sg.start, sg.stop) for sg in chosen])]
         gyro = None if norm.gyro is None else norm.gyro[rows]
+        score, no_score = None, ""
+        if gyro is not None and model == "auto":
+            from .calibration_gyro_ranking import gyro_scorer
+
+            # The gyro orientation runs over the whole recording (the chosen segments need not be adjacent).
+            score, no_score = gyro_scorer(norm.t[idx], norm.down[idx], norm.mag[idx], norm.gyro[idx],
+                                          np.isin(idx, rows))
         res = fit_calibration(norm.down[rows], norm.mag[rows], model=model, field_strength=field_strength,
                               inclination_deg=inclination_deg, align=align, gyro=gyro,
-                              algebraic=algebraic if len(segs) == 1 else None)
+                              algebraic=algebraic if len(segs) == 1 else None, gyro_score=score)
     except np.linalg.LinAlgError as e:
         # Degenerate samples (all alike, or collinear) leave the fit's linear algebra without a solution.
         raise CalibrationRefused("the samples are numerically degenerate",
@@ -300,6 +307,12 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
 
         # The heading error against tilt can then be drawn from the file alone (ecompass report).
         res.details["fit_parameters"] = stored_fit(res.fit)
+    gyro_rank = (res.details or {}).get("gyro_model_check")
+    if gyro_rank:
+        q["gyro_model_check"] = {k: v for k, v in gyro_rank.items() if k != "line"}
+        q["report_lines"].append(gyro_rank["line"])
+    elif no_score:
+        q["report_lines"].append(f"model (gyro): not ranked by the gyro: {no_score}")
     cal = Calibration(offset=res.offset, matrix=res.matrix, model=res.model,
                       conventions=norm.conventions, field_strength=res.field_strength,
                       residual_pct=res.residual_pct, samples=res.samples,

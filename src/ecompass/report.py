@@ -22,7 +22,11 @@ def calibration_report(cal: Calibration, residual_before_pct: float | None = Non
         lines.append("note: " + m)
     lines.append(f"model: {cal.model}    samples used: {cal.samples}")
     ex = cal.extra or {}
-    if cal.model == "none":
+    gyro_rank = ex.get("gyro_model_check") or {}
+    if cal.model == "none" and gyro_rank.get("used") == "none" and gyro_rank.get("fit_choice") != "none":
+        lines.append(f"model none: no correction makes the field agree better with the gyro (the fit chose "
+                     f"{gyro_rank['fit_choice']}, see model (gyro) below); the calibration is the identity")
+    elif cal.model == "none":
         lines.append("model none: no correction fits held-out samples better than the raw readings "
                      "(they are already calibrated); the calibration is the identity")
     if ex.get("aligned"):

@@ -39,7 +39,8 @@ MAX_RESIDUAL_PCT = 15.0
 def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
                     field_strength: float | None = None, inclination_deg: float | None = None,
                     align: str = "auto", gyro: np.ndarray | None = None,
-                    max_fit: int = MAX_FIT, assess: bool = True, algebraic=None) -> FitResult:
+                    max_fit: int = MAX_FIT, assess: bool = True, algebraic=None,
+                    gyro_score=None) -> FitResult:
     """Fit a calibration.
 
     Parameters
@@ -69,6 +70,10 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         ``algebraic(model) -> (offset, M)`` or None, Gauss and 1/Gauss: the 3-D fits' algebraic start
         when it was computed elsewhere (over every sample of a file read in chunks, while ``mag`` holds
         a thinned set of it); default: the algebraic fit of ``mag``.
+    gyro_score : ecompass.calibration_gyro_ranking.GyroScorer, optional
+        With ``model="auto"`` on 3-D data, ranks the determined models by how well each makes the
+        field agree with the gyro (:mod:`ecompass.calibration_gyro_ranking`); what it measured is
+        ``details["gyro_model_check"]``.
 
     Returns
     -------
@@ -140,7 +145,11 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         raise _refuse(down, mag, vis, f"cannot fit the {model} model", refusal, planar, None, tilt95)
     if model in ("offset", "diagonal", "full") or (model == "auto" and not planar):
         models = ("none", "offset", "diagonal", "full") if model == "auto" else (model,)
-        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log, choices, still_tilt95, algebraic)
+        gyro_record = {}
+        fit, table, infl = _fit_3d(mag, prob, models, align, priors, log, choices, still_tilt95, algebraic,
+                                   gyro_score if model == "auto" else None, gyro_record)
+        if gyro_record:
+            details["gyro_model_check"] = gyro_record
         if model == "auto":
             for name, (e0, e30, det) in table.items():
                 log.insert(0, f"{name}: expected heading error from parameter uncertainty {e0:.2f} deg level, "
@@ -159,10 +168,14 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     else:
         log.append(f"tilts within {tilt95:.1f} deg of level (95th percentile): planar data, 2d model")
     if fit is None:
+        if vis is not qs:
+            # A planar vehicle shows its z offset only in the tilts it takes while turning: the 2-D model
+            # takes every sample near 1 g, as it does without a gyro.
+            prob = Problem(mag[rows], unit_down(down[rows]), vis[rows])
         if align == "on":
             log.append("alignment: not fitted for the 2d model (level turns cannot tell a rotation about "
                        "the vertical from a heading offset)")
-        fit, info = _fit_2d(down, mag, qs, prob, priors, log, rows, choices)
+        fit, info = _fit_2d(down, mag, vis, prob, priors, log, rows, choices)
         if fit is None:
             raise _refuse(down, mag, vis, "cannot calibrate these data", refusal, planar, None, tilt95)
         infl = _inflation(np.where(fit.inlier1, residual_parts(fit.p, fit.spec, prob)[0], np.nan))
@@ -179,7 +192,12 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
                            f"leaves {e0:.1f} deg of heading error at level)")
         if az < MIN_AZIMUTH_DEG or e0 > select.DETERMINED_DEG:
             raise _refuse(down, mag, vis, "cannot calibrate these data", refusal, planar, fit, tilt95)
-    fit, choices = _never_worse_than_none(prob, fit, model, priors, log, choices)
+    if "none" in (details.get("gyro_model_check") or {}).get("scatter_deg", {}):
+        # The gyro compared every determined model with none on the heading error itself (a dip test on
+        # the gyro's still samples, often one rest orientation, is the weaker witness).
+        log.append(f"against no calibration: judged by the gyro (model (gyro) above): {fit.spec.name()}")
+    else:
+        fit, choices = _never_worse_than_none(prob, fit, model, priors, log, choices)
     if fit.spec.model == "none" and "none" not in table:
         table["none"] = (*select.heading_uncertainty(fit), True)
     # Every sample: residual and rejection count.

@@ -32,12 +32,15 @@ def _with_align(p: np.ndarray, spec: Spec) -> tuple[Spec, np.ndarray]:
 
 
 def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: list, choices: list | None = None,
-            static_tilt95_deg: float | None = None, algebraic=None):
+            static_tilt95_deg: float | None = None, algebraic=None, gyro_score=None,
+            gyro_record: dict | None = None):
     """Robust fits of the 3-D ``models``, selection, alignment.
 
     ``static_tilt95_deg`` (degrees; given where a gyro gates the quasi-static
     samples) is how far those samples tilt: below
-    :data:`STATIC_TILT_ALIGN_DEG` the alignment is not fitted.
+    :data:`STATIC_TILT_ALIGN_DEG` the alignment is not fitted. ``gyro_score``
+    (a :class:`ecompass.calibration_gyro_ranking.GyroScorer`) ranks the
+    determined models by the gyro check; what it measured goes into ``gyro_record``.
 
     The geometric fits start from the algebraic fit of ``mag_all``
     (:func:`ecompass.fit.robust.robust_algebraic_fit`), or from
@@ -97,9 +100,24 @@ def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: lis
         s2 = min(fits[n].sigma2 for n in determined)
         losses = {n: select.held_out(prob, fits[n], s1, s2, priors).total for n in determined}
         chosen_name, stability, runner = choice.chain(losses, log)
+        fit_choice = chosen_name
+        if gyro_score is not None and len(determined) > 1:
+            from ..calibration_gyro_ranking import rank
+
+            scores = {}
+            for n in determined:
+                b, mn, _ = unpack(fits[n].p, fits[n].spec)
+                scores[n] = gyro_score(b, mn)
+            chosen_name, g_stab, record, line = rank(scores, fit_choice)
+            log.append(line)
+            if gyro_record is not None:
+                gyro_record.update(record, line=line)
+            if chosen_name != fit_choice:
+                stability, runner = g_stab, fit_choice
         chosen = fits[chosen_name]
         if choices is not None and len(determined) > 1:
-            choices.append(choice.Choice("model", chosen_name, stability, fits.get(runner)))
+            what = "model" if chosen_name == fit_choice else "model (gyro)"
+            choices.append(choice.Choice(what, chosen_name, stability, fits.get(runner)))
     # Alignment rotation.
     n_static = int(np.count_nonzero(prob.use_dip & chosen.inlier1))
     if align == "off":

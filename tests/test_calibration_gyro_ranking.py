@@ -1,0 +1,130 @@
+"""The gyro ranks the candidate models at calibrate time (:mod:`ecompass.calibration_gyro_ranking`)."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from conftest import shared
+from ecompass.calibration_gyro_ranking import GyroScorer, rank
+
+pytest.importorskip("vqf")
+
+BROAD01 = "broad/01_undisturbed_slow_rotation_A"
+
+
+def _blocks(level, n=20, seed=0):
+    return np.random.default_rng(seed).normal(level, 0.05 * level, n) ** 2
+
+
+def test_rank_overrules_the_fit_only_for_a_clear_and_stable_gain():
+    scores = {"none": (4.0, _blocks(4.0)), "diagonal": (3.0, _blocks(3.0, seed=1))}
+    used, stab, rec, line = rank(scores, "none")
+    assert used == "diagonal" and rec["preferred"] == "diagonal" and rec["fit_choice"] == "none"
+    assert rec["ratio"] == pytest.approx(0.75) and stab == rec["share"] > 0.9
+    assert "diagonal is used" in line
+    # The other way round: no calibration is clearly better than the fit's.
+    used, _, rec, line = rank(scores | {"none": (2.0, _blocks(2.0, seed=2))}, "diagonal")
+    assert used == "none" and "none is used (--model diagonal gives the fit's choice)" in line
+    # 3 % lower is within the margin: the fit's choice stays, and keeps its own stability.
+    close = {"none": (4.0, _blocks(4.0)), "diagonal": (3.88, _blocks(3.88, seed=1))}
+    used, stab, rec, line = rank(close, "none")
+    assert used == "none" and stab is None and rec["preferred"] == "diagonal" and "none is kept" in line
+    # Lower on average but not across the time blocks (one block carries it): kept.
+    a = np.full(20, 16.0)
+    b = np.full(20, 16.5)
+    b[0] = 0.0
+    used, _, rec, _ = rank({"none": (4.0, a), "full": (3.7, b)}, "none")
+    assert used == "none" and rec["share"] < 0.9
+    # The gyro agreeing with the fit.
+    used, stab, rec, line = rank({"none": (3.0, a), "full": (3.5, b)}, "none")
+    assert used == "none" and stab is None and "prefers the fit's choice" in line
+
+
+def test_scorer_finds_the_calibration_that_keeps_the_field_still_in_the_earth_frame():
+    # A sensor turning about a tilted axis; the field fixed in the earth frame; a rotation of the
+    # field in the body (a wrong soft iron) makes its earth-frame azimuth swing with the orientation.
+    n, dt = 6000, 0.01
+    t = np.arange(n) * dt
+    w = np.column_stack([0.9 * np.sin(0.3 * t), 0.7 * np.cos(0.2 * t), 0.8 * np.ones(n)])
+    rot = [Rotation.identity()]
+    for k in range(1, n):
+        rot.append(rot[-1] * Rotation.from_rotvec(w[k - 1] * dt))
+    rot = Rotation.concatenate(rot)                      # body to ENU
+    field = np.array([0.0, 0.2, -0.4])
+    mag = rot.inv().apply(field)
+    q6 = rot.as_quat()[:, [3, 0, 1, 2]]
+    s = GyroScorer(t, q6, mag, np.ones(n, bool), 1000, [])
+    good, blocks = s(np.zeros(3), np.eye(3))
+    bad, _ = s(np.zeros(3), Rotation.from_euler("x", 8, degrees=True).as_matrix())
+    assert good < 0.01 and bad > 1.0 and len(blocks) == 6
+
+
+@pytest.fixture(scope="module")
+def broad01(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("rank")
+    base = shared(BROAD01 + ".csv")[:-4]
+    data = np.loadtxt(base + ".csv", delimiter=",", skiprows=1)
+    gyro = np.loadtxt(base + "_gyr.csv", delimiter=",", skiprows=1)
+    path = tmp / "01_inline.csv"
+    np.savetxt(path, np.column_stack([data, gyro[:, 1:]]), delimiter=",", fmt="%.6f",
+               header="t,ax,ay,az,mx,my,mz,gx,gy,gz", comments="")
+    r = subprocess.run([sys.executable, "-m", "ecompass", "calibrate", str(path), "-o", str(tmp / "g.json")],
+                       capture_output=True, text=True)
+    return base, path, tmp, r
+
+
+def test_broad01_the_gyro_ranks_the_models_and_the_file_records_it(broad01):
+    base, path, tmp, r = broad01
+    assert r.returncode == 0, r.stderr
+    d = json.loads((tmp / "g.json").read_text())
+    gm = d["quality"]["gyro_model_check"]
+    assert set(gm["scatter_deg"]) >= {"none", "offset"}
+    assert gm["used"] == d["model"] and gm["fit_choice"] in gm["scatter_deg"]
+    # The factory-calibrated magnetometer: no correction makes the field agree better with the gyro,
+    # but not in enough of the 10 s blocks to overrule the fit (the heading's gyro check drops it).
+    assert gm["preferred"] == min(gm["scatter_deg"], key=gm["scatter_deg"].get) == "none"
+    assert gm["ratio"] < 0.95 and gm["share"] < 0.9 and d["model"] == gm["fit_choice"]
+    assert "model (gyro):" in r.stdout and "is kept" in r.stdout
+
+
+def test_broad01_fused_heading_with_the_gyro_ranked_calibration(broad01):
+    from ecompass import calfile, heading_run
+    from ecompass.orientation_error import orientation_error
+
+    base, path, tmp, r = broad01
+    assert r.returncode == 0, r.stderr
+    cal = calfile.load(str(tmp / "g.json"))
+    run, _, _ = heading_run.heading_of_file(str(path), cal, "g.json", earth="enu")
+    truth = np.loadtxt(base + "_truth.csv", delimiter=",", skiprows=1)
+    err = orientation_error(run.q, truth[:, 4:8], truth[:, 9] > 0)
+    assert err.heading_rms_deg < 3.5, err         # offline VQF on the recorded field: 3.35
+
+
+def test_without_a_gyro_nothing_is_ranked(tmp_path):
+    from ecompass.cli import main
+
+    out = tmp_path / "p.json"
+    assert main(["calibrate", shared(BROAD01 + ".csv"), "-o", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert "gyro_model_check" not in d["quality"]
+
+
+def test_a_short_recording_is_not_ranked():
+    from ecompass.calibration_gyro_ranking import MIN_BLOCKS, gyro_scorer
+
+    t = np.arange(0, 10.0 * (MIN_BLOCKS - 1), 0.1)
+    z = np.zeros((len(t), 3))
+    scorer, why = gyro_scorer(t, z + [0, 0, 1], z + [0.2, 0, 0.4], z, np.ones(len(t), bool))
+    assert scorer is None and f"fewer than the {MIN_BLOCKS}" in why
+
+
+def test_rows_with_gaps_are_not_ranked():
+    from ecompass.calibration_gyro_ranking import gyro_scorer
+
+    t = np.concatenate([np.arange(0, 50, 0.1), np.arange(100, 150, 0.1)])
+    z = np.zeros((len(t), 3))
+    scorer, why = gyro_scorer(t, z + [0, 0, 1], z + [0.2, 0, 0.4], z, np.ones(len(t), bool))
+    assert scorer is None and "not evenly spaced" in why
