@@ -72,6 +72,20 @@ def best_cpu(fn, repeat: int) -> tuple[float, float]:
     return t, c
 
 
+def best_child(fn, repeat: int) -> tuple[float, float]:
+    """Best wall time and best CPU time (user + system) of ``repeat`` calls of ``fn``, which runs
+    one child process, seconds. Under load the CPU time is what the command costs on an idle core."""
+    t = c = float("inf")
+    for _ in range(repeat):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        fn()
+        t = min(t, time.perf_counter() - t0)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        c = min(c, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime))
+    return t, c
+
+
 def rate(n, t):
     return f"{n / t / 1e6:.1f} M/s"
 
@@ -245,7 +259,7 @@ def bench_end_to_end(repeat, tmp, n=1_000_000):
     rname, t_r = min(reads.items(), key=lambda kv: kv[1]) if reads else ("none", float("nan"))
     out = os.path.join(tmp, "h.csv")
     cmd = exe + ["heading", path, "--accel-convention", "specific-force", "--mag-units", "gauss", "-o", out]
-    t_e = best(lambda: run(cmd), repeat)
+    t_e, c_e = best_child(lambda: run(cmd), repeat)
     from ecompass.write_columns import write_table
 
     rows = []
@@ -264,7 +278,8 @@ def bench_end_to_end(repeat, tmp, n=1_000_000):
         wname, t_w = min(writes.items(), key=lambda kv: kv[1])
         lib = {k: v for k, v in writes.items() if k != "ecompass writer"}
         lib_note = "".join(f"; with {k} {v:.2f} s: {t_e / (t_r + v):.2f}×" for k, v in lib.items())
-        rows.append((f"`ecompass heading`, {n:.0e} rows (process), against a write of {what}", f"{t_e:.2f} s",
+        rows.append((f"`ecompass heading`, {n:.0e} rows (process), against a write of {what}",
+                     f"{t_e:.2f} s (CPU {c_e:.2f} s)",
                      f"fastest read ({rname}) {t_r:.2f} s + fastest write ({wname}) {t_w:.2f} s = "
                      f"{t_r + t_w:.2f} s", f"{t_e / (t_r + t_w):.2f}× (target ≤ 2){lib_note}"))
     if reads:
@@ -274,13 +289,17 @@ def bench_end_to_end(repeat, tmp, n=1_000_000):
                      ", ".join(f"{k} {v:.2f} s" for k, v in reads.items()), f"{t_io / t_r:.2f}× the fastest"))
     small = os.path.join(tmp, "small.csv")
     write_input_csv(small, 2000)
-    t_np = best(lambda: run([sys.executable, "-c", "import numpy"]), repeat)
-    t_help = best(lambda: run(exe + ["--help"]), repeat)
-    t_insp = best(lambda: run(exe + ["inspect", small]), repeat)
-    rows += [("`ecompass --help`", f"{t_help:.3f} s", f"python -c 'import numpy' {t_np:.3f} s",
+    t_np, c_np = best_child(lambda: run([sys.executable, "-c", "import numpy"]), repeat)
+    # The floor of a command that reads a CSV: the interpreter, numpy and pyarrow's CSV reader.
+    t_pa, c_pa = best_child(lambda: run([sys.executable, "-c", "import numpy, pyarrow.csv"]), repeat)
+    t_help, c_help = best_child(lambda: run(exe + ["--help"]), repeat)
+    t_insp, c_insp = best_child(lambda: run(exe + ["inspect", small]), repeat)
+    rows += [("`ecompass --help`", f"{t_help:.3f} s (CPU {c_help:.3f} s)",
+              f"python -c 'import numpy' {t_np:.3f} s (CPU {c_np:.3f} s)",
               f"{t_help / t_np:.2f}× (target ≤ 0.15 s)"),
-             ("`ecompass inspect` 2000-row CSV", f"{t_insp:.3f} s", f"python -c 'import numpy' {t_np:.3f} s",
-              f"{t_insp / t_np:.2f}× (target ≤ 0.15 s)")]
+             ("`ecompass inspect` 2000-row CSV", f"{t_insp:.3f} s (CPU {c_insp:.3f} s)",
+              f"python -c 'import numpy, pyarrow.csv' {t_pa:.3f} s (CPU {c_pa:.3f} s)",
+              f"{t_insp / t_pa:.2f}× that import (target ≤ 0.15 s)")]
     return rows
 
 

@@ -41,3 +41,17 @@ def test_inspect_of_a_small_csv_loads_only_numpy_and_pyarrow(tmp_path):
     p.write_text("t,ax,ay,az,mx,my,mz\n" + "".join(f"{i},0,0,-1,0.2,0.{i % 7},0.4\n" for i in range(200)))
     mods = _modules_after(f"from ecompass.cli import main\nmain(['inspect', {str(p)!r}])")
     assert {m.split(".")[0] for m in mods} & set(HEAVY) == {"numpy", "pyarrow"}
+    # The fit's package loads its parts on first use: inspect takes fit.static alone.
+    assert {m for m in mods if m.startswith("ecompass.fit.")} == {"ecompass.fit.static"}
+    assert "tempfile" not in mods
+
+
+def test_fit_package_names_load_on_first_use():
+    mods = _modules_after("import ecompass.fit as f\nassert callable(f.fit_calibration)\n"
+                          "from ecompass.fit import CalibrationRefused, MAX_FIT\nassert 'MODELS' in dir(f)")
+    assert {"ecompass.fit.engine", "ecompass.fit.result", "ecompass.fit.samples"} <= mods
+    import pytest
+
+    import ecompass.fit as f
+    with pytest.raises(AttributeError):
+        f.no_such_name

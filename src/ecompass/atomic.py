@@ -19,7 +19,6 @@ import errno
 import os
 import stat
 import sys
-import tempfile
 from pathlib import Path
 
 from .errors import UserError
@@ -116,6 +115,8 @@ def open_output(path: str, binary: bool = False, inputs: tuple = ()):
         return
     folder = real.parent
     try:
+        import tempfile           # here: the command line's start-up does not pay for it
+
         fd, tmp = tempfile.mkstemp(prefix="." + real.name + ".", suffix=".tmp", dir=folder)
     except OSError as e:
         raise UserError(f"{path}: cannot create a file in folder {folder} ({_why(e)}); "

@@ -23,14 +23,31 @@ the residual and rejection count are then streamed over all samples.
 """
 from __future__ import annotations
 
-from .engine import (ALIGN, MIN_AZIMUTH_DEG, MIN_SAMPLES, MODELS, PLANAR_TILT_DEG, REFUSE_DEG,
-                     fit_calibration)
-from .fit2d import Z_DETERMINED_DEG
-from .fit3d import MIN_STATIC, ROTATION_CHI2
-from .residual import residual_pct
-from .result import CalibrationRefused, FitResult
-from .samples import MAX_FIT, thin_rows, valid_rows
+import importlib
+
+# Each public name and the module it lives in, loaded on first use: a command that needs one
+# small part of the fit (``inspect`` takes :mod:`.static`) does not load all of it.
+_WHERE = {
+    "ALIGN": "engine", "MIN_AZIMUTH_DEG": "engine", "MIN_SAMPLES": "engine", "MODELS": "engine",
+    "PLANAR_TILT_DEG": "engine", "REFUSE_DEG": "engine", "fit_calibration": "engine",
+    "Z_DETERMINED_DEG": "fit2d", "MIN_STATIC": "fit3d", "ROTATION_CHI2": "fit3d",
+    "residual_pct": "residual", "CalibrationRefused": "result", "FitResult": "result",
+    "MAX_FIT": "samples", "thin_rows": "samples", "valid_rows": "samples",
+}
 
 __all__ = ["ALIGN", "MAX_FIT", "MIN_AZIMUTH_DEG", "MIN_SAMPLES", "MIN_STATIC", "MODELS", "PLANAR_TILT_DEG",
            "REFUSE_DEG", "ROTATION_CHI2", "Z_DETERMINED_DEG", "CalibrationRefused", "FitResult",
            "fit_calibration", "residual_pct", "thin_rows", "valid_rows"]
+
+
+def __getattr__(name: str):
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{where}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))
