@@ -197,3 +197,16 @@ def test_a_calibration_file_draws_the_same_tilt_curve_as_the_fit(synthetic):
     back.extra.pop("fit_parameters")
     old = tilt_error_figure(back)
     assert old.panels[0].traces[0].x.tolist() == [0.0, 30.0] and old.caption.startswith("Only two points are known")
+
+
+def test_a_calibration_file_rejects_by_the_fits_own_test(synthetic):
+    from ecompass import calfile
+
+    run, hit = synthetic
+    v = from_run(run)
+    back = calfile.loads(calfile.dumps(run.calibration))
+    v2 = from_calibration(back, run.normalised)
+    assert v.classes.rejected.any() and (v2.classes.rejected == v.classes.rejected).all()
+    assert "stored in the calibration file" in v2.rejection
+    back.extra["fit_parameters"].pop("sigma1")            # an older file: |m_cal| against the field noise
+    assert "older file" in from_calibration(back, run.normalised).rejection

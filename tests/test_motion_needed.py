@@ -38,9 +38,11 @@ def test_empty_regions_are_the_connected_groups():
 def test_missing_upside_down_hemisphere_names_upside_down_and_a_full_circle():
     z = cell_centres()[:, 2]
     (m,) = motions_needed(z > 0, 60.0, "z-down")
-    assert m.cells.size == 50 and m.text == "turn it upside down (the +z axis up), and turn a full circle"
+    assert m.cells.size == 50 and m.text.startswith("turn it upside down (the +z axis up), and turn a full circle")
+    # a hemisphere is more than one turn can fill: the words say so
+    assert m.text.endswith(f"; one turn enters {m.reached} of its 50 cells: repeat at other tilts") and m.reached < 25
     (m,) = motions_needed(z < 0, 60.0, "z-up")                # z-up: upside down is -z up
-    assert m.text == "turn it upside down (the -z axis up), and turn a full circle"
+    assert m.text.startswith("turn it upside down (the -z axis up), and turn a full circle")
     (m,) = motions_needed(cell_centres()[:, 1] < 0.8, 60.0, "z-down")
     assert m.text == "roll 90 deg right (the -y axis up), and turn a full circle"
 
@@ -59,7 +61,7 @@ def test_a_recording_never_turned_over_is_told_to_turn_it_over(frame, up):
     run = _run(attitudes(4000, seed=5, max_tilt_deg=90.0), frame)
     q = run.calibration.quality
     texts = [m["text"] for m in q["motion_needed"]]
-    assert texts[0] == f"turn it upside down (the {up} axis up), and turn a full circle"
+    assert texts[0].startswith(f"turn it upside down (the {up} axis up), and turn a full circle")
     assert q["motion_needed"][0]["cells"] == sorted(q["motion_needed"][0]["cells"])
     lines = [ln for ln in q["report_lines"] if ln.startswith("motion still needed")]
     assert lines[0] == "motion still needed: " + q["motion_needed"][0]["label"]

@@ -11,9 +11,11 @@ through a circle of body directions: those at the angle ``90 deg - dip``
 from the gravity direction. Attitudes are tried in 15-degree steps of roll
 and pitch; a region's cell counts as reached by an attitude when the
 circle passes within :data:`REACH_DEG` of the cell's centre (the width of a
-hand-held sweep). The attitude reaching the most cells of the region is
-named, ties going to the one closest to level, then to one that points a
-body axis straight up. The headings at which the circle crosses the region
+hand-held sweep). Of the attitudes whose sweep enters the region, the one
+reaching the most of its cells is named (a large region: the sweep centred
+on it), near-ties going to the simplest motion (one angle, least tilt, a
+body axis straight up); when one turn enters fewer than half of a large
+region's cells the words say so. The headings at which the circle crosses the region
 say whether a full circle is needed or only a turn through some headings
 (magnetic, which the sensor itself shows).
 
@@ -281,13 +283,14 @@ def motions_needed(occupied: np.ndarray, dip_deg: float = DEFAULT_DIP_DEG, frame
         score = reach[:, cells].sum(axis=1)
         centre = centres[cells].mean(axis=0)
         centre = centre / np.linalg.norm(centre) if np.linalg.norm(centre) > 1e-9 else centres[cells[0]]
-        # Near-ties in cells reached are common (every circle's band has the same area). Among them a
-        # sweep that enters the region; for a large region the sweep centred on it (gravity nearest the
-        # region's centre); then the simplest motion: one angle, least tilt, a body axis straight up.
+        # A sweep that enters the region first; then the most cells within reach, where near-ties are
+        # common (every circle's band has the same area); among them, for a large region, the sweep
+        # centred on it (gravity nearest the region's centre); then the simplest motion: one angle,
+        # least tilt, a body axis straight up.
         good = score >= score.max() - score.max() // 4
         around = (np.round(np.degrees(np.arccos(np.clip(down @ centre, -1, 1))) / STEP_DEG)
                   if cells.size >= LARGE_REGION else np.zeros(len(r)))
-        order = np.lexsort((~axis_up, np.round(tilt, 6), turns, -entered, around, entered == 0, ~good))
+        order = np.lexsort((~axis_up, np.round(tilt, 6), turns, -entered, around, ~good, entered == 0))
         a = int(order[0])
         up = axis_name(-down[a] * flip)
         hits = np.isin(sweep_cells[a], cells)
@@ -298,6 +301,8 @@ def motions_needed(occupied: np.ndarray, dip_deg: float = DEFAULT_DIP_DEG, frame
             hits = (v @ c) >= np.max(v @ c) - 1e-9
         turn = _turn_words(hits)
         text = f"{_attitude_words(r[a], p[a], up)}, and {turn}"
+        if cells.size >= LARGE_REGION and entered[a] < cells.size / 2:
+            text += f"; one turn enters {entered[a]} of its {cells.size} cells: repeat at other tilts"
         out.append(MotionNeeded(num, cells, centre * flip, float(r[a]), float(p[a]), up, turn,
                                 int(entered[a]), text))
     return out

@@ -124,8 +124,9 @@ def from_calibration(cal, norm, inclination_deg: float | None = None, source: st
 
     The segments recorded in the calibration are matched to the file by
     time; samples inside the segment used are "calibrated on". The fit
-    itself is not repeated, so rejected samples are found from ``|m_cal|``
-    and the recorded field noise (the caption says so).
+    itself is not repeated: rejected samples are found by the fit's own test
+    with the parameters the file stores, or, in an older file without them,
+    from ``|m_cal|`` and the recorded field noise (the notes say which).
     """
     from ..fit import valid_rows
     from ..fit.static import static_mask
@@ -148,13 +149,25 @@ def from_calibration(cal, norm, inclination_deg: float | None = None, source: st
                               or [idx[a:b]])
     else:
         rows = idx
-    rej = _rejected_by_field(cal, norm.mag[rows]) if q.get("rejected") else np.zeros(len(rows), bool)
+    from ..fit.uncertainty import fit_from_stored
+
+    stored = fit_from_stored((cal.extra or {}).get("fit_parameters"))
+    if not q.get("rejected"):
+        rej, how = np.zeros(len(rows), bool), "none (the calibration rejected no samples)"
+    elif stored is not None and stored.sigma1 is not None:
+        # The fit's own test, with the parameters and noise the file stores (not refitted).
+        rej = _rejected_by_fit(stored, norm.mag[rows])
+        how = (f"|m| beyond {_reject_sigma()} robust standard deviations of the fit (the fit's own test, from the "
+               "parameters stored in the calibration file)")
+    else:
+        rej = _rejected_by_field(cal, norm.mag[rows])
+        how = (f"|m_cal| beyond {_reject_sigma()} times the recorded field noise from its median (the fit is "
+               "not repeated, and this older file does not store its parameters)")
     classes = fd.classify(len(norm.t), ok, bounds, rows, rows[rej])
     static = np.zeros(len(norm.t), bool)
     static[ok] = static_mask(norm.down[ok], None if norm.gyro is None else norm.gyro[ok])
     return CalibrationView(norm.t, norm.down, norm.mag, cal, classes, segs, static, None, inclination_deg,
-                           source, f"|m_cal| beyond {_reject_sigma()} times the recorded field noise from its "
-                                   "median (the fit is not repeated)")
+                           source, how)
 
 
 # ---------------------------------------------------------------- figures

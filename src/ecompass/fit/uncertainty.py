@@ -140,10 +140,12 @@ def stored_fit(fit) -> dict:
     Returns
     -------
     dict
-        ``p`` (parameters), ``cov`` (their covariance, before the inflation) and ``spec``.
+        ``p`` (parameters), ``cov`` (their covariance, before the inflation), ``sigma1`` (the
+        field-length residual's noise, the fit's rejection scale) and ``spec``.
     """
     s = fit.spec
     return {"p": [float(x) for x in fit.p], "cov": np.asarray(fit.cov, float).tolist(),
+            "sigma1": float(fit.sigma1),
             "spec": {"model": s.model, "align": bool(s.align),
                      "level": None if s.level is None else np.asarray(s.level, float).tolist(),
                      "bz": None if s.bz is None else float(s.bz), "soft2d": bool(s.soft2d)}}
@@ -151,11 +153,12 @@ def stored_fit(fit) -> dict:
 
 @dataclass
 class StoredFit:
-    """A fit read back from a calibration file: parameters, covariance and spec, as the fit's."""
+    """A fit read back from a calibration file: parameters, covariance, spec and ``sigma1`` (None if not stored)."""
 
     p: np.ndarray
     spec: Spec
     cov: np.ndarray
+    sigma1: float | None = None
 
 
 def fit_from_stored(d: dict | None) -> StoredFit | None:
@@ -169,4 +172,5 @@ def fit_from_stored(d: dict | None) -> StoredFit | None:
         return None
     if cov.shape != (p.size, p.size) or not np.all(np.isfinite(cov)):
         return None
-    return StoredFit(p, spec, cov)
+    s1 = d.get("sigma1")
+    return StoredFit(p, spec, cov, float(s1) if isinstance(s1, (int, float)) and s1 > 0 else None)
