@@ -20,10 +20,11 @@ Rows (N = samples or rows):
   (<= 0.15 s) beside ``python -c "import numpy"``;
 * the default ``auto`` fit at each N, its growth as a log-log slope, and
   magcc's LM at 10^6 in the same run (<= 0.5);
-* ``--only scale``: ``ecompass heading`` (chunked, :mod:`ecompass.stream`) on
-  generated 10^6- and ``--scale``-row CSV and ``.npy`` logs (10^8 rows is
-  7 GB of CSV), with peak RSS and the rate per sample; ``calibrate`` only up
-  to ``--calibrate-max`` (it holds whole arrays).
+* ``--only scale``: ``ecompass heading`` (chunked, :mod:`ecompass.stream`) and
+  ``ecompass calibrate`` (chunked past 256 MB, :mod:`ecompass.calibrate_stream`)
+  on generated 10^6- and ``--scale``-row logs (``--scale-formats``, default CSV
+  and Parquet; 10^8 rows is 7 GB of CSV), each with its peak RSS, wall and CPU
+  time, and its time per row against the same command's at 10^6.
 
 Output: Markdown on stdout and in ``build/bench/speed.md``.
 """
@@ -337,41 +338,133 @@ def bench_fit(sizes, repeat):
 
 # ------------------------------------------------------------------ scale
 
-def bench_scale(n, tmp, keep=None, calibrate_max=10_000_000):
-    """``heading`` (chunked) and ``calibrate`` on generated logs of 10^6 and ``n`` rows, CSV and .npy.
+BLOCK = 1_000_000
+SENSORS = ("ax", "ay", "az", "mx", "my", "mz")
 
-    ``calibrate`` holds whole arrays (about 200 bytes a sample with its
-    temporaries), so it is run only up to ``calibrate_max`` samples.
+
+def scale_rows(seed: int = 3) -> dict:
+    """One block of generated rows (specific force in g, field in Gauss), rounded to the CSV's 6 decimals."""
+    down, raw, _ = synthetic(BLOCK, seed)
+    cols = np.column_stack([-down, raw]).round(6)
+    assert np.all(np.abs(cols) < 9.9999995), "a generated value does not fit the fixed-width text"
+    return dict(zip(SENSORS, cols.T))
+
+
+def _fixed_text(v: np.ndarray) -> np.ndarray:
+    """``%+.6f`` of values below 10 in magnitude as an (N, 9) byte matrix (vectorised: no printf per value)."""
+    a = np.rint(np.abs(v) * 1e6).astype(np.int64)
+    out = np.empty((len(v), 9), np.uint8)
+    out[:, 0] = np.where(v < 0, ord("-"), ord("+"))
+    out[:, 1] = ord("0") + a // 1_000_000
+    out[:, 2] = ord(".")
+    for j in range(6):
+        out[:, 8 - j] = ord("0") + (a // 10 ** j) % 10
+    return out
+
+
+def write_scale_log(path: str, n: int, ext: str) -> None:
+    """``n`` rows: one generated block repeated with the time running on (10 ms a row), as CSV, .npy or Parquet.
+
+    The CSV is fixed-width (``t`` as ``%09.2f``, the rest as ``%+.6f``): the
+    block's sensor text is laid out once and only the time digits change, so
+    10^8 rows take minutes to write, not the hour that formatting fresh rows
+    takes on this machine. The commands see the same distribution of
+    attitudes either way.
     """
+    base = scale_rows()
+    blocks = [(i, min(BLOCK, n - i)) for i in range(0, n, BLOCK)]
+    if ext == "npy":
+        arr = np.lib.format.open_memmap(path, mode="w+", dtype=np.float64, shape=(n, 7))
+        for i, k in blocks:
+            arr[i:i + k] = np.column_stack([(i + np.arange(k)) * 0.01] + [v[:k] for v in base.values()])
+        arr.flush()
+        del arr
+        return
+    if ext == "parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        with pq.ParquetWriter(path, pa.schema([(c, pa.float64()) for c in ["t", *base]])) as w:
+            for i, k in blocks:
+                w.write_table(pa.table({"t": (i + np.arange(k)) * 0.01, **{c: v[:k] for c, v in base.items()}}))
+        return
+    assert n <= 10 ** 8, "the fixed-width time column holds up to 10^8 rows"
+    line = np.empty((BLOCK, 70), np.uint8)
+    line[:, 9::10] = ord(",")
+    line[:, 69] = ord("\n")
+    line[:, 6] = ord(".")
+    for j, c in enumerate(SENSORS):
+        line[:, 10 + 10 * j:19 + 10 * j] = _fixed_text(base[c])
+    with open(path, "wb") as f:
+        f.write(b"t," + ",".join(SENSORS).encode() + b"\n")
+        for i, k in blocks:
+            h = i + np.arange(k, dtype=np.int64)          # hundredths of a second
+            part = line[:k]
+            for j, pos in enumerate((8, 7, 5, 4, 3, 2, 1, 0)):
+                part[:, pos] = ord("0") + (h // 10 ** j) % 10
+            f.write(part.tobytes())
+
+
+def bench_scale(n, tmp, keep=None, formats=("csv", "parquet")):
+    """``heading`` and ``calibrate`` (both chunked past a size) on generated logs of 10^6 and ``n`` rows.
+
+    Each command is a fresh process; its peak RSS and CPU time are its own
+    (``wait4``); the rate is rows over wall time, and the last column is the
+    rate at ``n`` over the same command's at 10^6 on the same format, in wall
+    and in CPU time (1.0 = the same rate per sample; on a loaded machine the
+    CPU-time ratio is the steadier one). Generated files go to ``keep``
+    (reused) or a temporary folder; each is removed after its runs.
+    """
+    from ecompass.calibrate_stream import wants_chunks
+
     exe = [sys.executable, "-m", "ecompass"]
+    conv = ["--accel-convention", "specific-force", "--mag-units", "gauss"]
     rows = []
-    folder = keep or tmp
-    for size in sorted({1_000_000, n}):
-        for ext in ("csv", "npy"):
-            src = os.path.join(folder, f"scale_{size}.{ext}")
+    for ext in formats:
+        at_1e6 = {}
+        for size in sorted({1_000_000, n}):
+            src = os.path.join(keep or tmp, f"scale_{size}.{ext}")
             if not os.path.exists(src):
                 t0 = time.perf_counter()
-                (write_input_csv if ext == "csv" else write_input_npy)(src, size)
+                write_scale_log(src, size, ext)
                 print(f"generated {src} ({os.path.getsize(src) / 1e9:.2f} GB) in {time.perf_counter() - t0:.0f} s",
                       file=sys.stderr)
-            conv = ["--accel-convention", "specific-force", "--mag-units", "gauss"]
-            cmds = [("heading", exe + ["heading", src, *conv, "-o", os.path.join(tmp, "h.csv")])]
-            if size <= calibrate_max:
-                cmds.append(("calibrate", exe + ["calibrate", src, *conv, "-o", os.path.join(tmp, "cal.json")]))
-            else:
-                rows.append((f"`ecompass calibrate`, {size:.0e}-row {ext}", "not run",
-                             "the fit holds whole arrays", f"about {size * 200 / 1e9:.0f} GB: not bounded"))
-            for what, cmd in cmds:
+            gb = os.path.getsize(src) / 1e9
+            for what in ("calibrate", "heading"):
+                out = os.path.join(tmp, "h.csv" if what == "heading" else "cal.json")
+                cmd = exe + [what, src, *conv, "-o", out]
                 t0 = time.perf_counter()
                 try:
-                    rss = peak_rss_mb(cmd)
+                    rss, cpu = peak_rss_cpu(cmd)
                 except RuntimeError as e:
                     rows.append((f"`ecompass {what}`, {size:.0e}-row {ext}", "failed", str(e)[:200], "—"))
                     continue
                 t = time.perf_counter() - t0
-                rows.append((f"`ecompass {what}`, {size:.0e}-row {ext}", f"{t:.1f} s, peak RSS {rss:.0f} MB",
-                             f"{rate(size, t)}", f"input {os.path.getsize(src) / 1e9:.2f} GB"))
+                if size == 1_000_000:
+                    at_1e6[what] = (t, cpu)
+                ratio = "—"
+                if size != 1_000_000 and what in at_1e6:
+                    t6, c6 = at_1e6[what]
+                    ratio = (f"{(1e6 / t6) / (size / t):.2f}× / {(1e6 / c6) / (size / cpu):.2f}× the 10⁶ time per "
+                             "row (wall / CPU)")
+                path = ("chunked" if wants_chunks(src, None) else "whole file") if what == "calibrate" else "chunked"
+                rows.append((f"`ecompass {what}`, {size:.0e}-row {ext} ({gb:.2f} GB; {path})",
+                             f"{t:.1f} s wall, {cpu:.1f} s CPU, peak RSS {rss:.0f} MB",
+                             f"{rate(size, t)} wall, {rate(size, cpu)} CPU", ratio))
+                print(f"{what} {size} {ext}: {t:.1f} s wall, {cpu:.1f} s CPU, {rss:.0f} MB", file=sys.stderr)
+            if keep is None:
+                os.remove(src)
     return rows
+
+
+def peak_rss_cpu(args) -> tuple[float, float]:
+    """Peak RSS (MB) and CPU time (user + system, s) of one command."""
+    p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=user_env())
+    err = p.stderr.read().decode()
+    _, status, ru = os.wait4(p.pid, 0)
+    if status != 0:
+        raise RuntimeError(f"{' '.join(args)} failed: {err.strip()[-500:]}")
+    return ru.ru_maxrss / 1024.0, ru.ru_utime + ru.ru_stime
 
 
 # ------------------------------------------------------------------ table
@@ -406,8 +499,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", type=lambda s: int(float(s)), default=100_000_000,
                     help="samples of the generated log for the scale part (default 1e8)")
     ap.add_argument("--keep", metavar="DIR", help="keep (and reuse) the generated scale logs in DIR")
-    ap.add_argument("--calibrate-max", type=lambda s: int(float(s)), default=10_000_000,
-                    help="largest log the scale part calibrates (default 1e7; the fit holds whole arrays)")
+    ap.add_argument("--scale-formats", default="csv,parquet",
+                    help="formats of the generated scale logs: csv, npy, parquet (default csv,parquet)")
     ap.add_argument("--out", default=str(ROOT / "build" / "bench" / "speed.md"))
     args = ap.parse_args(argv)
     parts = args.only.split(",")
@@ -422,7 +515,7 @@ def main(argv=None) -> int:
         if "fit" in parts:
             rows += bench_fit(args.sizes, args.repeat)
         if "scale" in parts:
-            rows += bench_scale(args.scale, tmp, args.keep, args.calibrate_max)
+            rows += bench_scale(args.scale, tmp, args.keep, args.scale_formats.split(","))
     text = f"Measured on {machine()}; best of {args.repeat}.\n\n" + table(rows) + "\n"
     print(text)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,8 @@ def _open(path: str):
     import pyarrow.parquet as pq
 
     try:
-        pf = pq.ParquetFile(path)
+        # pre_buffer caches every column chunk read so far: a file read in chunks grew by a row group a chunk.
+        pf = pq.ParquetFile(path, pre_buffer=False)
     except OSError as e:
         if getattr(e, "strerror", None):
             raise UserError(f"{path}: cannot read ({e.strerror})") from None
