@@ -147,3 +147,38 @@ def test_chunk_rows_option_is_checked(tmp_path, capsys):
     data = shared(ROS)
     assert main(["calibrate", data, "--chunk-rows", "-5"]) == 2
     assert "--chunk-rows -5" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind,opts", [("sphere", {}), ("level", {"planar": True}), ("sphere", {"outliers": 0.05})])
+def test_accuracy_scenarios_through_a_file_kept_whole_and_thinned(tmp_path, kind, opts):
+    from ecompass.fit import simulate as sim
+
+    rng = np.random.default_rng(1)
+    truth = sim.Truth(np.array([0.08, -0.05, 0.12]), sim.soft_iron(0.05, 1, planar=opts.get("planar", False)),
+                      np.eye(3), 0.5, 60.0)
+    rot = sim.attitudes_sphere(3000, rng) if kind == "sphere" else sim.attitudes_level(3000, rng, 3.0)
+    down, raw, _ = sim.samples(rot, truth, rng, 0.002, 0.003, opts.get("outliers", 0.0), (0.05, 1.0))
+    path = tmp_path / "s.npy"
+    np.save(path, np.column_stack([np.arange(len(raw)) * 0.01, down, raw]))
+    conv = dict(accel_convention="gravity", accel_units="g")
+    whole = pipeline.calibrate(pipeline.load_for_calibration(str(path), **conv)[0]).calibration
+    norm, _, th = calibrate_stream.load(str(path), chunk_rows=500, **conv)
+    kept = calibrate_stream.calibrate(norm, th).calibration
+    assert th.every == 1 and np.array_equal(kept.offset, whole.offset) and np.array_equal(kept.matrix, whole.matrix)
+    norm, _, th = calibrate_stream.load(str(path), chunk_rows=500, keep=1501, **conv)
+    thin = calibrate_stream.calibrate(norm, th).calibration
+    assert th.every == 2 and thin.model == whole.model
+    trot = sim.attitudes_test(2000, np.random.default_rng(2), 30.0)
+    tdown, traw, _ = sim.samples(trot, truth, np.random.default_rng(3), 0.002, 0.003)
+
+    def rms(cal):
+        from ecompass.apply import apply_calibration
+        from ecompass.heading import heading_deg
+
+        e = (heading_deg(tdown, apply_calibration(traw, cal.offset, cal.matrix)) - sim.true_heading_deg(trot)
+             + 180.0) % 360.0 - 180.0
+        return float(np.sqrt(np.mean(e * e)))
+
+    # Half the samples: the heading error on test attitudes up to 30 deg of tilt moves by at most a quarter
+    # of the error the whole-file fit expects at 30 deg.
+    assert abs(rms(thin) - rms(whole)) <= 0.25 * whole.extra["heading_error_30deg_deg"] + 0.05

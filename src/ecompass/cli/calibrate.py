@@ -51,7 +51,8 @@ def register(sub) -> None:
     p.add_argument("--chunk-rows", type=int, metavar="N",
                    help="read the file in chunks of N rows, keeping a bounded, evenly thinned set of rows for the "
                         "fit and its checks and streaming the algebraic stage over every row (0: read it whole; "
-                        "default: chunks of 1000000 rows for a text, .npy or Parquet file over 256 MB)")
+                        "default: chunks of 1000000 rows for a text, .npy or Parquet file over 256 MB; --motor reads the "
+                        "file whole)")
     p.add_argument("-v", "--verbose", action="store_true", help="also print the model-selection log")
     p.add_argument("-o", "--output", metavar="CAL.json", help="write the calibration file here (- for stdout)")
     add_input_options(p)
