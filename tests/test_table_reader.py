@@ -129,3 +129,40 @@ def test_a_small_file_does_not_load_polars(tmp_path, csv_engine):
     r = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["False", "polars", "polars"]
+
+
+def test_reading_tables_starts_no_arrow_thread_pool(tmp_path):
+    # Arrow's pool threads can abort the interpreter at exit ("terminate called without an
+    # active exception", exit -6, about 1 run in 60 of `io.read` on a small CSV here). The
+    # readers must not start them: the process's OS threads are counted before and after. The
+    # CPU pool is set to 4 threads, so using it would add 4; pyarrow's serial CSV reader itself
+    # starts one IO read-ahead thread (0 aborts in 300 runs with only that one).
+    pa = pytest.importorskip("pyarrow")
+    import subprocess
+    import sys
+
+    import pyarrow.parquet as pq
+
+    n = 20000
+    t = np.arange(n) * 0.01
+    csv = tmp_path / "s.csv"
+    csv.write_text("t,ax,ay,az,mx,my,mz\n" + "".join(f"{x:.2f},0,0,1,0.2,0.1,0.4\n" for x in t))
+    pq.write_table(pa.table({"t": t, "ax": 0 * t, "ay": 0 * t, "az": 1 + 0 * t, "mx": 0.2 + 0 * t,
+                             "my": 0.1 + 0 * t, "mz": 0.4 + 0 * t}), tmp_path / "s.parquet")
+    gyro = tmp_path / "g.csv"
+    gyro.write_text("t,gx,gy,gz\n" + "".join(f"{x:.2f},0,0,0.1\n" for x in t))
+    code = (
+        "import os, sys, pyarrow, pyarrow.csv, pyarrow.parquet\n"
+        "pyarrow.set_cpu_count(4)\n"
+        "from ecompass import io\n"
+        "from ecompass.io.gyro_sidecar import read_gyro_sidecar\n"
+        "tasks = lambda: len(os.listdir('/proc/self/task'))\n"
+        "before = tasks()\n"
+        "io.read(sys.argv[1]); io.read(sys.argv[2]); list(io.iter_chunks(sys.argv[2], rows=5000))\n"
+        "read_gyro_sidecar(sys.argv[3])\n"
+        "print(before, tasks())\n")
+    r = subprocess.run([sys.executable, "-c", code, str(csv), str(tmp_path / "s.parquet"), str(gyro)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    before, after = map(int, r.stdout.split())
+    assert after - before <= 1, f"{after - before} threads started by the readers"

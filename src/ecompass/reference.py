@@ -46,7 +46,9 @@ def _read_columns(path: str, names: list | None, option: str) -> dict:
     except ImportError:
         raise UserError(f"{option}: reading a reference CSV needs pyarrow; pip install pyarrow") from None
     try:
-        table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(include_columns=names))
+        # No Arrow thread pool (it can abort the interpreter at exit; see io/text_table.py).
+        table = pacsv.read_csv(path, read_options=pacsv.ReadOptions(use_threads=False),
+                               convert_options=pacsv.ConvertOptions(include_columns=names))
     except FileNotFoundError:
         raise UserError(f"{option}: {path}: no such file") from None
     except Exception as e:      # pyarrow's errors name the column or row; keep the first line

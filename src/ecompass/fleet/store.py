@@ -36,7 +36,7 @@ def _read(path: str):
     import pyarrow.parquet as pq
 
     try:
-        return pq.read_table(path)
+        return pq.read_table(path, use_threads=False)  # no Arrow pool: see io/text_table.py
     except Exception as e:  # pyarrow raises ArrowInvalid/OSError for cut or foreign files
         raise UserError(f"{path}: not a readable fleet partition ({str(e).splitlines()[0]}); "
                         "delete it and run again (its logs will be redone)") from None

@@ -50,7 +50,9 @@ def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: boo
         raise UserError(f"--gyro {path}: no such file")
     delim = "\t" if path.lower().endswith(".tsv") else ","
     try:
-        table = pacsv.read_csv(path, parse_options=pacsv.ParseOptions(delimiter=delim))
+        # No Arrow thread pool (it can abort the interpreter at exit; see io/text_table.py).
+        table = pacsv.read_csv(path, read_options=pacsv.ReadOptions(use_threads=False),
+                               parse_options=pacsv.ParseOptions(delimiter=delim))
     except Exception as e:  # pyarrow raises ArrowInvalid with the row in the text
         raise UserError(f"--gyro {path}: not a readable table ({str(e).splitlines()[0]}); "
                         "give a CSV with a header such as t,gx,gy,gz") from None

@@ -76,7 +76,7 @@ def iter_parquet(path: str, rows: int | None = None, rate: float | None = None, 
     t0 = None
     try:
         if "t" in cols.index and rows is not None:          # chunks: the origin before the first chunk
-            for batch in pf.iter_batches(batch_size=1 << 20, columns=[names[cols.index["t"]]]):
+            for batch in pf.iter_batches(batch_size=1 << 20, columns=[names[cols.index["t"]]], use_threads=False):
                 t0 = C.first_finite(_to_float(batch.column(0)) * cols.t_scale)
                 if t0 is not None:
                     break
@@ -84,9 +84,10 @@ def iter_parquet(path: str, rows: int | None = None, rate: float | None = None, 
                 C.time_origin(path, np.array([np.nan]))
         offset = 0
         if rows is None:
-            batches = [pf.read(columns=[names[j] for j in used], use_threads=True)]
+            # No Arrow thread pool (it can abort the interpreter at exit; see io/text_table.py).
+            batches = [pf.read(columns=[names[j] for j in used], use_threads=False)]
         else:
-            batches = pf.iter_batches(batch_size=int(rows), columns=[names[j] for j in used])
+            batches = pf.iter_batches(batch_size=int(rows), columns=[names[j] for j in used], use_threads=False)
         for batch in batches:
             if batch.num_rows == 0:
                 continue

@@ -297,7 +297,9 @@ def _parse_pyarrow(text: bytes, lay: _Layout, keys, needed) -> dict:
     try:
         table = pcsv.read_csv(
             _io.BytesIO(text),
-            read_options=pcsv.ReadOptions(column_names=names, block_size=PARSE_BLOCK_BYTES),
+            # No Arrow thread pool: its threads can abort the interpreter at exit (std::terminate,
+            # exit -6, about 1 run in 60 here), and on 2 cores they parsed no faster.
+            read_options=pcsv.ReadOptions(column_names=names, block_size=PARSE_BLOCK_BYTES, use_threads=False),
             parse_options=pcsv.ParseOptions(delimiter=lay.delim or ",", newlines_in_values=False),
             convert_options=pcsv.ConvertOptions(column_types={names[j]: pa.float64() for j in needed},
                                                 include_columns=[names[j] for j in needed],
