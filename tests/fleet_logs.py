@@ -1,11 +1,12 @@
-"""Synthetic flight logs with a known truth: ULog and DataFlash, for the motor and fleet tests and the bench.
+"""Synthetic flight logs with a known truth: ULog, DataFlash and ROS bags, for the motor and fleet tests and the bench.
 
 Each :class:`LogSpec` describes a flight: where and when (the field is the World
 Magnetic Model's there, optionally scaled by a local anomaly), the vehicle's
 hard and soft iron, the onboard calibration the autopilot had (right or stale),
 the motor interference per amp, which topics are logged, and how the file is
 broken, if it is. :func:`write_log` writes it with the same writers the reader
-tests use (``tests/ulog_writer.py``, ``tests/dataflash_writer.py``).
+tests use (``tests/ulog_writer.py``, ``tests/dataflash_writer.py``, and rosbags' rosbag2
+writer as ``tests/test_io_rosbag.py`` uses it).
 
 Frames: body FRD, NED reference; the raw field is ``A h + b + k u`` (Gauss)
 with ``h`` the field in body axes and ``u`` the battery current (A).
@@ -47,7 +48,9 @@ class LogSpec:
     ----------
     name : str
         File stem.
-    fmt : {"ulog", "dataflash"}
+    fmt : {"ulog", "dataflash", "rosbag"}
+        ``rosbag``: a rosbag2 folder (MCAP storage) with ``sensor_msgs`` Imu, MagneticField,
+        NavSatFix and BatteryState in ROS axes (FLU, the body FRD turned about x).
     vehicle : str
         Vehicle identity (ULog ``sys_uuid``; DataFlash ``BRD_SERIAL_NUM``, a number).
     system_id : int
@@ -77,6 +80,8 @@ class LogSpec:
     cal_slot : int
         ULog: the ``CAL_MAGn`` slot of the magnetometer's calibration (``CAL_MAGn_ID`` = its device id);
         the slots before it belong to another device and hold other offsets.
+    battery_instance : int
+        The battery whose current is logged (ULog ``battery_status`` instance, DataFlash ``BAT`` ``Inst``).
     """
 
     name: str
@@ -102,6 +107,7 @@ class LogSpec:
     seed: int = 0
     expect: dict = field(default_factory=dict)
     cal_slot: int = 0
+    battery_instance: int = 0
 
 
 def field_ned(spec: LogSpec) -> np.ndarray:
@@ -140,9 +146,11 @@ def _us(t):
 
 def write_log(spec: LogSpec, folder) -> str:
     """Write ``spec`` into ``folder`` and return the path."""
-    ext = ".ulg" if spec.fmt == "ulog" else ".bin"
+    ext = {"ulog": ".ulg", "dataflash": ".bin", "rosbag": ""}[spec.fmt]
     path = folder / (spec.name + ext)
     t, rot, w, u, raw, h, acc = flight(spec)
+    if spec.fmt == "rosbag":
+        return _rosbag(spec, path, t, w, u, raw, acc)
     if spec.fmt == "ulog":
         _ulog(spec, path, t, w, u, raw, acc)
     else:
@@ -178,7 +186,8 @@ def _ulog(spec, path, t, w, u, raw, acc):
         ("vehicle_magnetometer", 0, VMAG, [(int(a), MAG_DEV, *map(float, v)) for a, v in zip(us, onboard)]),
     ]
     if spec.battery:
-        topics.append(("battery_status", 0, BATT, [(int(a), 15.8, float(c)) for a, c in zip(us[::2], u[::2])]))
+        topics.append(("battery_status", spec.battery_instance, BATT,
+                       [(int(a), 15.8, float(c)) for a, c in zip(us[::2], u[::2])]))
     if spec.throttle:
         thr = np.clip(u / AMPS_AT_FULL_THROTTLE, 0, 1)
         topics.append(("actuator_controls_0", 0, ACT, [(int(a), 0.0, 0.0, 0.0, float(c))
@@ -233,7 +242,8 @@ def _dataflash(spec, path, t, w, u, raw, acc):
         events.append((int(a), 1, ("MAG", int(a), 0, *mi, *[int(round(x)) for x in ofs_mg], 0, 0, 0, 1, 0)))
     if spec.battery:
         for a, c in zip(us[::2], u[::2]):
-            events.append((int(a), 2, ("BAT", int(a), 0, 15.8, 15.9, float(c), 0.0, 0.0, 25.0, 0.01)))
+            events.append((int(a), 2, ("BAT", int(a), spec.battery_instance, 15.8, 15.9, float(c), 0.0, 0.0, 25.0,
+                                       0.01)))
     if spec.throttle:
         thr = np.clip(u / AMPS_AT_FULL_THROTTLE, 0, 1)
         for a, c in zip(us[::2], thr[::2]):
@@ -275,6 +285,58 @@ CLASSES = {
 #: How many of each in a fleet of 200 (the rest healthy).
 MIX = {"stale": 14, "anomaly": 12, "motor-warn": 10, "motor-fail": 10, "big-offsets": 10, "no-gps": 12,
        "no-power": 12, "throttle-only": 12, "truncated": 8, "garbage": 4, "empty": 3, "header": 3}
+
+
+def _rosbag(spec, path, t, w, u, raw, acc) -> str:
+    """A rosbag2 folder (MCAP): Imu, MagneticField (Tesla), NavSatFix and BatteryState; returns its .mcap file."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.LATEST)
+    T = store.types
+    flu = np.array([1.0, -1.0, -1.0])                  # body FRD -> ROS FLU (REP-103)
+    t0 = spec.when.timestamp()
+    topics = {"/imu/data_raw": "sensor_msgs/msg/Imu", "/imu/mag": "sensor_msgs/msg/MagneticField"}
+    if spec.gps:
+        topics["/fix"] = "sensor_msgs/msg/NavSatFix"
+    if spec.battery:
+        topics["/battery"] = "sensor_msgs/msg/BatteryState"
+    V3 = T["geometry_msgs/msg/Vector3"]
+
+    def header(ts):
+        sec = int(np.floor(ts))
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=sec, nanosec=int(round((ts - sec) * 1e9)) % 1_000_000_000), frame_id="base_link")
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as wr:
+        conns = {k: wr.add_connection(k, v, typestore=store) for k, v in topics.items()}
+
+        def put(topic, ts, msg):
+            wr.write(conns[topic], int(round(ts * 1e9)), store.serialize_cdr(msg, topics[topic]))
+
+        for i, ti in enumerate(t):
+            ts = t0 + float(ti)
+            a, g, m = acc[i] * flu, w[i] * flu, raw[i] * flu * 1e-4        # m/s^2, rad/s, Gauss -> Tesla
+            put("/imu/data_raw", ts, T["sensor_msgs/msg/Imu"](
+                header=header(ts), orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=np.r_[-1.0, np.zeros(8)],
+                angular_velocity=V3(x=g[0], y=g[1], z=g[2]), angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=V3(x=a[0], y=a[1], z=a[2]), linear_acceleration_covariance=np.zeros(9)))
+            put("/imu/mag", ts, T["sensor_msgs/msg/MagneticField"](
+                header=header(ts), magnetic_field=V3(x=m[0], y=m[1], z=m[2]), magnetic_field_covariance=np.zeros(9)))
+            if spec.gps and i % 10 == 0:
+                put("/fix", ts, T["sensor_msgs/msg/NavSatFix"](
+                    header=header(ts), status=T["sensor_msgs/msg/NavSatStatus"](status=0, service=1),
+                    latitude=spec.lat, longitude=spec.lon, altitude=spec.alt_m, position_covariance=np.zeros(9),
+                    position_covariance_type=0))
+            if spec.battery and i % 2 == 0:
+                put("/battery", ts, T["sensor_msgs/msg/BatteryState"](
+                    header=header(ts), voltage=15.8, temperature=25.0, current=-float(u[i]),   # ROS: < 0 discharging
+                    charge=float("nan"), capacity=float("nan"), design_capacity=5.0, percentage=0.8,
+                    power_supply_status=2, power_supply_health=1, power_supply_technology=3, present=True,
+                    cell_voltage=np.array([3.95] * 4, np.float32), cell_temperature=np.array([], np.float32),
+                    location="main", serial_number=spec.vehicle))
+    return str(next(path.glob("*.mcap")))
 
 
 def _soft(rng, spread=0.04):

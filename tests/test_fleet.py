@@ -460,3 +460,47 @@ def test_fleet_report_in_headless_chromium(fleet):
     # Every row links to its own log (a relative link, resolved by the browser against the page).
     got = sorted(unquote(urlparse(u).path) for u in links)
     assert got == sorted(os.path.abspath(p) for p, _ in logs)
+
+
+def test_a_ros_bag_s_gps_and_battery_current_feed_its_row(tmp_path):
+    """A rosbag2 (MCAP) with NavSatFix and BatteryState, written with rosbags as the bag tests do: the row
+    has the bag's own position and date, the WMM there, and the interference fitted on its current."""
+    pytest.importorskip("rosbags")
+    from datetime import datetime, timezone
+
+    from ecompass import wmm
+    from ecompass.fleet.health import file_hash, log_health
+    from fleet_logs import LogSpec, write_log
+
+    a = np.array([[1.04, 0.02, 0.0], [0.02, 0.97, 0.01], [0.0, 0.01, 1.01]])
+    b = np.array([0.07, -0.04, 0.10])
+    k = np.array([0.0012, -0.0008, 0.0015])              # G/A, body FRD
+    spec = LogSpec(name="robot", fmt="rosbag", vehicle="7", system_id=0, lat=-33.9, lon=151.2, alt_m=40.0,
+                   when=datetime(2027, 3, 14, 9, 30, tzinfo=timezone.utc), offset=b, soft=a, k=k,
+                   onboard_offset=b, onboard_soft=np.linalg.inv(a), n=600, seed=4)
+    path = write_log(spec, tmp_path)
+    (r,) = log_health(path, file_hash(path))
+    assert r["format"] == "rosbag" and r["verdict"] != "unreadable", r["reasons"]
+    assert r["lat"] == pytest.approx(spec.lat, abs=1e-9) and r["lon"] == pytest.approx(spec.lon, abs=1e-9)
+    assert r["date"] == "2027-03-14" and "NavSatFix" in r["gps_source"]
+    f = wmm.field_at(spec.lat, spec.lon, spec.alt_m / 1000, spec.when.date())
+    assert r["wmm_field_g"] == pytest.approx(f.intensity_gauss, rel=1e-6)
+    assert r["wmm_inclination_deg"] < 0                    # southern: the WMM dip set the fresh fit's sign
+    # A bag has no autopilot-corrected field: the field checks are on the fresh calibration's, and say so.
+    assert r["field_ratio"] == pytest.approx(1.0, abs=0.05) and r["check_field_change_pct"] == "ok"
+    assert any("fresh ecompass calibration's field" in n for n in r["notes"])
+    assert r["verdict"] == "ok", r["reasons"]
+    flu = np.array([1.0, -1.0, -1.0])                    # the bag's axes: body FRD turned about x
+    assert r["cal_model"] is not None
+    cal_b = np.array([r["cal_offset_x_mg"], r["cal_offset_y_mg"], r["cal_offset_z_mg"]])
+    assert np.allclose(cal_b, b * 1000 * flu, atol=15.0), cal_b
+    assert r["motor_kind"] == "current" and "BatteryState" in r["motor_source"]
+    got = np.array([r["motor_k_x_mg"], r["motor_k_y_mg"], r["motor_k_z_mg"]])
+    s = np.array([r["motor_k_x_sigma_mg"], r["motor_k_y_sigma_mg"], r["motor_k_z_sigma_mg"]])
+    want = k * 1000 * flu                                # mG/A
+    assert np.all(np.abs(got - want) < 5 * s + 0.05), (got, want, s)
+    # Without the two topics the row says what it could not do.
+    spec.gps, spec.battery, spec.name = False, False, "robot_bare"
+    (r,) = log_health(write_log(spec, tmp_path), None)
+    assert r["lat"] is None and r.get("motor_kind") is None
+    assert any("no GPS" in n for n in r["notes"]) and any("no battery current" in n for n in r["notes"])

@@ -3,6 +3,7 @@ PX4's own equations (tested both ways, as the other exports are)."""
 from __future__ import annotations
 
 import json
+import re
 from datetime import datetime, timezone
 
 import numpy as np
@@ -10,9 +11,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ecompass import calfile
 from ecompass.calfile import Calibration
 from ecompass.cli import main
 from ecompass.conventions import Conventions, format_axes, signed_permutations
+from ecompass.errors import UserError
 from ecompass.export import ardupilot, export, px4
 from ecompass.export.common import gauss_per_unit
 from ecompass.fit import simulate as sim
@@ -208,3 +211,106 @@ def test_hover_heading_error_known_answers():
     assert fit([0.0, 0.25 * 0.999 / 20, 0.0]).heading_error_deg() == pytest.approx(np.degrees(np.arcsin(0.999)))
     assert fit([0.0, 0.25 * 1.5 / 20, 0.0]).heading_error_deg() == 180.0
     assert fit([0.0, 0.0, 0.0]).heading_error_deg() == 0.0
+
+
+# ---------------------------------------------------------------- which battery; ArduPilot's per-motor compensation
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), mag_axes=st.sampled_from(AXES), axes=st.sampled_from(["body", "sensor"]),
+       battery=st.sampled_from([None, 0, 1]))
+def test_px4_current_of_battery_1_is_comp_typ_3_both_ways(seed, mag_axes, axes, battery):
+    rng = np.random.default_rng(seed)
+    cal, k = _cal(rng, "current", mag_axes)
+    if battery is not None:
+        cal.extra["motor"]["battery"] = battery
+    raw = rng.normal(size=(40, 3)) * 0.6
+    u = rng.uniform(0, 60, 40)                   # the current of that battery, A
+    want = apply_motor(raw, u, cal.offset, cal.matrix, k)
+    out = export(cal, "px4-params", axes=axes)
+    nums = px4.parse(out.text)
+    assert nums["CAL_MAG_COMP_TYP"] == (3 if battery == 1 else 2)
+    assert f"CAL_MAG_COMP_TYP\t{3 if battery == 1 else 2}\t6" in out.text
+    p = out.axes_map
+    got = px4.apply_target(nums, raw @ p / gauss_per_unit(out.units), u / 1000.0) @ p.T
+    assert np.max(np.abs(got - want)) < 1e-9
+    kind, k_back = px4.motor_from_numbers(nums)
+    assert kind == "current" and np.allclose(p @ k_back, k, rtol=0, atol=1e-12)
+    assert px4.battery_from_numbers(nums) == (1 if battery == 1 else 0)
+
+
+def test_a_battery_the_target_cannot_select_is_refused_in_one_line(tmp_path, capsys):
+    rng = np.random.default_rng(5)
+    cal, _ = _cal(rng, "current")
+    cal.extra["motor"].update(battery=1, source="battery_status[1].current_a")
+    with pytest.raises(UserError) as e:
+        export(cal, "ardupilot-params")
+    msg = str(e.value)
+    assert "first battery monitor" in msg and "battery 1" in msg and "--battery 0" in msg and "\n" not in msg
+    cal.extra["motor"]["battery"] = 2
+    with pytest.raises(UserError) as e:
+        export(cal, "px4-params")
+    assert "instance 0 or 1" in str(e.value) and "battery 2" in str(e.value)
+    cal.extra["motor"].update(kind="throttle", battery=1)
+    with pytest.raises(UserError, match="details.motor.battery"):
+        export(cal, "px4-params")
+
+
+def test_ardupilot_per_motor_compensation_is_switched_off_and_not_read():
+    rng = np.random.default_rng(9)
+    cal, k = _cal(rng, "current")
+    out = export(cal, "ardupilot-params")
+    nums = ardupilot.parse(out.text)
+    # The first compass: COMPASS_PMOT_EN 0, or ArduPilot would use its per-motor terms instead of COMPASS_MOT.
+    assert nums["COMPASS_PMOT_EN"] == 0 and "\nCOMPASS_PMOT_EN,0\n" in out.text
+    assert not any(re.fullmatch(r"COMPASS_PMOT\d_[XYZ]", n) for n in nums)
+    assert "COMPASS_PMOT_EN" not in export(cal, "ardupilot-params", instance=1).numbers   # compass 1 only
+    raw = rng.normal(size=(20, 3)) * 600.0
+    u = rng.uniform(0, 60, 20)
+    with_mot = ardupilot.apply_target(nums, raw, u)
+    # On a vehicle with COMPASS_PMOT_EN 1 ArduPilot drops COMPASS_MOT for the first compass ...
+    on = dict(nums, COMPASS_PMOT_EN=1.0)
+    assert np.allclose(ardupilot.apply_target(on, raw, u), ardupilot.apply_target(nums, raw))
+    assert not np.allclose(ardupilot.apply_target(on, raw, u), with_mot)
+    # ... whose per-motor terms need each motor's output, which ecompass does not fit: refused, not guessed.
+    with pytest.raises(ValueError):
+        ardupilot.apply_target(dict(on, COMPASS_PMOT1_X=12.0), raw, u)
+    with pytest.raises(UserError) as e:
+        ardupilot.motor_from_numbers(on)
+    assert "COMPASS_PMOT_EN is 1" in str(e.value) and "each motor's output" in str(e.value)
+    # A second compass is not corrected per motor: COMPASS_MOT2 still reads back.
+    two = ardupilot.parse(export(cal, "ardupilot-params", instance=1).text)
+    assert ardupilot.motor_from_numbers(dict(two, COMPASS_PMOT_EN=1.0))[0] == "current"
+
+
+@pytest.mark.parametrize("fmt", ["ulog", "dataflash"])
+def test_calibrate_on_the_second_battery_exports_comp_typ_3(tmp_path, capsys, fmt):
+    pytest.importorskip("pyulog")
+    pytest.importorskip("pymavlink")
+    from fleet_logs import write_log
+
+    log = write_log(_spec(fmt, battery_instance=1), tmp_path)
+    raw = ["--ardupilot-raw"] if fmt == "dataflash" else ["--mag-topic", "sensor_mag"]
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", log, "--motor", "current", "-o", str(cal)] + raw) == 0
+    err = capsys.readouterr().err
+    assert "instance 1" in err and "--battery" in err                  # what was detected, and the override
+    m = json.loads(cal.read_text())["details"]["motor"]
+    assert m["battery"] == 1 and ("[1]" in m["source"] or "Inst=1" in m["source"])
+    par = tmp_path / "mag.params"
+    assert main(["export", str(cal), "--to", "px4-params", "-o", str(par)]) == 0
+    nums = px4.parse(par.read_text())
+    assert nums["CAL_MAG_COMP_TYP"] == 3 and px4.battery_from_numbers(nums) == 1
+    p = export(calfile.from_dict(json.loads(cal.read_text())), "px4-params").axes_map
+    assert np.allclose(p @ px4.motor_from_numbers(nums)[1], m["k_gauss_per_unit"], atol=1e-12)
+    capsys.readouterr()
+    assert main(["export", str(cal), "--to", "ardupilot-params", "-o", str(tmp_path / "m.param")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "first battery monitor" in err
+    # A battery that is not in the log: one line naming the ones that are.
+    assert main(["calibrate", log, "--motor", "current", "--battery", "0", "-o", str(tmp_path / "c0.json")]
+                + raw) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--battery 0" in err and log in err and "1" in err
+    assert main(["calibrate", log, "--motor", "throttle", "--battery", "1", "-o", str(tmp_path / "c1.json")]
+                + raw) == 2
+    assert "--motor current only" in capsys.readouterr().err

@@ -509,7 +509,7 @@ def parse_gyro_offset(value):
     return v
 
 
-def motor_input(rec, kind: str, telemetry=None) -> np.ndarray:
+def motor_input(rec, kind: str, telemetry=None, battery: int | None = None) -> np.ndarray:
     """Battery current (A) or throttle (0..1) of the log at each magnetometer sample of ``rec``.
 
     Parameters
@@ -519,10 +519,28 @@ def motor_input(rec, kind: str, telemetry=None) -> np.ndarray:
     kind : {"current", "throttle"}
     telemetry : ecompass.io.telemetry.Telemetry, optional
         Already read telemetry (default: read it from ``rec.source``).
+    battery : int, optional
+        Battery instance of the current (``calibrate --battery``; default: 0, else the only one).
+    """
+    return motor_series(rec, kind, telemetry, battery)[0]
+
+
+def motor_series(rec, kind: str, telemetry=None, battery: int | None = None):
+    """:func:`motor_input`, with the series it came from and the telemetry's notes.
+
+    Returns
+    -------
+    u : numpy.ndarray, shape (N,)
+    series : ecompass.io.telemetry.Series
+        Its ``source`` and battery ``instance`` go into ``details.motor``.
+    notes : list of str
+        What was detected (which battery, which topic) and the option that overrides it.
     """
     from .io.telemetry import read_telemetry
 
-    tel = telemetry if telemetry is not None else read_telemetry(rec.source)
+    if battery is not None and kind != "current":
+        raise UserError(f"--battery {battery}: a battery is chosen for --motor current only")
+    tel = telemetry if telemetry is not None else read_telemetry(rec.source, battery)
     s = tel.series(kind)
     if s is None:
         what = {"current": "battery current (ULog battery_status.current_a, DataFlash BAT.Curr or CURR.Curr)",
@@ -533,10 +551,21 @@ def motor_input(rec, kind: str, telemetry=None) -> np.ndarray:
     if np.isfinite(u).sum() < 50:
         raise UserError(f"{rec.source}: --motor {kind}: {s.source} does not overlap the magnetometer samples "
                         f"({int(np.isfinite(u).sum())} samples have a value)")
-    return u
+    return u, s, list(tel.notes)
 
 
-def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, **calibrate_options) -> CalibrationRun:
+def _with_source(run: CalibrationRun, series) -> CalibrationRun:
+    """Record where the current or throttle came from in ``details.motor`` (the battery an export needs)."""
+    if series is not None:
+        m = run.calibration.extra["motor"]
+        m["source"] = series.source
+        if m["kind"] == "current" and series.instance is not None:
+            m["battery"] = int(series.instance)
+    return run
+
+
+def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, source=None,
+                    **calibrate_options) -> CalibrationRun:
     """Add the motor-interference fit to a calibration run (``calibrate --motor``).
 
     The interference biases a static fit (it looks like a field that moves
@@ -556,6 +585,8 @@ def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, **calibrate_o
     u : numpy.ndarray, shape (N,)
         Current (A) or throttle (0..1) at each normalised sample.
     kind : {"current", "throttle"}
+    source : ecompass.io.telemetry.Series, optional
+        The series ``u`` came from: its name and battery instance go into ``details.motor``.
     **calibrate_options
         The options of the static run (``model``, ``field_strength``,
         ``inclination_deg``, ``align``, ``segment``), for the second static fit.
@@ -573,11 +604,12 @@ def calibrate_motor(run: CalibrationRun, u: np.ndarray, kind: str, **calibrate_o
     significant = bool(np.any(np.abs(first.coefficients) > 3.0 * first.sigma))
     if not significant:
         # An interference within its own noise cannot have biased the static fit: no second fit.
-        return _with_motor(run, run.calibration, first)
+        return _with_source(_with_motor(run, run.calibration, first), source)
     cleaned = replace(norm, mag=np.where(ok[:, None], norm.mag - np.outer(np.nan_to_num(u), first.coefficients),
                                          np.nan))
     run2 = calibrate(cleaned, messages=run.messages, **calibrate_options)
-    return _with_motor(run2, run2.calibration, joint(run2.calibration), run.residual_before_pct)
+    return _with_source(_with_motor(run2, run2.calibration, joint(run2.calibration), run.residual_before_pct),
+                        source)
 
 
 def _joint_motor(norm: Normalised, u: np.ndarray, kind: str, cal: Calibration):
@@ -591,7 +623,7 @@ def _joint_motor(norm: Normalised, u: np.ndarray, kind: str, cal: Calibration):
 
 
 def calibrate_motor_first(norm: Normalised, u: np.ndarray, kind: str, k0: np.ndarray,
-                          **calibrate_options) -> CalibrationRun:
+                          source=None, **calibrate_options) -> CalibrationRun:
     """The static and motor-interference fit of a log whose static fit alone is refused.
 
     A strong interference (a field that moves with the current) can bend a
@@ -626,8 +658,8 @@ def calibrate_motor_first(norm: Normalised, u: np.ndarray, kind: str, k0: np.nda
     cleaned = replace(norm, mag=np.where(ok[:, None], norm.mag - np.outer(np.nan_to_num(u), k0), np.nan))
     static = calibrate(cleaned, **calibrate_options)
     # The static fit is already free of (most of) the interference: one joint refinement, no second static fit.
-    return _with_motor(replace(static, normalised=norm), static.calibration,
-                       _joint_motor(norm, u, kind, static.calibration))
+    return _with_source(_with_motor(replace(static, normalised=norm), static.calibration,
+                                    _joint_motor(norm, u, kind, static.calibration)), source)
 
 
 def _with_motor(run: CalibrationRun, cal: Calibration, mf, residual_before_pct=None) -> CalibrationRun:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 
 from ..atomic import check_output
+from ..errors import UserError
 from ..names import ALIGN, MODELS
 from . import lazy
 from .options import add_input_options, add_location_options, input_options, say, site_from_args
@@ -46,13 +47,18 @@ def register(sub) -> None:
                         "(default: the longest)")
     p.add_argument("--motor", choices=["current", "throttle"],
                    help="also fit the motor interference: the field change per amp of battery current or per "
-                        "unit of throttle, from the log's own battery/throttle messages (ULog, DataFlash), jointly "
-                        "with the static calibration; exported as COMPASS_MOT* / CAL_MAGn_*COMP")
+                        "unit of throttle, from the log's own battery/throttle messages (ULog, DataFlash; a bag's "
+                        "BatteryState), jointly with the static calibration; exported as COMPASS_MOT* / "
+                        "CAL_MAGn_*COMP")
     p.add_argument("--chunk-rows", type=int, metavar="N",
                    help="read the file in chunks of N rows, keeping a bounded, evenly thinned set of rows for the "
                         "fit and its checks and streaming the algebraic stage over every row (0: read it whole; "
                         "default: chunks of 1000000 rows for a text, .npy or Parquet file over 256 MB; --motor reads the "
                         "file whole)")
+    p.add_argument("--battery", type=int, metavar="N",
+                   help="with --motor current: the battery whose current to fit (ULog battery_status instance, "
+                        "DataFlash BAT Inst, a bag's BatteryState topics in name order; default 0, else the only "
+                        "one logged); PX4's CAL_MAG_COMP_TYP is 3 for battery 1")
     p.add_argument("-v", "--verbose", action="store_true", help="also print the model-selection log")
     p.add_argument("-o", "--output", metavar="CAL.json", help="write the calibration file here (- for stdout)")
     add_input_options(p)
@@ -75,7 +81,11 @@ def run(args) -> int:
     for w in norm.warnings:
         say("warning: " + w)
     # Read the current/throttle first: a log without them fails before the fit.
-    u = pipeline.motor_input(rec, args.motor) if args.motor else None
+    u, source, notes = pipeline.motor_series(rec, args.motor, battery=args.battery) if args.motor else (None, None, [])
+    if args.battery is not None and not args.motor:
+        raise UserError(f"--battery {args.battery}: needs --motor current")
+    for n in notes:
+        say("note: " + n)
     if args.note_plot:
         files = pipeline.note_figures(norm, args.note_plot)
         print(f"note: wrote {len(files)} figures of the application note's method to {args.note_plot}",
@@ -97,7 +107,7 @@ def run(args) -> int:
                 say(line)
         return 2
     if args.motor:
-        result = pipeline.calibrate_motor(result, u, args.motor, model=args.model, field_strength=args.field,
+        result = pipeline.calibrate_motor(result, u, args.motor, source, model=args.model, field_strength=args.field,
                                           inclination_deg=args.inclination, align=args.align, segment=args.segment)
     text = calibration_report(result.calibration, result.residual_before_pct, result.messages,
                               verbose=args.verbose)

@@ -94,7 +94,11 @@ def to_text(cal: Calibration, units=None, axes=None, instance: int = 0, **_) -> 
     if "COMPASS_MOTCT" in nums:
         lines += ["# COMPASS_MOT* are ADDED to the corrected field times the current (A) or throttle (0..1) "
                   "selected by COMPASS_MOTCT (1 throttle, 2 current), in mG per unit."]
-    lines += [f"{k},{int(v)}" if k == "COMPASS_MOTCT" else f"{k},{num(v)}" for k, v in nums.items()]
+        if "COMPASS_PMOT_EN" in nums:
+            lines += ["# COMPASS_PMOT_EN 0: the per-motor compensation would replace COMPASS_MOT on this compass; "
+                      "ecompass does not fit COMPASS_PMOT1..4 (one current or throttle, not each motor's output)."]
+    lines += [f"{k},{int(v)}" if k in ("COMPASS_MOTCT", "COMPASS_PMOT_EN") else f"{k},{num(v)}"
+              for k, v in nums.items()]
     return Export(NAME, "\n".join(lines) + "\n", nums, units, axes, p, warnings, notes)
 
 
@@ -106,7 +110,8 @@ def parse(text: str) -> dict:
         if not s:
             continue
         f = re.split(r"[\t ,]+", s)
-        if len(f) >= 2 and re.fullmatch(r"COMPASS_(OFS|DIA|ODI|MOT)\d?_[XYZ]|COMPASS_SCALE\d?|COMPASS_MOTCT", f[0]):
+        if len(f) >= 2 and re.fullmatch(r"COMPASS_(OFS|DIA|ODI|MOT)\d?_[XYZ]|COMPASS_SCALE\d?|COMPASS_MOTCT|"
+                                        r"COMPASS_PMOT(_EN|_EXP|[1-4]_[XYZ])", f[0]):
             try:
                 out[f[0]] = float(f[1])
             except ValueError:
@@ -151,6 +156,11 @@ def motor_from_numbers(nums: dict):
     Inverts ``COMPASS_MOT = -D k`` (milligauss per unit, see :mod:`ecompass.export.motor`).
     """
     kind = motor.kind_from_code(nums.get("COMPASS_MOTCT", 0.0), motor.ARDUPILOT_MOTCT, "COMPASS_MOTCT")
+    if _per_motor(nums):
+        raise UserError(f"{NAME}: COMPASS_PMOT_EN is 1: ArduPilot corrects the first compass with its per-motor "
+                        "compensation (COMPASS_PMOT1..4_X/Y/Z times (motor output x battery voltage) to the power "
+                        "COMPASS_PMOT_EXP) instead of COMPASS_MOT; ecompass fits one current or throttle, not "
+                        "each motor's output, and cannot read it")
     if kind is None:
         return None
     _, d, scale = _parts(nums)
@@ -159,8 +169,18 @@ def motor_from_numbers(nums: dict):
     return kind, -np.linalg.solve(d, mot) / 1000.0
 
 
+def _per_motor(nums: dict) -> bool:
+    """Whether ArduPilot's per-motor compensation replaces COMPASS_MOT (enabled, first compass)."""
+    return int(round(nums.get("COMPASS_PMOT_EN", 0.0))) != 0 and _instance(nums) == 0
+
+
 def apply_target(nums: dict, raw: np.ndarray, u=None) -> np.ndarray:
     """ArduPilot's own correction ``D (scale (raw + ofs)) + COMPASS_MOT u``.
+
+    With ``COMPASS_PMOT_EN`` 1 the first compass gets the per-motor term instead
+    of ``COMPASS_MOT u``, as ArduPilot does; that term needs each motor's output,
+    which this function does not take: it is left out when all ``COMPASS_PMOT*``
+    coefficients are zero and refused (ValueError) otherwise.
 
     Parameters
     ----------
@@ -176,7 +196,10 @@ def apply_target(nums: dict, raw: np.ndarray, u=None) -> np.ndarray:
     mag = np.asarray(raw, float) + ofs
     mag = scale * mag
     out = mag @ d.T
-    if u is not None and int(round(nums.get("COMPASS_MOTCT", 0.0))) != 0:
+    if _per_motor(nums):
+        if any(v != 0.0 for k, v in nums.items() if re.fullmatch(r"COMPASS_PMOT[1-4]_[XYZ]", k)):
+            raise ValueError("COMPASS_PMOT1..4 need each motor's output")
+    elif u is not None and int(round(nums.get("COMPASS_MOTCT", 0.0))) != 0:
         names = motor.ardupilot_names(_instance(nums))
         mot = np.array([nums.get(k, 0.0) for k in names])
         out = out + np.multiply.outer(np.asarray(u, float), mot)

@@ -74,7 +74,8 @@ def to_text(cal: Calibration, units=None, axes=None, instance: int = 0, **_) -> 
               "#", "# Vehicle-Id Component-Id Name Value Type"]
     if "CAL_MAG_COMP_TYP" in nums:
         lines += ["# CAL_MAGn_*COMP: power * COMP is ADDED to the raw field before the offsets; power is the "
-                  "battery current in kA (CAL_MAG_COMP_TYP 2) or the throttle 0..1 (CAL_MAG_COMP_TYP 1)."]
+                  "battery current in kA (CAL_MAG_COMP_TYP 2: battery_status instance 0, 3: instance 1) or the "
+                  "throttle 0..1 (CAL_MAG_COMP_TYP 1)."]
     lines += [f"1\t1\t{k}\t{int(v)}\t{MAV_PARAM_TYPE_INT32}" if k == "CAL_MAG_COMP_TYP" else
               f"1\t1\t{k}\t{num(v)}\t{MAV_PARAM_TYPE_REAL32}" for k, v in nums.items()]
     return Export(NAME, "\n".join(lines) + "\n", nums, units, axes, p, warnings, notes)
@@ -129,6 +130,11 @@ def motor_from_numbers(nums: dict):
     pre = _prefix(_instance(nums))
     comp = np.array([nums.get(pre + c, 0.0) for c in _COMP])
     return kind, -comp / motor.PX4_UNITS_PER_POWER[kind]
+
+
+def battery_from_numbers(nums: dict) -> int | None:
+    """The ``battery_status`` instance whose current ``CAL_MAG_COMP_TYP`` selects (2: 0, 3: 1), or None."""
+    return motor.px4_battery(nums.get("CAL_MAG_COMP_TYP", 0.0))
 
 
 def apply_target(nums: dict, raw: np.ndarray, power=None) -> np.ndarray:

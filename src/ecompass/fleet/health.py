@@ -38,14 +38,22 @@ MIN_DURATION_S = 5.0
 
 
 def file_hash(path: str, chunk: int = 1 << 20) -> str:
-    """SHA-256 of the file's content, hex (the fleet's resume key)."""
+    """SHA-256 of the file's content, hex (the fleet's resume key); of a folder (a rosbag2 recording), of its
+    files' names and contents in name order."""
     h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while True:
-            b = f.read(chunk)
-            if not b:
-                break
-            h.update(b)
+    if os.path.isdir(path):
+        files = sorted(os.path.relpath(os.path.join(r, f), path) for r, _, fs in os.walk(path) for f in fs)
+    else:
+        files = [None]
+    for rel in files:
+        if rel is not None:
+            h.update(rel.encode() + b"\0")
+        with open(path if rel is None else os.path.join(path, rel), "rb") as f:
+            while True:
+                b = f.read(chunk)
+                if not b:
+                    break
+                h.update(b)
     return h.hexdigest()
 
 
@@ -238,14 +246,15 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
                                 f"the compass (at least {MIN_SAMPLES} samples and {MIN_DURATION_S:g} s)"))
     on = normalise(onboard)
     st = checks.field_stats(on.down, on.mag, on.gyro)
-    row.update(field_g=st["field_g"], inclination_deg=st["inclination_deg"],
-               onboard_residual_pct=st["residual_pct"], field_change_pct=st["field_change_pct"])
-    check("field_change_pct", st["field_change_pct"], "the onboard-corrected field strength changes during the log")
+    # A bag, a table or a ULog with only sensor_mag has no autopilot-corrected field: its field is checked after
+    # the fresh calibration (the raw field's strength swings with the hard iron; that is not the compass's health).
+    has_onboard = fmt in FIXED_AXES and not str(onboard.info.get("topics", {}).get("mag", "")).startswith("sensor_mag")
 
     pos = tel.position()
     row["lat"], row["lon"], row["alt_m"] = pos if pos else (None, None, None)
     row["gps_source"] = tel.gps["source"] if tel.gps else None
     site = {}           # priors of the fresh calibration, as `calibrate --location` gives them
+    f = None
     if pos and tel.utc_start:
         f = wmm.field_at(pos[0], pos[1], pos[2] / 1000.0, tel.utc_start.date())
         # The WMM inclination sets the dip's sign (without it the southern hemisphere's upward field reads as
@@ -254,16 +263,25 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
         site = {"inclination_deg": f.inclination_deg}
         row.update(wmm_field_g=f.intensity_gauss, wmm_inclination_deg=f.inclination_deg,
                    wmm_declination_deg=f.declination_deg, wmm_model=f.model)
-        row["field_ratio"] = st["field_g"] / f.intensity_gauss
-        row["inclination_diff_deg"] = st["inclination_deg"] - f.inclination_deg
-        check("field_ratio", abs(row["field_ratio"] - 1.0),
-              f"the field is {row['field_ratio']:.2f} x the World Magnetic Model's {f.intensity_gauss:.3f} G here")
-        check("field_diff_g", abs(st["field_g"] - f.intensity_gauss), "the field strength is off the WMM's")
-        check("inclination_deg", abs(row["inclination_diff_deg"]),
-              f"the inclination is {st['inclination_deg']:.1f} deg against the WMM's {f.inclination_deg:.1f} deg")
         notes += [f"WMM: {w}" for w in f.warnings]
     else:
         notes.append("no GPS fix with a date in the log: the field is not compared with the World Magnetic Model")
+
+    def field_checks(st, which):
+        row.update(field_g=st["field_g"], inclination_deg=st["inclination_deg"],
+                   onboard_residual_pct=st["residual_pct"], field_change_pct=st["field_change_pct"])
+        check("field_change_pct", st["field_change_pct"], f"the {which} field strength changes during the log")
+        if f is not None:
+            row["field_ratio"] = st["field_g"] / f.intensity_gauss
+            row["inclination_diff_deg"] = st["inclination_deg"] - f.inclination_deg
+            check("field_ratio", abs(row["field_ratio"] - 1.0),
+                  f"the field is {row['field_ratio']:.2f} x the World Magnetic Model's {f.intensity_gauss:.3f} G here")
+            check("field_diff_g", abs(st["field_g"] - f.intensity_gauss), "the field strength is off the WMM's")
+            check("inclination_deg", abs(row["inclination_diff_deg"]),
+                  f"the inclination is {st['inclination_deg']:.1f} deg against the WMM's {f.inclination_deg:.1f} deg")
+
+    if has_onboard:
+        field_checks(st, "onboard-corrected")
 
     row["onboard_motor_comp"] = _onboard_motor(fmt, tel.params)
 
@@ -306,7 +324,7 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
         # refined jointly with the static parameters on the raw field.
         try:
             k0 = _onboard_motor_fit(onboard, on, series, kind, st).coefficients
-            mrun = run = pipeline.calibrate_motor_first(rn, u, kind, k0, **opts)
+            mrun = run = pipeline.calibrate_motor_first(rn, u, kind, k0, source=series, **opts)
         except (CalibrationRefused, MotorRefused) as e:
             notes.append(f"no static and motor fit from the onboard estimate of the interference ({e})")
     if run is None:
@@ -317,7 +335,7 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
             notes.append("no ecompass calibration: " + row["cal_refused"])
         if run is not None and kind is not None:
             try:
-                mrun = pipeline.calibrate_motor(run, u, kind, **opts)
+                mrun = pipeline.calibrate_motor(run, u, kind, series, **opts)
             except (CalibrationRefused, MotorRefused) as e:
                 notes.append(f"no joint motor and static fit ({e}); the interference is fitted on the onboard field")
     if run is not None:
@@ -387,7 +405,6 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
             check("onboard_heading_deg", row["onboard_heading_deg"],
                   "the onboard calibration's heading differs from a fresh calibration of this log: it no longer holds")
 
-    # The heading turns as the gyro does.
     if run is not None:
         if corrected is not None:
             from ..fit.motor import apply_motor
@@ -396,6 +413,16 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
             mag_c = apply_motor(rn.mag, np.nan_to_num(corrected[2]), cal_m.offset, cal_m.matrix, corrected[3])
         else:
             mag_c = apply_calibration(rn.mag, run.calibration.offset, run.calibration.matrix)
+    if not has_onboard:
+        if run is not None:
+            field_checks(checks.field_stats(rn.down, mag_c, rn.gyro), "freshly calibrated")
+            notes.append("no autopilot-corrected field in the log: the field checks are on the fresh ecompass "
+                         "calibration's field")
+        else:
+            notes.append("no autopilot-corrected field in the log and no fresh calibration: the field strength "
+                         "and inclination are not checked")
+    # The heading turns as the gyro does.
+    if run is not None:
         g = checks.heading_vs_gyro(rn.t, rn.down, mag_c, rn.gyro, rn.conventions.frame)
     else:
         g = checks.heading_vs_gyro(on.t, on.down, on.mag, on.gyro, on.conventions.frame)

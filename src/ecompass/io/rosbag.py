@@ -111,6 +111,57 @@ def _bare_mcap(path: str):
     return reader, reader.connections, (lambda raw, typ: store.deserialize_cdr(raw, _norm_type(typ)))
 
 
+def _target(path: str):
+    """What to open for ``path``: the file or its rosbag2 folder, whether it is a lone MCAP file, and its kind."""
+    p = Path(path)
+    target = p
+    if p.is_file() and p.suffix.lower() in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists():
+        target = p.parent          # a storage file inside a rosbag2 folder: open the folder
+    bare = p.is_file() and p.suffix.lower() == ".mcap" and target is p
+    if p.is_file() and p.suffix.lower() == ".db3" and target is p:
+        raise UserError(f"{path}: a .db3 file needs the metadata.yaml of its rosbag2 folder beside it; "
+                        "give the folder")
+    kind = "ROS2 MCAP file" if bare else ("ROS1 bag" if target.suffix.lower() == ".bag" else "rosbag2 recording")
+    if target.is_file() and target.suffix.lower() == ".bag":
+        with open(target, "rb") as f:
+            if not f.read(13).startswith(b"#ROSBAG V2.0"):
+                raise UserError(f"{path}: not a ROS1 bag: it does not start with '#ROSBAG V2.0'")
+    return target, bare, kind
+
+
+def _open(path: str, target: Path, bare: bool):
+    """An opened reader, its connections and a ``deserialize(raw, msgtype)``."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    if bare:
+        return _bare_mcap(path)
+    reader = AnyReader([target], default_typestore=get_typestore(Stores.LATEST))
+    try:
+        reader.open()
+    except Exception:
+        try:
+            reader.close()
+        except Exception:
+            pass
+        raise
+    return reader, reader.connections, reader.deserialize
+
+
+def open_bag(path: str):
+    """Open a bag as :func:`read_rosbag` does: ``(reader, connections, deserialize)``; close the reader after.
+
+    Raises :class:`~ecompass.errors.UserError` for a missing ``rosbags`` or a file
+    that is not a bag; rosbags' own errors on a damaged file pass through.
+    """
+    try:
+        import rosbags.highlevel  # noqa: F401
+    except ImportError:
+        raise UserError(f"{path}: reading ROS bags needs rosbags; pip install 'ecompass[ros]'") from None
+    target, bare, _ = _target(path)
+    return _open(path, target, bare)
+
+
 def read_rosbag(path: str, imu_topic: str | None = None, mag_topic: str | None = None, **_ignored):
     """Read a ROS1 bag, a rosbag2 folder (sqlite3 or mcap) or a lone ``.mcap`` file.
 
@@ -131,31 +182,13 @@ def read_rosbag(path: str, imu_topic: str | None = None, mag_topic: str | None =
         magnetometer in Tesla, gyro in rad/s, frame FLU (z up).
     """
     try:
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
+        import rosbags.highlevel  # noqa: F401
     except ImportError:
         raise UserError(f"{path}: reading ROS bags needs rosbags; pip install 'ecompass[ros]'") from None
-    p = Path(path)
-    target = p
-    if p.is_file() and p.suffix.lower() in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists():
-        target = p.parent          # a storage file inside a rosbag2 folder: open the folder
-    bare = p.is_file() and p.suffix.lower() == ".mcap" and target is p
-    if p.is_file() and p.suffix.lower() == ".db3" and target is p:
-        raise UserError(f"{path}: a .db3 file needs the metadata.yaml of its rosbag2 folder beside it; "
-                        "give the folder")
-    kind = "ROS2 MCAP file" if bare else ("ROS1 bag" if target.suffix.lower() == ".bag" else "rosbag2 recording")
-    if target.is_file() and target.suffix.lower() == ".bag":
-        with open(target, "rb") as f:
-            if not f.read(13).startswith(b"#ROSBAG V2.0"):
-                raise UserError(f"{path}: not a ROS1 bag: it does not start with '#ROSBAG V2.0'")
+    target, bare, kind = _target(path)
     reader = None
     try:
-        if bare:
-            reader, conns, deserialize = _bare_mcap(path)
-        else:
-            reader = AnyReader([target], default_typestore=get_typestore(Stores.LATEST))
-            reader.open()
-            conns, deserialize = reader.connections, reader.deserialize
+        reader, conns, deserialize = _open(path, target, bare)
         imu_c = _pick(path, conns, IMU_TYPE, imu_topic, "--imu-topic")
         mag_c = _pick(path, conns, MAG_TYPE, mag_topic, "--mag-topic")
         try:
