@@ -193,7 +193,8 @@ def run_trial(name, distort_seed=None, with_imufusion=True, sensor_cal=None):
         if gm:
             sc = ", ".join(f"{k} {v:.2f}" for k, v in gm["scatter_deg"].items())
             what += (f" (gyro ranking, azimuth scatter deg RMS: {sc}; the fit chose {gm['fit_choice']}, the gyro "
-                     f"{gm['used']}: {100 * (1 - gm['ratio']):.0f} % less scatter)")
+                     f"preferred {gm['preferred']} ({100 * (1 - gm['ratio']):.0f} % less scatter, lower in "
+                     f"{100 * gm['share']:.0f} % of the resamples): {gm['used']} used)")
     elif sensor_cal is not None and sensor_cal[0] is not None:
         what = f"own calibration refused ({cal_path}); --cal {Path(sensor_cal[1]).name} (the same sensor)"
         cal, cal_path = sensor_cal
