@@ -41,6 +41,16 @@ def lines(n: int, rate_hz: float, noise_g: float = 0.002, seed: int = 3, garbage
     return out
 
 
+def motioncal_raw_lines(n: int, rate_hz: float) -> list[str]:
+    """The samples of :func:`lines` as MotionCal's ``Raw:`` counts (8192/g, 16/(deg/s), 10/uT), no garbage."""
+    out = []
+    for ln in lines(n, rate_hz, garbage_every=0):
+        t, ax, ay, az, mx, my, mz = (float(x) for x in ln.strip().split(","))
+        out.append("Raw:%d,%d,%d,0,0,0,%d,%d,%d\r\n" % (round(ax * 8192), round(ay * 8192), round(az * 8192),
+                                                        round(mx * 10), round(my * 10), round(mz * 10)))
+    return out
+
+
 class PtyDevice:
     """A serial device on a pseudo-terminal; ``path`` is a symlink that survives a reconnection."""
 

@@ -80,16 +80,12 @@ def test_send_button_sends_the_packet_to_the_device(tmp_path):
     import time
 
     from ecompass.export import motioncal
-    from live_device import PtyDevice, lines, stream
+    from live_device import PtyDevice, motioncal_raw_lines, stream
 
     dev = PtyDevice(tmp_path)
     n, rate = 3000, 1000
-    raw_lines = []
-    # The device speaks MotionCal's protocol: Raw: counts (8192/g, 16/(deg/s), 10/uT).
-    for ln in lines(n, rate, garbage_every=0):
-        t, ax, ay, az, mx, my, mz = (float(x) for x in ln.strip().split(","))
-        raw_lines.append("Raw:%d,%d,%d,0,0,0,%d,%d,%d\r\n" % (round(ax * 8192), round(ay * 8192), round(az * 8192),
-                                                                round(mx * 10), round(my * 10), round(mz * 10)))
+    # The device speaks MotionCal's protocol: Raw: counts.
+    raw_lines = motioncal_raw_lines(n, rate)
     session = Session(parse_source(f"serial:{dev.path}"), {"interval_s": 0.3})
     web = WebView(session, port=0)
     web.start()

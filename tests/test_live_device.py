@@ -12,7 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from live_device import OFFSET, SOFT, PtyDevice, UdpDevice, free_udp_port, lines, record_rows, stream
+from live_device import (OFFSET, SOFT, PtyDevice, UdpDevice, free_udp_port, lines, motioncal_raw_lines, record_rows,
+                         stream)
 
 pytest.importorskip("serial")
 ECOMPASS = [sys.executable, "-m", "ecompass"]
@@ -140,12 +141,8 @@ def test_motioncal_device_receives_the_packet(tmp_path):
 
     dev = PtyDevice(tmp_path)
     n, rate = 3000, 500
-    raw_lines = []
-    # The device speaks MotionCal's protocol: Raw: counts (8192/g, 16/(deg/s), 10/uT).
-    for ln in lines(n, rate, garbage_every=0):
-        t, ax, ay, az, mx, my, mz = (float(x) for x in ln.strip().split(","))
-        raw_lines.append("Raw:%d,%d,%d,0,0,0,%d,%d,%d\r\n" % (round(ax * 8192), round(ay * 8192), round(az * 8192),
-                                                                round(mx * 10), round(my * 10), round(mz * 10)))
+    # The device speaks MotionCal's protocol: Raw: counts.
+    raw_lines = motioncal_raw_lines(n, rate)
     live = Live(f"serial:{dev.path}", tmp_path, extra=("--until", "good", "--send"))
     try:
         live.wait_for("live: reading")
