@@ -339,7 +339,7 @@ def report_lines(q: dict, res) -> list:
                  f"{q['static_samples']} quasi-static samples")
     sb = q["parameter_sigma"]["offset_g"]
     sm = q["parameter_sigma"]["matrix"]
-    if sb is not None:
+    if sb is not None and q.get("model") != "none":
         lines.append("parameter uncertainty (1 sigma): offset +/- [" + ", ".join(f"{x:.5f}" for x in sb)
                      + f"] G; matrix entries up to +/- {float(np.max(sm)):.5f}")
     e = q["expected_heading_error_deg"]

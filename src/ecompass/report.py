@@ -26,6 +26,12 @@ def calibration_report(cal: Calibration, residual_before_pct: float | None = Non
     if cal.model == "none" and gyro_rank.get("used") == "none" and gyro_rank.get("fit_choice") != "none":
         lines.append(f"model none: no correction makes the field agree better with the gyro (the fit chose "
                      f"{gyro_rank['fit_choice']}, see model (gyro) below); the calibration is the identity")
+    elif cal.model == "none" and not (ex.get("identity_bound") or {}).get("determined", True):
+        b = ex["identity_bound"]
+        lines.append(f"model none: these samples cannot determine even an offset (the {b['from']} fit is "
+                     f"uncertain by {b['uncertainty_level_deg']:.1f} deg of heading at level); the calibration "
+                     "is the identity for want of data, not shown to be right: record more samples, turning "
+                     "the sensor through every orientation")
     elif cal.model == "none":
         lines.append("model none: no correction fits held-out samples better than the raw readings "
                      "(they are already calibrated); the calibration is the identity")

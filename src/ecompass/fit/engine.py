@@ -214,6 +214,18 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     e0, e30 = select.heading_uncertainty(fit, infl)
     stab = _choice_details(prob, fit, choices, log)
     e0, e30 = float(np.hypot(e0, stab["disagreement_deg"])), float(np.hypot(e30, stab["disagreement_deg"]))
+    bound = _identity_bound(fit, table, e0, e30)
+    if bound is not None:
+        # The identity's own parameter uncertainty is zero, but an offset these data cannot resolve would go
+        # unseen: the identity is only as good as the offset fit's resolution.
+        e0, e30 = bound["level_deg"], bound["tilt30_deg"]
+        details["identity_bound"] = bound
+        log.append(f"none: expected error {e0:.2f} deg level, {e30:.2f} deg at 30 deg tilt, with the "
+                   f"{bound['from']} fit's parameter uncertainty ({bound['uncertainty_level_deg']:.2f} deg level) "
+                   "added in quadrature (an offset within it would not show in these data)"
+                   + ("" if bound["determined"] else f" and its heading difference to the raw readings "
+                      f"({bound['difference_deg']:.2f} deg RMS): the {bound['from']} model is NOT determined, "
+                      "so the identity is kept for want of data, not shown to be right"))
     details.update({
         "model_choice": stab,
         "selection": log,
@@ -284,6 +296,30 @@ def _never_worse_than_none(prob, fit, model, priors, log, choices):
     log.append(f"against no calibration: {why}; not applied: the raw readings are used (model none), and "
                "the heading difference to it is added to the expected error")
     return none, [choice.Choice("fallback", "none", 0.0, fit)]
+
+
+def _identity_bound(fit, table, e0: float, e30: float) -> dict | None:
+    """Expected heading error (deg) of the identity calibration, or None when the model is not ``none``
+    or no fit estimated an offset.
+
+    The identity has no parameters of its own; the truth lies around the simplest fit that estimates an
+    offset (``offset`` in 3-D, ``2d`` on planar data), within that fit's parameter uncertainty. So that
+    uncertainty is added in quadrature to ``e0``/``e30`` (the model choice's share). Where that fit was
+    not determined, the held-out comparison never weighed it against the identity, so the heading
+    difference between the two (RMS over the data) is added in full as well.
+    """
+    if fit.spec.model != "none":
+        return None
+    d = float(fit.extra.get("identity_offset_difference_deg", 0.0))
+    for name in ("offset", "2d"):
+        if name in table:
+            u0, u30, det = table[name]
+            if np.isfinite(u0) and np.isfinite(u30):
+                dd = 0.0 if det else d
+                return {"from": name, "level_deg": float(np.sqrt(e0 ** 2 + u0 ** 2 + dd ** 2)),
+                        "tilt30_deg": float(np.sqrt(e30 ** 2 + u30 ** 2 + dd ** 2)),
+                        "uncertainty_level_deg": float(u0), "difference_deg": d, "determined": bool(det)}
+    return None
 
 
 def _choice_details(prob, fit, choices, log) -> dict:

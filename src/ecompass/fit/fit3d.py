@@ -164,6 +164,9 @@ def _fit_3d(mag_all, prob: Problem, models, align: str, priors: Priors, log: lis
                     chosen = fa
                 chosen.extra["alignment_tested_deg"] = ang
                 chosen.extra["alignment_dip_rms_deg"] = [h0.dip_rms_deg, h1.dip_rms_deg]
+    if chosen.spec.model == "none" and "offset" in fits:
+        # What the identity leaves out if the offset fit is right (see fit.engine._identity_bound).
+        chosen.extra["identity_offset_difference_deg"] = choice.heading_difference_deg(prob, chosen, fits["offset"])
     if chosen.spec.name() not in table:
         e0, e30 = select.heading_uncertainty(chosen)
         table[chosen.spec.name()] = (e0, e30, e30 <= select.DETERMINED_DEG)
