@@ -28,6 +28,7 @@ import numpy as np
 
 from . import quaternion as quat
 from .conventions import STANDARD_GRAVITY
+from .rows import row_finite
 
 #: Window of the azimuth mean, seconds: many orientations inside, little 6-D heading drift.
 WINDOW_S = 10.0
@@ -98,9 +99,9 @@ def gyro_orientation(t, down, gyro, imu=None) -> np.ndarray:
     tf, df, gf = (t, down, gyro) if imu is None else imu
     tf = np.asarray(tf, float)
     acc = np.array(df, float) * -STANDARD_GRAVITY
-    acc[~np.all(np.isfinite(acc), axis=1)] = 0.0
+    acc[~row_finite(acc)] = 0.0
     g = np.array(gf, float)
-    g[~np.all(np.isfinite(g), axis=1)] = 0.0
+    g[~row_finite(g)] = 0.0
     ts = sample_time(tf, "the IMU stream")
     # Only the heading change over WINDOW_S matters here: the causal filter (a quarter of the offline
     # filter's time) on block means of CHECK_RATE_HZ is enough; a block mean of the rate integrates to
@@ -108,8 +109,7 @@ def gyro_orientation(t, down, gyro, imu=None) -> np.ndarray:
     k = max(1, int(1.0 / (ts * CHECK_RATE_HZ)))
     m = len(tf) // k
     if k > 1 and m >= 10:
-        g = g[:m * k].reshape(m, k, 3).mean(axis=1)
-        acc = acc[:m * k].reshape(m, k, 3).mean(axis=1)
+        g, acc = _block_mean(g, k, m), _block_mean(acc, k, m)
         tq = tf[:m * k].reshape(m, k).mean(axis=1)
     else:
         k, tq = 1, tf
@@ -118,7 +118,31 @@ def gyro_orientation(t, down, gyro, imu=None) -> np.ndarray:
     return q if (k == 1 and imu is None) else quat.interpolate(tq, q, np.asarray(t, float))
 
 
-def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:
+def _block_mean(x: np.ndarray, k: int, m: int) -> np.ndarray:
+    """Means of ``m`` consecutive blocks of ``k`` rows: the bits of ``x[:m * k].reshape(m, k, 3).mean(axis=1)``
+    (that reduction adds the k rows in order, as here), in k passes over whole columns instead."""
+    s = x[0:m * k:k].copy()
+    for i in range(1, k):
+        s += x[i:m * k:k]
+    s /= k
+    return s
+
+
+def horizontal_rows(q6: np.ndarray) -> tuple:
+    """The first two rows of the rotation matrices of ``q6`` (body to ENU): ``(r00, r01, r02, r10, r11, r12)``.
+
+    Parameters
+    ----------
+    q6 : numpy.ndarray, shape (N, 4)
+        Body-to-earth orientation (ENU), scalar first.
+    """
+    w, a, b, c = q6[:, 0], q6[:, 1], q6[:, 2], q6[:, 3]
+    return (1 - 2 * (b * b + c * c), 2 * (a * b - w * c), 2 * (a * c + w * b),
+            2 * (a * b + w * c), 1 - 2 * (a * a + c * c), 2 * (b * c - w * a))
+
+
+def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, window: int,
+                         rows: tuple | None = None) -> np.ndarray:
     """Earth-frame azimuth of the field about its moving mean, degrees (NaN where not valid).
 
     Parameters
@@ -130,14 +154,16 @@ def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, win
     valid : numpy.ndarray of bool, shape (N,)
     window : int
         Rows in the moving mean.
+    rows : tuple, optional
+        :func:`horizontal_rows` of ``q6``, when the caller has them (several fields on one orientation).
     """
     from scipy.ndimage import uniform_filter1d
 
     m = np.where(valid[:, None], mag, 0.0)
-    w, a, b, c = q6[:, 0], q6[:, 1], q6[:, 2], q6[:, 3]
+    r00, r01, r02, r10, r11, r12 = horizontal_rows(q6) if rows is None else rows
     # The horizontal (first two) earth components of R(q) m, closed form.
-    ex = (1 - 2 * (b * b + c * c)) * m[:, 0] + 2 * (a * b - w * c) * m[:, 1] + 2 * (a * c + w * b) * m[:, 2]
-    ey = 2 * (a * b + w * c) * m[:, 0] + (1 - 2 * (a * a + c * c)) * m[:, 1] + 2 * (b * c - w * a) * m[:, 2]
+    ex = r00 * m[:, 0] + r01 * m[:, 1] + r02 * m[:, 2]
+    ey = r10 * m[:, 0] + r11 * m[:, 1] + r12 * m[:, 2]
     h = np.hypot(ex, ey)
     ok = valid & (h > 0) & np.isfinite(h)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -146,6 +172,15 @@ def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, win
     mx, my = uniform_filter1d(cx, window, mode="nearest"), uniform_filter1d(cy, window, mode="nearest")
     r = np.degrees(np.arctan2(cy * mx - cx * my, cx * mx + cy * my))    # angle of z * conj(mean)
     return np.where(ok & ((mx != 0) | (my != 0)), r, np.nan)
+
+
+def _identity(cal: np.ndarray, raw: np.ndarray) -> bool:
+    """``np.allclose(cal, raw, rtol=0, atol=1e-12)``, first on a few rows: a calibration that changes the
+    field shows it there at once, and the whole comparison is left for one that may not."""
+    k = min(len(cal), 64)
+    if not np.allclose(cal[:k], raw[:k], rtol=0, atol=1e-12):
+        return False
+    return bool(np.allclose(cal, raw, rtol=0, atol=1e-12))
 
 
 def _rms(x):
@@ -184,9 +219,10 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
     n = len(t)
     ts = float(np.median(np.diff(t))) if n > 1 else 1.0
     window = max(3, int(round(window_s / ts)))
-    finite = np.all(np.isfinite(raw), axis=1)
-    r_cal = azimuth_residual_deg(q6, cal_mag, usable, window)
-    r_raw = azimuth_residual_deg(q6, raw, finite, window)
+    finite = row_finite(raw)
+    rows = horizontal_rows(q6)
+    r_cal = azimuth_residual_deg(q6, cal_mag, usable, window, rows)
+    r_raw = azimuth_residual_deg(q6, raw, finite, window, rows)
     if not spans:
         spans = [(float(t[0]), float(t[-1]), "the whole recording")] if n else []
     mag, use = np.array(cal_mag, float), np.array(usable, bool)
@@ -194,7 +230,7 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
     for a, b, label in spans:
         inside = (t >= a) & (t <= b) & usable
         k = int(inside.sum())
-        if k and np.allclose(cal_mag[inside], raw[inside], rtol=0, atol=1e-12):
+        if k and _identity(cal_mag[inside], raw[inside]):
             continue            # an identity calibration (model none): nothing to decide
         sc, sr = _rms(r_cal[inside]), _rms(r_raw[inside])
         judged = k >= MIN_ROWS and np.isfinite(sc) and np.isfinite(sr)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .calibration_gyro_check import MIN_IMPROVEMENT, WINDOW_S, azimuth_residual_deg
+from .calibration_gyro_check import MIN_IMPROVEMENT, WINDOW_S, azimuth_residual_deg, horizontal_rows
 
 #: Least blocks of :data:`WINDOW_S` seconds among the fitted rows for the gyro to rank the models
 #: (the block bootstrap of a handful of blocks decides nothing).
@@ -49,6 +49,8 @@ class GyroScorer:
         Rows in the moving mean (:data:`ecompass.calibration_gyro_check.WINDOW_S`).
     messages : list of str
         The gyro conventions found.
+    rows : tuple, optional
+        :func:`ecompass.calibration_gyro_check.horizontal_rows` of ``q6``, computed on the first call.
     """
 
     t: np.ndarray
@@ -57,6 +59,7 @@ class GyroScorer:
     fitted: np.ndarray
     window: int
     messages: list
+    rows: tuple | None = None
 
     def __call__(self, offset: np.ndarray, matrix: np.ndarray) -> tuple[float, np.ndarray]:
         """Scatter of ``matrix @ (m - offset)`` (Gauss, any scale) on the fitted rows.
@@ -70,7 +73,10 @@ class GyroScorer:
             (the blocks the decision is resampled on).
         """
         cal = (self.mag - np.asarray(offset, float)) @ np.asarray(matrix, float).T
-        r = azimuth_residual_deg(self.q6, cal, self.fitted, self.window)
+        if self.rows is None:
+            # The rotation's horizontal rows once: every candidate is scored on the same orientation.
+            self.rows = horizontal_rows(self.q6)
+        r = azimuth_residual_deg(self.q6, cal, self.fitted, self.window, self.rows)
         ok = np.isfinite(r)
         if not ok.any():
             return float("nan"), np.zeros(0)

@@ -26,6 +26,7 @@ from .conventions import STANDARD_GRAVITY
 from .errors import UserError
 from .heading import heading_deg as static_heading_deg
 from .heading import roll_pitch_deg
+from .rows import row_finite
 
 #: A magnetometer sample is disturbed when ``|m|`` is this fraction away from the
 #: calibration's field strength (the same default as VQF's ``magNormTh``) ...
@@ -166,7 +167,7 @@ def sample_time(t: np.ndarray, what: str = "the data") -> float:
 def _clean(x: np.ndarray) -> np.ndarray:
     # VQF skips an all-zero accelerometer or magnetometer sample; NaN would poison its state.
     x = np.array(x, float)
-    x[~np.all(np.isfinite(x), axis=1)] = 0.0
+    x[~row_finite(x)] = 0.0
     return np.ascontiguousarray(x)
 
 
@@ -227,7 +228,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     mag = np.asarray(mag, float)
     n = len(t)
     usable = np.ones(n, bool) if mag_usable is None else np.asarray(mag_usable, bool).copy()
-    finite = np.all(np.isfinite(mag), axis=1)
+    finite = row_finite(mag)
     with np.errstate(invalid="ignore"):
         usable &= finite & np.any(mag != 0, axis=1)
     params = dict(params or {})
@@ -266,7 +267,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
             mag_f = mag[src[j]]
     acc_f = _clean(-down_f * STANDARD_GRAVITY)   # VQF wants specific force, m/s^2
     gyr_f = np.array(gyro_f, float)
-    gyr_f[~np.all(np.isfinite(gyr_f), axis=1)] = 0.0
+    gyr_f[~row_finite(gyr_f)] = 0.0
     gyr_f = np.ascontiguousarray(gyr_f)
     mag_f = _clean(mag_f)
 

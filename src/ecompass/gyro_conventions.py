@@ -21,6 +21,7 @@ from itertools import permutations, product
 import numpy as np
 
 from .quaternion import from_triad
+from .rows import row_norm
 
 UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
 #: Window between the two static orientations compared, seconds.
@@ -99,7 +100,7 @@ class _StaticOrientation:
 
     def __init__(self, down, mag):
         self.down, self.mag = np.asarray(down, float), np.asarray(mag, float)
-        norm_m = np.linalg.norm(self.mag, axis=1)
+        norm_m = row_norm(self.mag)
         fin = np.isfinite(norm_m)
         self.med = float(np.median(norm_m[fin])) if fin.any() else np.nan
 
@@ -109,12 +110,12 @@ class _StaticOrientation:
         d, m = self.down[idx], self.mag[idx]
         r = _matrices(d, m)
         with np.errstate(invalid="ignore"):
-            ok = (np.all(np.isfinite(r), axis=(1, 2)) & (np.abs(np.linalg.norm(d, axis=1) - 1.0) < ACCEL_TOL_G)
-                  & (np.abs(np.linalg.norm(m, axis=1) / self.med - 1.0) < MAG_TOL))
+            ok = (np.all(np.isfinite(r), axis=(1, 2)) & (np.abs(row_norm(d) - 1.0) < ACCEL_TOL_G)
+                  & (np.abs(row_norm(m) / self.med - 1.0) < MAG_TOL))
         return r, ok
 
 
-def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S):
+def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None):
     """Pairs (static rotation vector, integrated gyro) over windows, body axes.
 
     Parameters
@@ -127,6 +128,10 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S):
         Calibrated field, Gauss.
     gyro : numpy.ndarray, shape (N, 3)
         Body rates in the file's units.
+    window_s : float
+        Seconds between the two orientations compared.
+    static : _StaticOrientation, optional
+        The static orientation of ``down`` and ``mag``, when the caller has it already.
 
     Returns
     -------
@@ -142,7 +147,7 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S):
     a = np.arange(0, n - lag, max(1, lag // 2))
     b = a + lag
     # Only the window ends are needed: the static orientation at those rows alone.
-    static = _StaticOrientation(down, mag)
+    static = _StaticOrientation(down, mag) if static is None else static
     ra, oka = static.at(a)
     rb, okb = static.at(b)
     keep = oka & okb
@@ -205,7 +210,8 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
     from .errors import UserError
 
     gyro = np.asarray(gyro, float)
-    theta, gint = static_rotations(t, down, mag, gyro)
+    static = _StaticOrientation(down, mag)        # |m| and its median once, for both searches
+    theta, gint = static_rotations(t, down, mag, gyro, static=static)
     m = len(theta)
     info = GyroConventions(units="rad/s", windows=m)
     enough = m >= MIN_WINDOWS
@@ -264,7 +270,7 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
     if offset not in (None, "off"):
         if offset == "auto":
             if enough:
-                tau = estimate_offset(t, down, mag, g)
+                tau = estimate_offset(t, down, mag, g, static=static)
                 info.offset_s = tau
                 ts = float(np.median(np.diff(t)))
                 info.offset_applied = tau is not None and abs(tau) >= max(SIGNIFICANT_OFFSET_S, 2 * ts)
@@ -286,7 +292,7 @@ def shift(t, x, tau):
     return np.stack([np.interp(np.asarray(t) + tau, t, x[:, j]) for j in range(x.shape[1])], axis=1)
 
 
-def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S) -> float | None:
+def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S, static=None) -> float | None:
     """Gyro time offset (seconds, positive: the gyro lags) that best aligns it with the static rotation rate.
 
     Parameters
@@ -299,6 +305,8 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
         Body rates, rad/s.
     max_offset_s : float
         Largest offset searched, seconds.
+    static : _StaticOrientation, optional
+        The static orientation of ``down`` and ``mag``, when the caller has it already.
 
     Returns
     -------
@@ -313,7 +321,7 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
     # Evenly thinned centres (a few thousand windows settle a lag to a fraction of a sample), and the
     # static orientation only at their ends.
     c = c[::max(1, len(c) // MAX_OFFSET_WINDOWS)]
-    static = _StaticOrientation(down, mag)
+    static = _StaticOrientation(down, mag) if static is None else static
     r_lo, ok_lo = static.at(c - h)
     r_hi, ok_hi = static.at(c + h)
     good = ok_lo & ok_hi
@@ -327,18 +335,30 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
     # The static rate at c is a mean over [c-h, c+h]: compare with the same mean of the gyro.
     g = np.nan_to_num(gyro_rad_s)
     cum = np.concatenate([np.zeros((1, 3)), np.cumsum(g, axis=0)])
+    # The gyro's mean over every window of 2h+1 rows, once (window j is rows j..j+2h); each lag then
+    # only picks rows of it.
+    width = 2 * h + 1
+    mean_all = (cum[width:] - cum[:-width]) / width
+    # Component by component (contiguous rows of one axis): the same sum of squares, x then y then z.
+    mean_cols = np.ascontiguousarray(mean_all.T)
+    w_cols = np.ascontiguousarray(w_obs.T)
+    first = c - h
     kmax = int(round(max_offset_s / ts))
     costs = {}
 
     def cost(L):
         if L not in costs:
-            lo, hi = c - h + L, c + h + 1 + L
-            inside = (lo >= 0) & (hi <= n)
-            if abs(L) > kmax or inside.sum() < 0.5 * len(c):
+            # The windows that stay inside the recording at this lag: first is increasing, so they are
+            # the run with 0 <= first + L and first + L + width <= n.
+            i0 = int(np.searchsorted(first, -L, side="left"))
+            i1 = int(np.searchsorted(first, n - width - L, side="right"))
+            if abs(L) > kmax or i1 - i0 < 0.5 * len(c):
                 costs[L] = np.inf
             else:
-                mean_g = (cum[hi[inside]] - cum[lo[inside]]) / (2 * h + 1)
-                costs[L] = float(np.mean(np.sum((mean_g - w_obs[inside]) ** 2, axis=1)))
+                d = np.take(mean_cols, first[i0:i1] + L, axis=1)
+                d -= w_cols[:, i0:i1]
+                d *= d
+                costs[L] = float(np.mean(d[0] + d[1] + d[2]))
         return costs[L]
 
     # The cost is smooth over lags much shorter than the 2h+1 window: a coarse grid, then every lag

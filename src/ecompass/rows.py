@@ -69,3 +69,25 @@ def row_max_abs(v) -> np.ndarray:
         with np.errstate(invalid="ignore"):
             out = np.nanmax(np.abs(np.asarray(v, float)), axis=1, initial=0.0)
     return out
+
+
+def row_finite(v) -> np.ndarray:
+    """Whether every component of each row is finite: exactly ``np.all(np.isfinite(v), axis=1)``.
+
+    Parameters
+    ----------
+    v : array_like, shape (N, K)
+        Rows of values, any unit.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (N,)
+    """
+    f = np.isfinite(np.asarray(v))
+    if f.ndim != 2 or f.shape[1] == 0:
+        return np.all(f, axis=1)
+    # Column by column: numpy's reduction over a short last axis costs ~8x more.
+    out = f[:, 0].copy()
+    for j in range(1, f.shape[1]):
+        out &= f[:, j]
+    return out

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .apply import apply_calibration
+from .rows import row_finite
 
 
 def fit_segments(norm, idx, segs, chosen, main, model: str = "auto") -> dict | None:
@@ -117,7 +118,7 @@ def calibrated_field(norm, cal):
     usable : numpy.ndarray of bool, shape (N,)
     messages : list of str
     """
-    finite = np.all(np.isfinite(norm.mag), axis=1)
+    finite = row_finite(norm.mag)
     if cal is None:
         return norm.mag, finite, []
     mag = apply_calibration(norm.mag, cal.offset, cal.matrix)

@@ -1,0 +1,111 @@
+"""The heading stage's faster forms compute the bits of the plain numpy expressions they replace.
+
+The gyro conventions, the calibration's gyro check and the fusion's input
+cleaning were made cheaper (``bench/fusion.py`` measures them against VQF);
+their decisions (the gyro time offset, which span keeps its calibration, the
+rows given to VQF) must not move. Each faster form is checked here against
+the expression it stands for, written out plainly.
+"""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from ecompass import gyro_conventions as gc
+from ecompass.calibration_gyro_check import _block_mean, _identity, azimuth_residual_deg, horizontal_rows
+from ecompass.rows import row_finite
+
+from conftest import shared
+
+ANY = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=150, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(0, 40), st.integers(0, 5)), elements=ANY))
+def test_row_finite_is_all_isfinite(v):
+    assert np.array_equal(row_finite(v), np.all(np.isfinite(v), axis=1))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 12), st.integers(1, 30), st.integers(0, 2 ** 32 - 1))
+def test_block_mean_has_the_bits_of_the_reshaped_mean(k, m, seed):
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((m * k + int(rng.integers(0, k)), 3)) * 10.0 ** rng.uniform(-8, 8, (1, 3))
+    ref = x[:m * k].reshape(m, k, 3).mean(axis=1)
+    got = _block_mean(x, k, m)
+    assert got.shape == ref.shape and np.array_equal(got.view(np.int64), ref.view(np.int64))
+
+
+def test_identity_test_is_allclose():
+    rng = np.random.default_rng(3)
+    raw = rng.standard_normal((500, 3))
+    for cal in (raw.copy(), raw + 1e-13, raw * 1.01, np.where(np.arange(500)[:, None] == 400, raw + 1e-6, raw)):
+        assert _identity(cal, raw) == np.allclose(cal, raw, rtol=0, atol=1e-12)
+    assert _identity(raw[:0], raw[:0])
+
+
+def test_azimuth_residual_with_shared_rows_is_the_same():
+    rng = np.random.default_rng(5)
+    q = rng.standard_normal((3000, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    m = rng.standard_normal((3000, 3))
+    valid = rng.random(3000) > 0.1
+    a = azimuth_residual_deg(q, m, valid, 101)
+    b = azimuth_residual_deg(q, m, valid, 101, horizontal_rows(q))
+    assert np.array_equal(a, b, equal_nan=True)
+
+
+def lag_search_by_definition(t, down, mag, gyro_rad_s, max_offset_s=gc.MAX_OFFSET_S):
+    """The gyro time offset as first written: each lag's windows from the cumulative sum, masked."""
+    ts = float(np.median(np.diff(t)))
+    h = max(1, int(round(0.5 * gc.OFFSET_WINDOW_S / ts)))
+    n = len(t)
+    c = np.arange(h, n - h)
+    c = c[::max(1, len(c) // gc.MAX_OFFSET_WINDOWS)]
+    static = gc._StaticOrientation(down, mag)
+    r_lo, ok_lo = static.at(c - h)
+    r_hi, ok_hi = static.at(c + h)
+    good = ok_lo & ok_hi
+    c, r_lo, r_hi = c[good], r_lo[good], r_hi[good]
+    w_obs = gc._rotvec(np.einsum("mji,mjk->mik", r_lo, r_hi)) / (t[c + h] - t[c - h])[:, None]
+    sel = np.linalg.norm(w_obs, axis=1) > np.radians(5.0)
+    if sel.sum() < gc.MIN_OFFSET_WINDOWS:
+        return None
+    c, w_obs = c[sel], w_obs[sel]
+    cum = np.concatenate([np.zeros((1, 3)), np.cumsum(np.nan_to_num(gyro_rad_s), axis=0)])
+    kmax = int(round(max_offset_s / ts))
+
+    def cost(L):
+        lo, hi = c - h + L, c + h + 1 + L
+        inside = (lo >= 0) & (hi <= n)
+        if abs(L) > kmax or inside.sum() < 0.5 * len(c):
+            return np.inf
+        mean_g = (cum[hi[inside]] - cum[lo[inside]]) / (2 * h + 1)
+        return float(np.mean(np.sum((mean_g - w_obs[inside]) ** 2, axis=1)))
+
+    step = max(1, h // 4)
+    best = min(range(-kmax, kmax + 1, step), key=cost)
+    best = min(range(best - step, best + step + 1), key=cost)
+    if not np.isfinite(cost(best)):
+        return None
+    lo, mid, hi = cost(best - 1), cost(best), cost(best + 1)
+    frac = 0.0
+    if np.isfinite(lo) and np.isfinite(hi):
+        den = lo - 2 * mid + hi
+        frac = 0.5 * (lo - hi) / den if den > 0 else 0.0
+    return float((best + frac) * ts)
+
+
+@pytest.mark.parametrize("shift_s,max_offset_s", [(0.0, gc.MAX_OFFSET_S), (0.06, gc.MAX_OFFSET_S),
+                                                  (-0.03, 2.0)])
+def test_offset_search_is_the_definitions_on_broad(shift_s, max_offset_s):
+    # A search range of 2 s puts most lags' windows partly outside the 10 s piece: the edge case.
+    tab = np.loadtxt(shared("broad/01_undisturbed_slow_rotation_A.csv"), delimiter=",", skiprows=1)[6000:9000]
+    gyr = np.loadtxt(shared("broad/01_undisturbed_slow_rotation_A_gyr.csv"), delimiter=",", skiprows=1)[6000:9000, 1:]
+    t, down, mag = tab[:, 0], -tab[:, 1:4], tab[:, 4:7]
+    g = gc.shift(t, gyr, -shift_s)
+    ref = lag_search_by_definition(t, down, mag, g, max_offset_s)
+    assert ref is not None
+    assert gc.estimate_offset(t, down, mag, g, max_offset_s) == ref
+    assert gc.estimate_offset(t, down, mag, g, max_offset_s, static=gc._StaticOrientation(down, mag)) == ref
