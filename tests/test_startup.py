@@ -44,6 +44,8 @@ def test_inspect_of_a_small_csv_loads_only_numpy_and_pyarrow(tmp_path):
     # The fit's package loads its parts on first use: inspect takes fit.static alone.
     assert {m for m in mods if m.startswith("ecompass.fit.")} == {"ecompass.fit.static"}
     assert "tempfile" not in mods
+    # Nor what it never uses: numpy.ma (np.median, np.unique), pyarrow's dead cloudpickle import, pathlib.
+    assert not {"cloudpickle", "pathlib"} & mods
 
 
 def test_fit_package_names_load_on_first_use():

@@ -11,7 +11,6 @@ from __future__ import annotations
 import ctypes
 import importlib.machinery
 import os
-from pathlib import Path
 
 _P = ctypes.c_void_p
 _N = ctypes.c_size_t
@@ -33,12 +32,12 @@ _SIGNATURES = {
 _lib: ctypes.CDLL | None | bool = False
 
 
-def library_path() -> Path | None:
+def library_path() -> str | None:
     """The built kernel file next to this module, or None when it was not built."""
-    here = Path(__file__).parent
+    here = os.path.dirname(os.path.abspath(__file__))     # os.path: pathlib costs start-up 5-8 ms
     for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        p = here / f"_columns{suffix}"
-        if p.is_file():
+        p = os.path.join(here, f"_columns{suffix}")
+        if os.path.isfile(p):
             return p
     return None
 

@@ -13,6 +13,7 @@ from enum import Enum
 import numpy as np
 
 from .errors import UserError
+from .median import median
 from .rows import row_norm
 
 
@@ -221,7 +222,7 @@ def detect_mag_units(mag: np.ndarray) -> Detection:
     norm = norm[np.isfinite(norm) & (norm > 0)]
     if norm.size == 0:
         raise UserError("magnetometer: no finite, non-zero samples to decide the units from; pass --mag-units")
-    med = float(np.median(norm))
+    med = median(norm, overwrite=True)
     if med < 1e-3:
         unit = MagUnits.TESLA      # ROS sensor_msgs/MagneticField
     elif med < 8.0:
@@ -239,7 +240,7 @@ def detect_accel_units(accel: np.ndarray) -> Detection:
     norm = norm[np.isfinite(norm)]
     if norm.size == 0:
         raise UserError("accelerometer: no finite samples")
-    med = float(np.median(norm))
+    med = median(norm, overwrite=True)
     unit = AccelUnits.MPS2 if med > 3.0 else AccelUnits.G
     return Detection(unit.value, f"median |a| = {med:.4g}", "--accel-units g|m/s2")
 
@@ -278,7 +279,7 @@ def detect_accel_convention(accel: np.ndarray, mag: np.ndarray,
     ok &= (row_norm(accel) > 0) & (row_norm(mag) > 0)
     if not ok.any():
         raise UserError("cannot decide the accelerometer sign: no finite samples; pass --accel-convention")
-    dip = float(np.median(dip_angle_deg(np.asarray(accel)[ok], np.asarray(mag)[ok])))
+    dip = median(dip_angle_deg(np.asarray(accel)[ok], np.asarray(mag)[ok]), overwrite=True)
     expect_down = True if inclination_deg is None else inclination_deg >= 0
     where = ("northern hemisphere assumed (in the southern give --location or --inclination)" if inclination_deg is None
              else f"expected inclination {inclination_deg:+.1f} deg")

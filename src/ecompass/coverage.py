@@ -60,8 +60,9 @@ def azimuth_coverage_deg(hx: np.ndarray, hy: np.ndarray, bins: int = 72) -> floa
     a = a[np.isfinite(a)]
     if a.size == 0:
         return 0.0
-    hit = np.unique((a / (2 * np.pi) * bins).astype(int) % bins)
-    return float(360.0 * hit.size / bins)
+    # Bins visited: bincount, not np.unique (which imports numpy.ma: 15 ms of inspect's start-up).
+    hit = np.count_nonzero(np.bincount((a / (2 * np.pi) * bins).astype(int) % bins, minlength=bins))
+    return float(360.0 * hit / bins)
 
 
 #: Samples the heading coverage is counted on (evenly thinned beyond this, so every command that

@@ -14,6 +14,7 @@ import numpy as np
 from . import quaternion as quat
 from .conventions import STANDARD_GRAVITY, AccelConvention, AccelUnits, parse_axes
 from .errors import UserError
+from .median import median
 from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, fuse, spans
 from .normalise import Normalised
 from .rows import row_norm
@@ -240,8 +241,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     norm_m = row_norm(mag)
     dips = dip_deg(norm.down / down_norm[:, None], mag)
     ok = usable & np.isfinite(norm_m)
-    f0 = f_ref if f_ref else (float(np.median(norm_m[ok])) if ok.any() else np.nan)
-    i0 = incl if incl is not None else (float(np.median(dips[ok & qs])) if (ok & qs).any() else np.nan)
+    f0 = f_ref if f_ref else (median(norm_m[ok], overwrite=True) if ok.any() else np.nan)
+    i0 = incl if incl is not None else (median(dips[ok & qs], overwrite=True) if (ok & qs).any() else np.nan)
     if references is not None:
         f0, i0 = references
     with np.errstate(invalid="ignore"):

@@ -34,6 +34,7 @@ from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnit
 from .physical import TYPICAL_FIELD_G, accel_range_reason, field_range_reason, units_that_fit
 from .coverage import azimuth_coverage_deg, coverage_pct, region_index
 from .errors import UserError
+from .median import median
 from .heading import heading_deg, horizontal_field, roll_pitch_deg
 from .recording import Recording
 
@@ -221,7 +222,7 @@ def axis_search(down: np.ndarray, mag: np.ndarray) -> list[tuple[np.ndarray, flo
         yc = y - w @ y
         c = np.linalg.solve(gram, (dc * w[:, None]).T @ yc)
         r = yc - dc @ c
-        strength = float(np.median(np.linalg.norm(m @ p.T - c, axis=1)))
+        strength = median(np.linalg.norm(m @ p.T - c, axis=1), overwrite=True)
         spread = float(np.degrees(np.sqrt(w @ (r ** 2)) / max(strength, 1e-12)))
         out.append((p, spread, c))
     out.sort(key=lambda x: x[1])
@@ -293,7 +294,7 @@ def handedness(t: np.ndarray, down: np.ndarray, mag: np.ndarray, gyro: np.ndarra
                 "reason": "not checked (too few samples with a gyro and body x near the horizontal)"}
     yaw = np.einsum("ij,ij->i", np.asarray(gyro, float), du)          # rad/s about down
     dt = np.diff(t)
-    dt_med = float(np.median(dt[dt > 0])) if np.any(dt > 0) else 1.0
+    dt_med = median(dt[dt > 0], overwrite=True) if np.any(dt > 0) else 1.0
     # Compare over windows of about 0.2 s (20 samples without time): per-sample
     # heading steps are mostly noise.
     step = max(1, int(round(WINDOW_S / dt_med))) if dt_med < 1.0 else 20
@@ -487,7 +488,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         if fixed_sign:
             sgn = 1.0 if fixed_sign == AccelConvention.GRAVITY.value else -1.0
             expect_down = True if inclination_deg is None else inclination_deg >= 0
-            dips = [float(np.median(dip_angle_deg(sgn * acc, mag @ q.T - _hard_iron(ranking, q)))) for q in cand]
+            dips = [median(dip_angle_deg(sgn * acc, mag @ q.T - _hard_iron(ranking, q)), overwrite=True) for q in cand]
             chosen = cand[0] if (dips[0] > 0) == expect_down else cand[1]
             if np.linalg.det(chosen) < 0:
                 # A reflection makes a wrong accelerometer sign look right (heading 180 - h): never suggest it.
@@ -522,7 +523,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     if hard is not None:
         notes.append(f"hard iron estimated for this inspection ({hard_how}): "
                      f"[{hard[0]:+.3f}, {hard[1]:+.3f}, {hard[2]:+.3f}] G")
-    field_g = float(np.median(np.linalg.norm(m_corr, axis=1)))
+    field_g = median(np.linalg.norm(m_corr, axis=1), overwrite=True)
 
     # Accelerometer sign.
     if accel_convention not in (None, "auto"):
@@ -534,7 +535,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         det = detect_accel_convention(acc, m_corr, inclination_deg)
         conv, conv_why = det.value, "detected: " + det.reason
     down = acc if conv == AccelConvention.GRAVITY.value else -acc
-    dip = float(np.median(dip_angle_deg(down, m_corr)))
+    dip = median(dip_angle_deg(down, m_corr), overwrite=True)
     expect_down = True if inclination_deg is None else inclination_deg >= 0
     if (dip > 0) != expect_down:
         notes.append(f"with these conventions the field points {'up' if dip < 0 else 'down'} (dip {dip:+.1f} deg): "
@@ -558,7 +559,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
             notes.append(f"raw magnetometer counts? --mag-units gauss --mag-scale {scales['--mag-scale']} assumes "
                          f"a field of {TYPICAL_FIELD_G} G; with the site's field F G (ecompass field --location), "
                          f"give --mag-scale {raw:.4g}/F")
-    a_med = float(np.median(np.linalg.norm(acc, axis=1)))
+    a_med = median(np.linalg.norm(acc, axis=1), overwrite=True)
     acc_range = accel_range_reason(a_med, a_units)
     if acc_range:
         notes.append(acc_range)
@@ -573,7 +574,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     elif fmt_frame and frame != "auto":
         frame, frame_why = fmt_frame, f"the {rec.format} format's"
     else:
-        zdown = float(np.median(down[:, 2])) >= 0
+        zdown = median(down[:, 2]) >= 0
         frame = "z-down" if zdown else "z-up"
         frame_why = f"detected: body z points {'down' if zdown else 'up'} on average"
     roll, pitch = roll_pitch_deg(down, frame)

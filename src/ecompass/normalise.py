@@ -14,6 +14,7 @@ from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnit
                           MagUnits, detect_accel_convention, detect_accel_units, detect_mag_units,
                           format_axes, forward_map, parse_axes, parse_scale)
 from .errors import UserError
+from .median import median
 from .plausible import screen
 from .recording import Recording
 
@@ -182,7 +183,7 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     if fr == "auto":
         # The axis nearer to down most of the time tells which way z points.
         ok = np.all(np.isfinite(down), axis=1)
-        zdown = float(np.median(down[ok, 2])) >= 0 if ok.any() else True
+        zdown = median(down[ok, 2], overwrite=True) >= 0 if ok.any() else True
         fr = Frame.Z_DOWN.value if zdown else Frame.Z_UP.value
         conv.detected["frame"] = "median down-z " + ("positive" if zdown else "negative")
         msgs.append(f"frame: detected {fr} (body z points {'down' if zdown else 'up'} on average); "

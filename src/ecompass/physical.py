@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from .conventions import STANDARD_GRAVITY, TO_GAUSS, MagUnits
+from .median import median
 from .rows import row_norm
 
 #: |dip| (degrees) from which its sign is trusted; nearer the magnetic equator either sign is real.
@@ -201,13 +202,13 @@ def mixed_units_reason(v: np.ndarray, what: str, option: str) -> str | None:
     n = n[np.isfinite(n) & (n > 0)]
     if n.size < 20:
         return None
-    med = float(np.median(n))
+    med = median(n, overwrite=True)
     r = n / med
     far = (r > MIXED_UNITS_FACTOR) | (r < 1.0 / MIXED_UNITS_FACTOR)
     share = float(np.mean(far))
     if share <= MIXED_UNITS_SHARE:
         return None
-    typical = float(np.median(r[far]))
+    typical = median(r[far], overwrite=True)
     return (f"{what}: {int(far.sum())} of {n.size} rows ({100 * share:.0f} %) differ from the median magnitude "
             f"by a factor of about {typical:.3g}: the file mixes units (or columns); one calibration cannot hold "
             f"for both, so fix the file (one unit per column) and give {option}")

@@ -194,7 +194,9 @@ def format_csv(columns: dict, precision: dict | None = None) -> str:
 def parquet_table(columns: dict):
     """A pyarrow Table of float64 columns (no formatting, NaN kept as NaN)."""
     try:
-        import pyarrow as pa
+        from .io.arrow import load_pyarrow
+
+        pa = load_pyarrow()
     except ImportError:
         from .errors import UserError
         raise UserError("writing Parquet needs pyarrow; pip install 'ecompass[parquet]'") from None

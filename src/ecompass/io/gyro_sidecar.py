@@ -43,6 +43,9 @@ def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: boo
         The gyro, in the file's units and axes.
     """
     try:
+        from .arrow import load_pyarrow
+
+        load_pyarrow()
         import pyarrow.csv as pacsv
     except ImportError:
         raise UserError(f"--gyro {path}: reading a gyro table needs pyarrow; pip install 'ecompass[fusion]'") from None

@@ -221,13 +221,12 @@ def engine(file_bytes: int | None = None) -> str:
         used unless polars is already loaded (the two give the same numbers).
     """
     global _ENGINE
+    if file_bytes is not None and file_bytes < POLARS_MIN_BYTES and "polars" not in sys.modules:
+        return "pyarrow"           # before the look-up: importlib.util alone costs a small file's start-up 8 ms
     if _ENGINE is None:
         import importlib.util
 
         _ENGINE = "polars" if importlib.util.find_spec("polars") is not None else "pyarrow"
-    if _ENGINE == "polars" and file_bytes is not None and file_bytes < POLARS_MIN_BYTES \
-            and "polars" not in sys.modules:
-        return "pyarrow"
     return _ENGINE
 
 
@@ -290,7 +289,9 @@ def _parse_polars(text: bytes, lay: _Layout, keys, needed):
 
 
 def _parse_pyarrow(text: bytes, lay: _Layout, keys, needed) -> dict:
-    import pyarrow as pa
+    from .arrow import load_pyarrow
+
+    pa = load_pyarrow()
     import pyarrow.csv as pcsv
 
     names = [f"c{j}" for j in range(lay.ncol)]
