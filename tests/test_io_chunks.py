@@ -64,6 +64,28 @@ def test_npy_and_parquet_copies_read_the_same_whole_and_chunked(tmp_path, rel):
         _same(concat(io.iter_chunks(p, rows=999)), one)
 
 
+def test_parquet_batches_cut_across_chunks_and_row_groups_give_the_same_rows(tmp_path, monkeypatch):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from ecompass.io import parquet
+
+    rel = CSVS[0]
+    whole = io.read(shared(rel))
+    raw = np.loadtxt(shared(rel), delimiter=",", skiprows=1)
+    cols = ["t", "ax", "ay", "az", "mx", "my", "mz"]
+    p = str(tmp_path / "a.parquet")
+    pq.write_table(pa.table({c: raw[:, j] for j, c in enumerate(cols)}), p, row_group_size=1234)
+    ref = io.read(p)
+    np.testing.assert_array_equal(ref.mag, whole.mag)
+    # Batches of 7 rows: chunk ends fall inside batches, batches inside row groups.
+    monkeypatch.setattr(parquet, "BATCH_ROWS", 7)
+    _same(io.read(p), ref)
+    chunks = list(io.iter_chunks(p, rows=1000))
+    assert [len(c) for c in chunks[:-1]] == [1000] * (len(chunks) - 1) and sum(map(len, chunks)) == len(ref)
+    _same(concat(chunks), ref)
+
+
 def test_log_formats_are_cut_into_chunks_too():
     path = shared("px4/sample.ulg")
     whole = io.read(path)

@@ -1,4 +1,10 @@
-"""Parquet tables via pyarrow, read by row groups in bounded memory; only the columns used are read."""
+"""Parquet tables via pyarrow, read in small batches in bounded memory; only the columns used are read.
+
+Whatever the chunk asked for (a whole file, or 10^6 rows), pyarrow decodes
+:data:`BATCH_ROWS` rows at a time from a buffered stream, and each batch is
+copied into the chunk's own arrays: Arrow's memory stays at a few MB instead
+of a decoded row group (and its page buffers) beside the arrays.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -8,13 +14,22 @@ from ..recording import Recording
 from . import columns as C
 
 
+#: Rows pyarrow decodes at a time (each batch is copied into the chunk's arrays, then dropped).
+BATCH_ROWS = 1 << 16
+#: Read buffer of a column chunk, bytes.
+BUFFER_BYTES = 1 << 20
+
+
 def _open(path: str):
-    import pyarrow as pa
+    from .arrow import load_pyarrow
+
+    pa = load_pyarrow()
     import pyarrow.parquet as pq
 
     try:
         # pre_buffer caches every column chunk read so far: a file read in chunks grew by a row group a chunk.
-        pf = pq.ParquetFile(path, pre_buffer=False)
+        # buffer_size: column chunks are read through a 1 MB buffer, not whole (10^6 rows: 136 -> 32 MB of Arrow).
+        pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=BUFFER_BYTES)
     except OSError as e:
         if getattr(e, "strerror", None):
             raise UserError(f"{path}: cannot read ({e.strerror})") from None
@@ -35,22 +50,49 @@ def _open(path: str):
     return pf, cols
 
 
-def _arrays(path: str, batch, cols: C.Columns) -> dict:
-    """``{"t", "accel", "mag", "gyro"}`` float arrays of a batch or table, one copy per sensor."""
-    groups = {"accel": ("ax", "ay", "az"), "mag": ("mx", "my", "mz")}
-    if cols.has_gyro:
-        groups["gyro"] = ("gx", "gy", "gz")
-    out = {}
-    for g, keys in groups.items():
-        m = np.empty((batch.num_rows, 3))
-        for j, k in enumerate(keys):
-            m[:, j] = _to_float(batch.column(cols.index[k]))
-        out[g] = m
+_GROUPS = {"accel": ("ax", "ay", "az"), "mag": ("mx", "my", "mz"), "gyro": ("gx", "gy", "gz")}
+
+
+def _empty(n: int, cols: C.Columns) -> dict:
+    """The arrays of one chunk of ``n`` rows: ``t`` (n,), ``accel``/``mag``/``gyro`` (n, 3)."""
+    out = {g: np.empty((n, 3)) for g in _GROUPS if g != "gyro" or cols.has_gyro}
     if "t" in cols.index:
-        out["t"] = _to_float(batch.column(cols.index["t"]))
-        if cols.t_scale != 1.0:
-            out["t"] = out["t"] * cols.t_scale
+        out["t"] = np.empty(n)
     return out
+
+
+def _fill(out: dict, at: int, batch, cols: C.Columns) -> None:
+    """Copy a batch's columns (as float64, nulls as NaN, time in seconds) into ``out`` from row ``at``."""
+    k = batch.num_rows
+    for g, keys in _GROUPS.items():
+        if g in out:
+            for j, key in enumerate(keys):
+                out[g][at:at + k, j] = _to_float(batch.column(cols.index[key]))
+    if "t" in out:
+        t = _to_float(batch.column(cols.index["t"]))
+        out["t"][at:at + k] = t * cols.t_scale if cols.t_scale != 1.0 else t
+
+
+def _chunks(batches, cols: C.Columns, size: int, total: int):
+    """Chunks of ``size`` rows (the last one what is left of ``total``) filled from ``batches``."""
+    out, have, n, left = None, 0, 0, total
+    for batch in batches:
+        a, k = 0, batch.num_rows
+        while a < k:
+            if out is None:
+                # The file's row count sizes the arrays; a file holding more rows than it says gets more chunks.
+                n = min(size, left) if left > 0 else size
+                out, have = _empty(n, cols), 0
+            take = min(n - have, k - a)
+            _fill(out, have, batch.slice(a, take), cols)
+            have += take
+            a += take
+            if have == n:
+                yield out
+                left -= n
+                out = None
+    if out is not None and have:
+        yield {key: v[:have] for key, v in out.items()}
 
 
 def _to_float(col) -> np.ndarray:
@@ -83,19 +125,14 @@ def iter_parquet(path: str, rows: int | None = None, rate: float | None = None, 
             if t0 is None:
                 C.time_origin(path, np.array([np.nan]))
         offset = 0
-        if rows is None:
-            # No Arrow thread pool (it can abort the interpreter at exit; see io/text_table.py).
-            batches = [pf.read(columns=[names[j] for j in used], use_threads=False)]
-        else:
-            batches = pf.iter_batches(batch_size=int(rows), columns=[names[j] for j in used], use_threads=False)
-        for batch in batches:
-            if batch.num_rows == 0:
-                continue
-            data = _arrays(path, batch, sub)
+        total = pf.metadata.num_rows
+        # No Arrow thread pool (it can abort the interpreter at exit; see io/text_table.py).
+        batches = pf.iter_batches(batch_size=BATCH_ROWS, columns=[names[j] for j in used], use_threads=False)
+        for data in _chunks(batches, sub, total if rows is None else int(rows), total):
             if "t" in data and t0 is None:
                 t0 = C.time_origin(path, data["t"])
             yield C.build(path, "parquet", sub, data, t0, rate, offset)
-            offset += batch.num_rows
+            offset += len(data["accel"])
     except UserError:
         raise
     except Exception as e:  # corrupt pages show up only while reading
