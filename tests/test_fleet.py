@@ -348,6 +348,34 @@ def test_unreadable_log_is_a_row_with_its_error(tmp_path):
     assert json.dumps(rows[0], default=str)
 
 
+def test_a_task_that_raises_is_a_row_with_its_error(tmp_path, monkeypatch):
+    """The check itself failing on a worker (not a bad file: log_health never raises) still gives the log a row."""
+    from distributed import LocalCluster
+
+    from ecompass.fleet import engine, health
+    from ecompass.fleet.store import read_fleet
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for name in ("a.ulg", "b.bin"):
+        (logs / name).write_bytes(b"\x00" * 64)
+
+    def boom(path, digest=None, model="auto"):
+        raise RuntimeError(f"out of luck on {os.path.basename(path)}")
+
+    # A worker thread in this process (in-process comms), so that it sees the patched check.
+    monkeypatch.setattr(health, "log_health", boom)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
+                      scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster:
+        res = engine.run_fleet([str(logs)], str(tmp_path / "out.parquet"), scheduler=cluster.scheduler_address,
+                               progress=False)
+    assert (res.processed, res.verdicts) == (2, {"unreadable": 2})
+    rows = {os.path.basename(r["file"]): r for r in read_fleet(str(tmp_path / "out.parquet")).to_pylist()}
+    for name in ("a.ulg", "b.bin"):
+        assert rows[name]["verdict"] == "unreadable"
+        assert f"the task failed on its worker (RuntimeError: out of luck on {name})" in rows[name]["error"]
+
+
 def test_file_discovery(tmp_path):
     from ecompass.fleet.discover import find_logs
 

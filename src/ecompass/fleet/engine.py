@@ -2,7 +2,7 @@
 
 ``dask.distributed`` does the scheduling: a :class:`~distributed.LocalCluster`
 with one single-threaded worker process per core by default, or an existing
-cluster (``scheduler="tcp://HOST:PORT"``). Each log is two tasks: its content
+cluster (``scheduler="tcp://HOST:PORT"``). Each log is one task: its content
 hash, then (unless the hash is already in the output and ``force`` is off) its
 health rows. Rows are written as Parquet partitions as the tasks complete; a
 task that fails, or a worker that dies, becomes the log's row with the error.
@@ -64,35 +64,56 @@ class FleetRun:
                 f"rows: {self.rows} ({v}); {self.seconds:.1f} s, {rate:.2f} logs/s; {len(self.files)} partitions written"]
 
 
-#: Dask settings of the local cluster's workers, measured with ``bench/fleet.py`` (README, fleet throughput):
-#: the statistical profiler walks the task thread's stack every 10 ms in the worker's event loop (CPU and the
-#: GIL taken from the task), and ``MALLOC_TRIM_THRESHOLD_`` (set by the nanny to return memory to the OS early)
-#: turns the fits' short-lived arrays into page faults. A task here is one small log: neither is needed.
+#: Dask settings of the local cluster, measured with ``bench/fleet.py`` (README, fleet throughput). The
+#: statistical profiler walks the task thread's stack every 10 ms in the worker's event loop (CPU and the GIL
+#: taken from the task), and ``MALLOC_TRIM_THRESHOLD_`` (set by the nanny to return memory to the OS early)
+#: turns the fits' short-lived arrays into page faults. The event loops' own polling (a health tick every
+#: 20 ms in the scheduler, each nanny and each worker; the memory monitors every 100 ms; the system monitor
+#: every 500 ms; work stealing) cost an idle 2-worker cluster 90 ms of CPU per second, 19 ms with these
+#: intervals: a task here is one small log, the tasks need no stealing (the scheduler queues them and hands
+#: one to each worker that is free), and a second is soon enough to see a stalled loop or a worker's memory.
 #: An existing cluster (``--scheduler``) keeps its own settings.
 LOCAL_WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,   # None unsets it
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.scheduler.work-stealing": False,
 }
 
 
-def task(path: str, digest: str, model: str) -> list:
-    """One log's rows, stamped with the time they were made (runs on a worker)."""
-    from .health import log_health
+def task(path: str, model: str, have=None) -> tuple:
+    """One log: its content hash, then its rows stamped with the time they were made (runs on a worker).
 
+    Parameters
+    ----------
+    path : str
+        The log.
+    model : str
+        Calibration model for the fresh calibration.
+    have : set of str, optional
+        Content hashes already in the output: a log whose hash is one of them is not checked again.
+
+    Returns
+    -------
+    tuple
+        ``(digest, rows)``: the SHA-256 hex digest (``""`` when the file cannot be read, and its rows say
+        why), and the rows, or ``None`` for a log skipped by ``have``.
+    """
+    from .health import file_hash, log_health
+
+    try:
+        digest = file_hash(path)
+    except OSError:
+        digest = ""
+    if have and digest in have:
+        return digest, None
     rows = log_health(path, digest, model=model)
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
     for r in rows:
         r["processed_utc"] = stamp
-    return rows
-
-
-def hash_task(path: str) -> str:
-    from .health import file_hash
-
-    try:
-        return file_hash(path)
-    except OSError:
-        return ""
+    return digest, rows
 
 
 def _client(scheduler: str | None, workers: int | None):
@@ -179,38 +200,32 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
 
             bar = tqdm(total=len(logs), unit="log", file=stream or sys.stderr, dynamic_ncols=True)
             bar.set_postfix_str(f"checked 0, unreadable 0, skipped 0, remaining {len(logs)}")
-        hashes = client.map(hash_task, logs, pure=False)
-        path_of = {f.key: p for f, p in zip(hashes, logs)}
-        meta = {}
-        pending = as_completed(hashes)
+        # A task per log, the hash and the check in one: the set of hashes already written goes to each worker once.
+        # (scatter would spread a bare set element by element: in a list it is one value)
+        skip = client.scatter([have], broadcast=True, hash=False)[0] if have and not force else None
+        futures = client.map(task, logs, model=model, have=skip, pure=False)
+        path_of = {f.key: p for f, p in zip(futures, logs)}
+        # The results come with the futures (fetched as each completes: a quarter less CPU per task than
+        # asking for each result in turn); a future is let go once its rows are written, not kept to the end.
+        pending = as_completed(futures, with_results=True, raise_errors=False)
+        del futures
         failed = 0
-        for fut in pending:
-            if fut.key in path_of:                          # a hash is back
-                p = path_of.pop(fut.key)
-                try:
-                    digest = fut.result()
-                except Exception as e:
-                    digest = ""
-                    writer.add([_failed_row(p, "", e)])
-                    failed += 1
-                    run.processed += 1
-                    _tick(bar, failed, run)
-                    continue
-                run.already += bool(digest and digest in have)
-                if digest and digest in have and not force:
+        for fut, got in pending:
+            p = path_of.pop(fut.key)
+            if fut.status == "error" or isinstance(got, BaseException):
+                # The task raised (got: type, exception, traceback) or was cancelled (its worker died).
+                e = got[1] if isinstance(got, tuple) else got
+                digest, rows = "", [_failed_row(p, "", e)]
+            else:
+                digest, rows = got
+            del fut, got
+            if digest and digest in have:
+                run.already += 1
+                if rows is None:
                     run.skipped += 1
                     _tick(bar, failed, run)
                     continue
-                if digest in have:
-                    redone.add(digest)
-                h = client.submit(task, p, digest, model, pure=False)
-                meta[h.key] = (p, digest)
-                pending.add(h)
-                continue
-            try:
-                rows = fut.result()
-            except Exception as e:              # the task or its worker died: the log's row says so
-                rows = [_failed_row(*meta.get(fut.key, ("?", "")), e)]
+                redone.add(digest)
             run.processed += 1
             for r in rows:
                 run.verdicts[r.get("verdict", "unreadable")] = run.verdicts.get(r.get("verdict", "unreadable"), 0) + 1
