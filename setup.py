@@ -1,4 +1,4 @@
-"""Build the package's compiled column kernels (c/host/columns.c, fixed_text.c) at install.
+"""Build the package's compiled column kernels (c/host/columns.c, fixed_text.c, fit_rows.c) at install.
 
 Everything else is in pyproject.toml. The kernels are a plain C library that
 ecompass.compiled loads with ctypes (no Python C API), built like an
@@ -25,8 +25,9 @@ class BuildPlainC(build_ext):
 
 
 setup(
-    ext_modules=[Extension("ecompass._columns", sources=["c/host/columns.c", "c/host/fixed_text.c"],
-                           include_dirs=["c/include"], depends=["c/include/ecompass_columns.h", "c/include/ecompass_fixed_text.h"],
+    ext_modules=[Extension("ecompass._columns", sources=["c/host/columns.c", "c/host/fixed_text.c", "c/host/fit_rows.c"],
+                           include_dirs=["c/include"], depends=["c/include/ecompass_columns.h", "c/include/ecompass_fixed_text.h",
+                                                                "c/include/ecompass_fit_rows.h"],
                            optional=True)],
     cmdclass={"build_ext": BuildPlainC},
 )

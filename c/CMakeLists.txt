@@ -48,7 +48,7 @@ endif()
 # loaded with ctypes); not part of the firmware library. Built here only so that
 # `make test-c` keeps them warning-free under the same flags.
 if(ECOMPASS_TOP_LEVEL)
-  add_library(ecompass_columns STATIC host/columns.c host/fixed_text.c)
+  add_library(ecompass_columns STATIC host/columns.c host/fixed_text.c host/fit_rows.c)
   target_include_directories(ecompass_columns PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
   target_compile_options(ecompass_columns PRIVATE ${ECOMPASS_WARNINGS})
   if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")

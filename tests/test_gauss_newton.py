@@ -143,3 +143,30 @@ def test_fit_mostly_takes_the_fast_path(monkeypatch, align):
     assert res.model == "full"
     assert len(outcomes) >= 20
     assert np.mean(outcomes) >= 0.9, outcomes
+
+
+def test_a_copy_with_the_same_inlier_rows_reuses_the_refits(monkeypatch):
+    # The never-worse-than-none check scores a copy with the inliers both fits keep: where these are
+    # the fit's own (equal arrays, other objects), the refits handed over are used, bit for bit.
+    from ecompass.fit.choice import _with_inliers
+    rng = np.random.default_rng(7)
+    truth = Truth(np.array([0.08, -0.05, 0.12]), soft_iron(0.05, 7), np.eye(3), 0.5, 60.0)
+    down, raw, _ = samples(attitudes_sphere(1500, rng), truth, rng, 0.002, 0.003)
+    prob = Problem(raw, unit_down(down), static_mask(down, None))
+    fit, _, _ = _fit_3d(raw, prob, ("full",), "off", Priors(), [])
+    first = select.held_out(prob, fit, fit.sigma1, fit.sigma2)
+    calls = []
+    real = select.refine
+    monkeypatch.setattr(select, "refine", lambda *a, **k: calls.append(1) or real(*a, **k))
+    same = _with_inliers(fit, fit.inlier1.copy(), fit.inlier2.copy())
+    again = select.held_out(prob, same, fit.sigma1, fit.sigma2)
+    assert calls == []
+    assert np.array_equal(again.total, first.total) and again.dip_rms_deg == first.dip_rms_deg
+    fewer = fit.inlier1.copy()
+    fewer[::3] = False
+    other = _with_inliers(fit, fewer, fit.inlier2 & fewer)
+    select.held_out(prob, other, fit.sigma1, fit.sigma2)
+    assert len(calls) == select.FOLDS                  # other rows: refitted
+    assert fit.refits[(select.FOLDS, 0)][2] is fit.inlier1      # and the original's refits stay its own
+    select.held_out(prob, fit, fit.sigma1, fit.sigma2)
+    assert len(calls) == select.FOLDS

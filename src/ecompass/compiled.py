@@ -28,6 +28,12 @@ _SIGNATURES = {
     "ecompass_subtract_rows": [_N, _P, _S, _P, _P],
     "ecompass_row_max_abs": [_N, _P, _S, _P],
 }
+#: Kernels a build of older sources lacks: only their own callers fall back to numpy
+#: (:func:`kernel`), the others keep running compiled.
+_OPTIONAL = {
+    "ecompass_fit_residuals": ([_N, _P, _N, _P, _P, _P, _P, _P], None),
+    "ecompass_fit_jacobian": ([_N, _P, _N, _P, _P, _P, _N, _P, _P, _P], ctypes.c_int),
+}
 
 _lib: ctypes.CDLL | None | bool = False
 
@@ -57,6 +63,11 @@ def _load() -> ctypes.CDLL | None:
             fn.restype = restype
     except (OSError, AttributeError):
         return None       # a stale or foreign build: the numpy code is as right, only slower
+    for name, (argtypes, restype) in _OPTIONAL.items():
+        fn = getattr(lib, name, None)
+        if fn is not None:
+            fn.argtypes = argtypes
+            fn.restype = restype
     return lib
 
 
@@ -66,6 +77,12 @@ def columns() -> ctypes.CDLL | None:
     if _lib is False:
         _lib = _load()
     return _lib
+
+
+def kernel(name: str):
+    """The compiled function ``name`` (one of the optional kernels), or None (numpy fallback)."""
+    lib = columns()
+    return None if lib is None else getattr(lib, name, None)
 
 
 def address(a) -> int:

@@ -190,6 +190,14 @@ def dip_against_none(prob: Problem, fit: GeometricFit, none: GeometricFit,
     in2 = fit.inlier2 & none.inlier2
     s1 = min(fit.sigma1, none.sigma1)
     s2 = min(fit.sigma2, none.sigma2)
-    a = select.held_out(prob, replace(fit, inlier1=in1, inlier2=in2), s1, s2, priors)
-    z = select.held_out(prob, replace(none, inlier1=in1, inlier2=in2), s1, s2, priors)
+    a = select.held_out(prob, _with_inliers(fit, in1, in2), s1, s2, priors)
+    z = select.held_out(prob, _with_inliers(none, in1, in2), s1, s2, priors)
     return a.dip_rms_deg, z.dip_rms_deg
+
+
+def _with_inliers(fit: GeometricFit, in1: np.ndarray, in2: np.ndarray) -> GeometricFit:
+    """``fit`` with other inlier rows; its held-out refits are kept for reuse where the rows are
+    the same (often: ``fit`` rejects all that ``none`` rejects), a copy so the original's stay."""
+    out = replace(fit, inlier1=in1, inlier2=in2)
+    out.refits = dict(fit.refits)
+    return out

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import gauss_newton
+from . import gauss_newton, rows_kernel
 from .robust import REJECT_SIGMA, mad_sigma
 
 _IU = np.triu_indices(3)
@@ -240,6 +240,13 @@ class Problem:
 def residual_parts(p, spec: Spec, prob: Problem):
     """Unscaled ``r1`` (all rows) and ``r2`` (rows with ``use_dip``, NaN elsewhere)."""
     b, m, mu = unpack(p, spec)
+    if rows_kernel.available():
+        n = len(prob.mag)
+        dip = np.flatnonzero(prob.use_dip)
+        r = rows_kernel.Rows(prob.mag, prob.mag[dip], prob.down[dip]).residuals(b, m, p[-1], gain(m))
+        r2 = np.full(n, np.nan)
+        r2[dip] = r[n:]
+        return r[:n], r2
     c = (prob.mag - b) @ m.T
     n = np.sqrt(np.einsum("ij,ij->i", c, c))
     r1 = (n - 1.0) / gain(m)
@@ -411,7 +418,9 @@ class GeometricFit:
     extra: dict = field(default_factory=dict)
     sigma_accel: float = 0.0
     # Not an __init__ argument: a copy (dataclasses.replace, say with other inliers) starts with
-    # no refits of its own rather than sharing these.
+    # no refits of its own rather than sharing these; a caller may hand it a copy of the dict
+    # (each entry names the problem, priors and inlier rows it was solved for, and is used
+    # only for the same ones).
     refits: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def calibration(self):
@@ -444,7 +453,8 @@ class _Rows:
     def __init__(self, prob: Problem, rows1, rows2):
         self.mag1, self.mag2 = prob.mag[rows1], prob.mag[rows2]
         self.down1, self.down2 = prob.down[rows1], prob.down[rows2]
-        self.last = None          # (parameters, _Eval) of the last evaluation
+        self.last = None          # (parameters, _Eval) of the last evaluation (numpy path)
+        self.kernel = rows_kernel.Rows(self.mag1, self.mag2, self.down2) if rows_kernel.available() else None
 
     def evaluate(self, p, spec: Spec) -> "_Eval":
         key = np.asarray(p, float).tobytes()
@@ -530,7 +540,33 @@ def _chain_linear(spec: Spec, gv, x, m, out) -> None:
                 out[:, 3 + col] += gv[:, j] * x[:, i]
 
 
+def _derivatives(p, spec: Spec):
+    """``(db/dp, dM/dp, dmu/dp)`` at ``p``: exact constants for the linear models."""
+    if spec.model in _LINEAR and not spec.align:
+        return _linear_derivatives(spec)
+    return _param_derivatives(p, spec)
+
+
+def _scaled_rows_kernel(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool):
+    """:func:`_scaled_rows` by the compiled kernel (:mod:`ecompass.fit.rows_kernel`)."""
+    b, m, _ = unpack(p, spec)
+    g = gain(m)
+    w = float(np.sqrt(sa * sa + (s1 * g) ** 2))        # dip_scale(m, s1, sa)
+    r = sub.kernel.residuals(b, m, p[-1], g, s1)
+    n1 = len(sub.mag1)
+    r2 = r[n1:].copy()
+    r[n1:] /= w
+    if not want_jac:
+        return r
+    jb, jm, _ = _derivatives(p, spec)
+    dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)      # d det^(1/3) = g/3 tr(M^-1 dM)
+    dw = (s1 * s1 * g / w) * dg
+    return r, sub.kernel.jacobian(b, m, p[-1], g, s1, w, r2, jb, jm, dg, dw)
+
+
 def _scaled_rows(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool = False):
+    if rows_kernel.available():
+        return _scaled_rows_kernel(p, spec, sub, s1, sa, want_jac)
     e = sub.evaluate(p, spec)
     m, g = e.m, e.g
     w = float(np.sqrt(sa * sa + (s1 * g) ** 2))        # dip_scale(m, s1, sa)

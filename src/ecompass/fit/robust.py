@@ -34,7 +34,22 @@ def mad_sigma(r: np.ndarray) -> float:
     r = r[np.isfinite(r)]
     if r.size < 2:
         return 0.0
-    return float(MAD_TO_SIGMA * np.median(np.abs(r - np.median(r))))
+    d = r - _median_finite(r)
+    np.abs(d, out=d)
+    return float(MAD_TO_SIGMA * _median_finite(d))
+
+
+def _median_finite(a: np.ndarray) -> float:
+    """``np.median`` of a 1-D array of finite values, by one partition without its checks.
+
+    The same value: the mean of the middle element or of the two middle ones, which
+    ``np.median`` sums onto 0.0 (so a middle -0.0 gives +0.0, as there).
+    """
+    k = a.size // 2
+    if a.size % 2:
+        return 0.0 + np.partition(a, k)[k]
+    part = np.partition(a, (k - 1, k))
+    return (0.0 + part[k - 1] + part[k]) / 2
 
 
 def tukey_weights(u: np.ndarray, c: float = 4.685) -> np.ndarray:

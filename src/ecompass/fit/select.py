@@ -46,6 +46,11 @@ def block_ids(n: int, blocks: int = 60) -> np.ndarray:
     return np.arange(n) // size
 
 
+def _same_mask(a: np.ndarray, b: np.ndarray) -> bool:
+    """The same inlier rows: the refit on them is the same, bit for bit."""
+    return a is b or (a.shape == b.shape and bool(np.array_equal(a, b)))
+
+
 def _huber(u: np.ndarray, c: float = 2.5) -> np.ndarray:
     a = np.abs(u)
     return np.where(a <= c, 0.5 * a * a, c * (a - 0.5 * c))
@@ -88,7 +93,8 @@ def held_out(prob: Problem, fit: GeometricFit, scale1: float, scale2: float,
         test = fold == k
         # The refit does not depend on the scales, so a model compared twice is refitted once.
         hit = fit.refits.get((folds, k))
-        same = hit is not None and all(a is b for a, b in zip(hit[:4], (prob, priors, fit.inlier1, fit.inlier2)))
+        same = (hit is not None and hit[0] is prob and hit[1] is priors
+                and _same_mask(hit[2], fit.inlier1) and _same_mask(hit[3], fit.inlier2))
         p = hit[4] if same else None
         if p is None:
             train = ~test

@@ -1,0 +1,24 @@
+"""The fits' fast median (fit.robust._median_finite) is np.median, bit for bit."""
+import numpy as np
+from hypothesis import given, settings, strategies as st
+from hypothesis.extra.numpy import arrays
+
+from ecompass.fit.robust import _median_finite, mad_sigma
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=300, deadline=None)
+@given(arrays(np.float64, st.integers(1, 40), elements=finite | st.sampled_from([0.0, -0.0, 1.0, -1.0])))
+def test_same_bits_as_np_median(a):
+    with np.errstate(over="ignore"):       # two huge middle values: both overflow to inf the same way
+        want = np.median(a)
+        got = _median_finite(a.copy())
+    assert np.array_equal(got, want, equal_nan=True) and np.signbit(got) == np.signbit(want)
+
+
+def test_mad_sigma_known_values():
+    # Residuals 1..9 and a wild one: median 5.5, absolute deviations' median 2.5.
+    r = np.array([1, 2, 3, 4, 5, 6, 7, 8, 9, 1e6, np.nan])
+    assert mad_sigma(r) == 1.4826 * 2.5
+    assert mad_sigma(np.array([3.0])) == 0.0
