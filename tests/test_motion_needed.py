@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -84,6 +84,8 @@ def _body_field(roll, pitch, psi, dip):
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.booleans(), min_size=N_REGIONS, max_size=N_REGIONS), st.floats(-89, 89),
        st.sampled_from(["z-down", "z-up"]))
+# Found in CI: cell 62 alone, reached only by sweeps that graze the equator exactly (z = 0 at one heading).
+@example([i in (46, 61, 63, 77, 78) for i in range(N_REGIONS)], 60.0, "z-down")
 def test_each_motion_puts_the_field_into_its_region(bits, dip, frame):
     occ = np.array(bits)
     out = motions_needed(occ, dip, frame)

@@ -195,6 +195,23 @@ def _sweeps(dip_deg: float):
     return np.stack([x1, y2, z2], axis=-1)
 
 
+#: A sweep direction this close (radians) to a cell's edge is in no cell: a sweep that only grazes an
+#: edge (a 15-degree grid attitude often puts the field exactly on the equator) fills it by chance.
+EDGE_RAD = 1e-7
+
+
+def _inside_cells(v: np.ndarray) -> np.ndarray:
+    """:func:`ecompass.coverage.region_index` of unit directions ``v`` (N, 3), or -1 for those on an edge."""
+    idx = region_index(v)
+    up = np.broadcast_to([0.0, 0.0, 1.0], v.shape)
+    along = np.column_stack([-v[:, 1], v[:, 0], np.zeros(len(v))])
+    for d in (up, along):
+        for sign in (1.0, -1.0):
+            w = v + sign * EDGE_RAD * d
+            idx[region_index(w / np.linalg.norm(w, axis=1, keepdims=True)) != idx] = -1
+    return idx
+
+
 def _facing(psi_deg: float) -> str:
     return COMPASS[int((psi_deg % 360 + 22.5) // 45) % 8]
 
@@ -273,7 +290,7 @@ def motions_needed(occupied: np.ndarray, dip_deg: float = DEFAULT_DIP_DEG, frame
     # angle of every cell centre from each attitude's swept circle, degrees
     off = np.degrees(np.abs(np.arccos(np.clip(down @ centres.T, -1, 1)) - target))
     reach = off <= REACH_DEG
-    sweep_cells = region_index(_sweeps(dip).reshape(-1, 3) * flip).reshape(len(r), -1)
+    sweep_cells = _inside_cells(_sweeps(dip).reshape(-1, 3) * flip).reshape(len(r), -1)
     tilt = np.degrees(np.arccos(np.clip(down[:, 2], -1, 1)))
     axis_up = np.array([up_exact(a, b) for a, b in zip(r, p)])
     turns = (r != 0).astype(int) + (p != 0)              # one-angle motions are easier to follow
