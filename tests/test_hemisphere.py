@@ -51,7 +51,8 @@ def test_without_a_location_the_northern_assumption_is_a_warning(south, capsys):
     d, path, ref, still = south
     cal = d / "north.json"
     assert main(["calibrate", path, "-o", str(cal)]) == 0
-    err = capsys.readouterr().err
+    cap = capsys.readouterr()
+    err = cap.out + cap.err          # the quality report (stdout) carries it, as the calibration file does
     warning = next(line for line in err.splitlines() if line.startswith("warning: accel-convention"))
     assert "northern hemisphere" in warning and "--location" in warning
     assert json.loads(cal.read_text())["conventions"]["accel_convention"] == "gravity"
@@ -76,3 +77,31 @@ def test_a_given_sign_in_the_south_is_refused_naming_the_assumption(south, capsy
     assert main(["calibrate", path, "--accel-convention", "specific-force"]) == 2
     err = capsys.readouterr().err
     assert "northern hemisphere is assumed" in err and "--location" in err
+
+
+def test_the_assumption_travels_with_the_calibration_and_a_southern_site_refuses_it(south, capsys):
+    # Before, heading applied a sign detected under the northern assumption without a word, and with
+    # --location in the south it wrote mirrored headings with exit 0.
+    d, path, _, _ = south
+    cal = d / "north2.json"
+    assert main(["calibrate", path, "-o", str(cal)]) == 0
+    cap = capsys.readouterr()
+    said = (cap.out + cap.err).splitlines()
+    assert sum("was chosen only because the field is assumed to point down" in line for line in said) == 1
+    assert [r["code"] for r in json.loads(cal.read_text())["quality"]["reasons"]].count("hemisphere") == 1
+    out = d / "h_north.csv"
+    assert main(["heading", path, "--cal", str(cal), "--fusion", "off", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert any(line.startswith(f"warning: {cal}: accel-convention: gravity") for line in err.splitlines())
+    out2 = d / "h_sydney.csv"
+    assert main(["heading", path, "--cal", str(cal), "--location", SYDNEY, "--date", "2026-06-01",
+                 "-o", str(out2)]) == 2
+    err = capsys.readouterr().err
+    line = [x for x in err.splitlines() if "error" in x]
+    assert len(line) == 1 and path in line[0] and "mirrored" in line[0] and "--location" in line[0]
+    assert "Traceback" not in err and not out2.exists()
+    # A northern site agrees with the sign: no refusal, and the assumption is then settled.
+    out3 = d / "h_delft.csv"
+    assert main(["heading", path, "--cal", str(cal), "--location", "52.0,4.4", "--date", "2026-06-01",
+                 "-o", str(out3)]) == 0
+    assert "assumed to point down" not in capsys.readouterr().err

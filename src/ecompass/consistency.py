@@ -258,7 +258,8 @@ def _ratio_cause(ratio: float, mag_units: str) -> str:
 
 
 def check_applied(down: np.ndarray, mag_cal: np.ndarray, cal: Calibration, mag_units: str,
-                  source: str, cal_path: str = "the calibration", mag_raw: np.ndarray | None = None) -> list:
+                  source: str, cal_path: str = "the calibration", mag_raw: np.ndarray | None = None,
+                  inclination_deg: float | None = None) -> list:
     """Compare calibrated data with what the calibration promises; refuse or warn.
 
     Parameters
@@ -275,6 +276,9 @@ def check_applied(down: np.ndarray, mag_cal: np.ndarray, cal: Calibration, mag_u
         The data file and the calibration file, for messages.
     mag_raw : numpy.ndarray, shape (N, 3), optional
         The field before the calibration, Gauss, to name a units mistake.
+    inclination_deg : float, optional
+        The site's inclination (``--location`` or ``--inclination``), degrees, positive down: the
+        field must dip the same way, or every heading is mirrored.
 
     Returns
     -------
@@ -284,7 +288,8 @@ def check_applied(down: np.ndarray, mag_cal: np.ndarray, cal: Calibration, mag_u
     Raises
     ------
     UserError
-        Field strength beyond :data:`FIELD_REFUSE_RATIO`, or the field dipping the other way.
+        Field strength beyond :data:`FIELD_REFUSE_RATIO`, or the field dipping the other way (from the
+        calibration's dip or the site's inclination).
     """
     down = np.asarray(down, float)
     mag_cal = np.asarray(mag_cal, float)
@@ -320,6 +325,10 @@ def check_applied(down: np.ndarray, mag_cal: np.ndarray, cal: Calibration, mag_u
                         "the sign differ from the calibration's, or it is another sensor's (ecompass inspect shows "
                         "the file's own conventions)")
     q = cal.quality or {}
+    if inclination_deg is None:
+        for r in q.get("reasons") or []:
+            if isinstance(r, dict) and r.get("code") == "hemisphere":
+                warnings.append(f"{cal_path}: " + str(r.get("text")))
     an = np.linalg.norm(down, axis=1)
     static = ok & (np.abs(an - 1.0) < STATIC_TOL) & (np.linalg.norm(mag_cal, axis=1) > 0)
     if static.sum() >= 10:
@@ -332,6 +341,14 @@ def check_applied(down: np.ndarray, mag_cal: np.ndarray, cal: Calibration, mag_u
                 f"{source}: the field dips {dip:+.1f} deg here but {ref:+.1f} deg in {cal_path}: the "
                 "accelerometer sign or the axis maps disagree with the calibration's; check --accel-convention "
                 "and --accel-axes/--mag-axes (ecompass inspect shows what the data say)")
+        if inclination_deg is not None and abs(inclination_deg) >= DIP_SIGN_MIN_DEG \
+                and abs(dip) >= DIP_SIGN_MIN_DEG and np.sign(inclination_deg) != np.sign(dip):
+            sign = cal.conventions.accel_convention
+            raise UserError(
+                f"{source}: the field dips {dip:+.1f} deg here with {cal_path}'s accelerometer sign ({sign}), but "
+                f"{inclination_deg:+.1f} deg at the site given: every heading would be mirrored; the sign is "
+                "wrong (a sign detected without the site assumes the northern hemisphere): calibrate again "
+                "with --location LAT,LON (or the right --accel-convention)")
         ref_s = q.get("dip_spread_deg")
         spread = float(np.std(dips))
         if isinstance(ref_s, (int, float)) and np.isfinite(ref_s) and \

@@ -320,7 +320,8 @@ def heading_of_file(path: str, cal=None, cal_path: str | None = None, gyro_path:
     else:
         norm, rec, cal, notes = pipeline.load_for_heading(path, cal, cal_path or "the calibration",
                                                           inclination_deg=inclination_deg, **options)
-        warnings = pipeline.check_calibration(norm, cal, path, cal_path or "the calibration")
+        warnings = pipeline.check_calibration(norm, cal, path, cal_path or "the calibration",
+                                              inclination_deg=inclination_deg)
     for m in norm.messages + notes:
         tell("note: " + m)
     for w in warnings:

@@ -156,8 +156,18 @@ def load_for_heading(path: str, cal: Calibration, cal_path: str = "the calibrati
     return norm, rec, cal, notes + ([note] if note else [])
 
 
-def check_calibration(norm: Normalised, cal: Calibration, source: str, cal_path: str = "the calibration") -> list:
+def unreported_warnings(warnings: list, quality: dict) -> list:
+    """The normalisation's ``warnings`` that the calibration's quality report does not already give."""
+    said = {str(r.get("text")) for r in (quality or {}).get("reasons") or [] if isinstance(r, dict)}
+    return [w for w in warnings if w not in said]
+
+
+def check_calibration(norm: Normalised, cal: Calibration, source: str, cal_path: str = "the calibration",
+                      inclination_deg: float | None = None) -> list:
     """Apply ``cal`` to ``norm`` and check that it fits (field strength, dip).
+
+    ``inclination_deg`` (degrees, positive down) is the site's, from ``--location`` or
+    ``--inclination``, when given: the field must dip the same way.
 
     Returns the warnings; raises :class:`ecompass.errors.UserError` where the
     two cannot be the same sensor's (see :func:`ecompass.consistency.check_applied`).
@@ -169,7 +179,7 @@ def check_calibration(norm: Normalised, cal: Calibration, source: str, cal_path:
     # Each distortion segment with its own calibration (where the file carries them for this recording).
     mag, usable, _ = calibrated_field(norm, cal)
     return check_applied(norm.down[usable], mag[usable], cal, norm.conventions.mag_units, source, cal_path,
-                         mag_raw=norm.mag[usable])
+                         mag_raw=norm.mag[usable], inclination_deg=inclination_deg)
 
 
 @dataclass
@@ -379,6 +389,13 @@ def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclinati
                                norm.conventions.accel_units, norm.conventions.accel_scale)
     if a_why:
         reasons.insert(0, "units: " + a_why)
+    if "accel_convention" in norm.conventions.detected:
+        from .physical import hemisphere_warning
+
+        # Recorded, so that heading and report repeat it wherever this calibration is applied.
+        south = hemisphere_warning(norm.conventions.accel_convention, inclination_deg)
+        if south:
+            add_reason(q, "hemisphere", south)
     if reference_field_g:
         ratio = measured / reference_field_g
         q["field_ratio_wmm"] = ratio

@@ -191,7 +191,8 @@ def heading_report(path: str, cal, cal_path, options: dict, inclination_deg=None
     else:
         norm, _, cal, notes = pipeline.load_for_heading(path, cal, cal_path or "the calibration",
                                                         inclination_deg=inclination_deg, **options)
-        warnings = pipeline.check_calibration(norm, cal, path, cal_path or "the calibration")
+        warnings = pipeline.check_calibration(norm, cal, path, cal_path or "the calibration",
+                                              inclination_deg=inclination_deg)
     res = pipeline.compute_heading(norm, cal)
     ref = load_reference(reference, path, res.t) if reference else None
     lines = ["note: " + m for m in norm.messages + notes] + ["warning: " + w for w in warnings]

@@ -111,7 +111,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
                                                     cal_path, norm.conventions.forward)
         out.notes += [note] if note else []
-        out.warnings = pipeline.check_calibration(norm, cal, path, cal_path)
+        out.warnings = pipeline.check_calibration(norm, cal, path, cal_path, inclination_deg=inclination_deg)
     out.warnings[:0] = norm.warnings
     out.messages = [f"{path}: {w}" for w in first.info.get("warnings", [])] + list(norm.messages)
     fixed = {k: getattr(norm.conventions, k) for k in pipeline.CONVENTION_KEYS}

@@ -78,8 +78,6 @@ def run(args) -> int:
     # --motor needs the whole log (its telemetry, at every sample).
     norm, rec, thinned = calibrate_stream.load(args.file, 0 if args.motor else args.chunk_rows,
                                                inclination_deg=args.inclination, **input_options(args))
-    for w in norm.warnings:
-        say("warning: " + w)
     # Read the current/throttle first: a log without them fails before the fit.
     u, source, notes = pipeline.motor_series(rec, args.motor, battery=args.battery) if args.motor else (None, None, [])
     if args.battery is not None and not args.motor:
@@ -96,6 +94,8 @@ def run(args) -> int:
                                             segment=args.segment,
                                             reference_field_g=site.intensity_gauss if site is not None else None)
     except fit.CalibrationRefused as e:
+        for w in norm.warnings:
+            say("warning: " + w)
         for m in norm.messages:
             print("note: " + m, file=sys.stderr)
         print(f"ecompass calibrate: error: {args.file}: {e.summary}; no calibration written", file=sys.stderr)
@@ -109,6 +109,8 @@ def run(args) -> int:
     if args.motor:
         result = pipeline.calibrate_motor(result, u, args.motor, source, model=args.model, field_strength=args.field,
                                           inclination_deg=args.inclination, align=args.align, segment=args.segment)
+    for w in pipeline.unreported_warnings(norm.warnings, result.calibration.quality):
+        say("warning: " + w)
     text = calibration_report(result.calibration, result.residual_before_pct, result.messages,
                               verbose=args.verbose)
     if args.output == "-":
