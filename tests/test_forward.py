@@ -126,3 +126,30 @@ def test_a_bad_forward_in_a_calibration_file_is_one_line(tmp_path, capsys):
     p.write_text(json.dumps(d))
     with pytest.raises(UserError, match="conventions.forward"):
         calfile.load(str(p))
+
+
+def test_inspect_reports_and_suggests_forward(broad, capsys):
+    # Before, inspect took --forward and dropped it: the suggested command lost it, and roll and pitch were
+    # those of board x. The same data turned by hand into body axes must give the same frame and tilt.
+    d, path, _ = broad
+    assert main(["inspect", path, "--forward", "z", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["forward"] == "z"
+    assert got["suggested_command"].split()[-3:-2] == ["z"] and "--forward z" in got["suggested_command"]
+    rec = io.read(path)
+    f = forward_map("z")
+    turned = d / "turned.csv"
+    np.savetxt(turned, np.column_stack([rec.t, rec.accel @ f.T, rec.mag @ f.T]), delimiter=",",
+               header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.9g")
+    assert main(["inspect", str(turned), "--json"]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert ref["forward"] == "x" and "--forward" not in ref["suggested_command"]
+    assert got["frame"] == ref["frame"]
+    for k in ("roll_deg", "pitch_deg"):
+        assert np.allclose(got["tilt"][k], ref["tilt"][k], atol=1e-6)
+    # Plain inspect of the board file reports board x's tilt, which differs.
+    assert main(["inspect", path, "--json"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert not np.allclose(plain["tilt"]["pitch_deg"], got["tilt"]["pitch_deg"], atol=1.0)
+    assert main(["inspect", path, "--forward", "z"]) == 0
+    assert "forward: the board's z axis (--forward z)" in capsys.readouterr().out

@@ -30,7 +30,7 @@ import numpy as np
 from . import io
 from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnits, MagUnits,
                           detect_accel_convention, detect_accel_units, detect_mag_units, dip_angle_deg,
-                          format_axes, parse_axes, parse_scale, signed_permutations)
+                          format_axes, forward_map, parse_axes, parse_scale, signed_permutations)
 from .physical import TYPICAL_FIELD_G, accel_range_reason, field_range_reason, units_that_fit
 from .coverage import azimuth_coverage_deg, coverage_pct, region_index
 from .errors import UserError
@@ -109,6 +109,9 @@ class Inspection:
     accel_axes: str = "x,y,z"
     #: What the azimuth coverage counted (``"6557 quasi-static samples"``).
     azimuth_counted: str = ""
+    #: The board axis whose heading is wanted (``--forward``); the frame and tilt are those of body axes
+    #: with it turned to x, the axis maps stay in the board's axes (calibrate composes it in).
+    forward: str = "x"
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -140,6 +143,10 @@ class Inspection:
                 f"{c['axes']} {c['spread_deg']:.2f} deg" for c in self.mag_axes_ranking[:4]))
         h = self.handedness
         out.append("handedness (gyro): " + h.get("reason", "not checked"))
+        if self.forward != "x":
+            out.append(f"forward: the board's {self.forward} axis (--forward {self.forward}): frame, roll and pitch "
+                       f"below are those of body axes with it turned to x; the axis maps above stay in the "
+                       f"board's axes, and calibrate turns both")
         out.append(f"frame: {self.frame} ({self.frame_reason})")
         t = self.tilt
         out.append(f"tilt: roll {_range_text(t['roll_deg'])}, pitch {_range_text(t['pitch_deg'])} (1st-99th "
@@ -365,7 +372,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
                       accel_axes: str | None = None, frame: str | None = None,
                       inclination_deg: float | None = None, reader_options: dict | None = None,
                       mag_scale: float | None = None, accel_scale: float | None = None,
-                      **_ignored) -> Inspection:
+                      forward: str | None = None, **_ignored) -> Inspection:
     """Decide a recording's conventions from its data.
 
     Parameters
@@ -389,8 +396,13 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         suggested command.
     mag_scale, accel_scale : float, optional
         Counts per unit of raw integer readings (suggested when the magnitudes fit no unit).
+    forward : {"x", "-x", "y", "-y", "z", "-z"}, optional
+        The board axis that points forward (``--forward``): the frame and tilt are reported for it,
+        and it is carried into the suggested command.
     """
     notes = []
+    fkey = "x" if forward in (None, "auto") else str(forward).strip().lower().removeprefix("+")
+    fmap = forward_map(fkey)
     scales = {}
     if mag_scale is not None or accel_scale is not None:
         sa = parse_scale(accel_scale, "--accel-scale") if accel_scale is not None else 1.0
@@ -567,17 +579,18 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         if raw > 20 and "--accel-scale" not in scales:
             a_units, scales["--accel-scale"] = "g", f"{raw:.5g}"
 
-    # Frame (only roll and pitch depend on it).
+    # Frame (only roll and pitch depend on it), in body axes: after --forward's turn, as calibrate has them.
+    down_body = down if fkey == "x" else down @ fmap.T
     fmt_frame = rec.conventions.get("frame")
     if frame not in (None, "auto"):
         frame_why = "given"
     elif fmt_frame and frame != "auto":
         frame, frame_why = fmt_frame, f"the {rec.format} format's"
     else:
-        zdown = median(down[:, 2]) >= 0
+        zdown = median(down_body[:, 2]) >= 0
         frame = "z-down" if zdown else "z-up"
         frame_why = f"detected: body z points {'down' if zdown else 'up'} on average"
-    roll, pitch = roll_pitch_deg(down, frame)
+    roll, pitch = roll_pitch_deg(down_body, frame)
     tilt = {"roll_deg": _circular_range(roll), "pitch_deg": _circular_range(pitch),
             "spread_deg": spread}
     if level:
@@ -625,6 +638,8 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         flags += ["--accel-axes", accel_axes_fix or accel_axes]
     if axes_str != (rec.conventions.get("mag_axes") or "x,y,z") or given_axes:
         flags += ["--mag-axes", axes_str]
+    if fkey != "x":
+        flags += ["--forward", fkey]
     stem = os.path.splitext(os.path.basename(rec.source.rstrip("/")))[0] or "calibration"
     cmd = " ".join(["ecompass", "calibrate", shlex.quote(rec.source)] + [shlex.quote(f) for f in flags]
                    + ["-o", shlex.quote(stem + ".cal.json")])
@@ -653,7 +668,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         frame=frame, frame_reason=frame_why, tilt=tilt, coverage_pct=cov, azimuth_coverage_deg=az, azimuth_counted=az_counted,
         hard_iron_gauss=None if hard is None else [float(x) for x in hard],
         suggested_command=cmd, options=ropts, notes=notes,
-        accel_axes=accel_axes_fix or accel_axes or rec.conventions.get("accel_axes") or "x,y,z")
+        accel_axes=accel_axes_fix or accel_axes or rec.conventions.get("accel_axes") or "x,y,z", forward=fkey)
 
 
 def _circular_range(deg: np.ndarray) -> list:
