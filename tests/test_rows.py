@@ -13,6 +13,7 @@ from hypothesis.extra.numpy import arrays
 
 from ecompass import compiled
 from ecompass.fusion import MERGE_GAP_S, spans
+from ecompass.normalise import to_body_axes
 from ecompass.rows import row_max_abs, row_norm
 
 
@@ -88,3 +89,25 @@ def test_spans_match_the_loop(bits, gap, steps):
     flag = np.asarray(bits, bool)
     got, want = spans(t, flag, gap), loop_spans(t, flag, gap)
     assert len(got) == len(want) and np.array_equal(np.array(got, float), np.array(want, float), equal_nan=True)
+
+
+MAPS = ["x,y,z", "y,x,-z", "-x,-y,z", "z,x,y"]
+
+
+@settings(max_examples=150, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(0, 40), st.just(3)), elements=ANY), st.sampled_from(MAPS))
+def test_axis_map_gives_the_matmul_bits(v, spec):
+    # The identity skips the product only where it is v itself: a NaN, inf or -0.0 anywhere takes the product.
+    from ecompass.conventions import parse_axes
+
+    p = parse_axes(spec)
+    with np.errstate(all="ignore"):
+        assert same_bits(to_body_axes(v, p), v @ p.T)
+
+
+def test_identity_map_of_clean_rows_is_the_array_itself():
+    from ecompass.conventions import parse_axes
+
+    v = np.array([[0.1, -0.2, 0.9], [1.0, 2.0, 3.0]])
+    assert to_body_axes(v, parse_axes("x,y,z")) is v
+    assert not np.signbit(to_body_axes(np.array([[0.1, -0.0, 0.9]]), parse_axes("x,y,z"))[0, 1])  # -0 + 0 is +0

@@ -34,6 +34,7 @@ from .conventions import (TO_GAUSS, MagUnits, board_axes, detect_accel_units, de
                           parse_axes)
 from .errors import UserError
 from .quality import dip_angles_deg
+from .rows import row_finite
 from .recording import Recording
 
 #: Refuse when median |m_cal| / field_strength is beyond this factor (either way). Unit mistakes
@@ -294,7 +295,7 @@ def check_applied(down: np.ndarray, mag_cal: np.ndarray, cal: Calibration, mag_u
     down = np.asarray(down, float)
     mag_cal = np.asarray(mag_cal, float)
     warnings = []
-    ok = np.all(np.isfinite(down), axis=1) & np.all(np.isfinite(mag_cal), axis=1)
+    ok = row_finite(down) & row_finite(mag_cal)
     norm = np.linalg.norm(mag_cal[ok], axis=1)
     ok_n = norm > 0
     fs = float(cal.field_strength)

@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import UserError
 from .median import median
-from .rows import row_norm
+from .rows import row_finite, row_norm
 
 
 class AccelConvention(str, Enum):
@@ -275,7 +275,7 @@ def detect_accel_convention(accel: np.ndarray, mag: np.ndarray,
     inclination_deg : float, optional
         Expected inclination at the site, degrees, positive down.
     """
-    ok = np.all(np.isfinite(accel), axis=1) & np.all(np.isfinite(mag), axis=1)
+    ok = row_finite(accel) & row_finite(mag)
     ok &= (row_norm(accel) > 0) & (row_norm(mag) > 0)
     if not ok.any():
         raise UserError("cannot decide the accelerometer sign: no finite samples; pass --accel-convention")

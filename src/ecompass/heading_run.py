@@ -240,11 +240,12 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     q[~usable] = np.nan
     norm_m = row_norm(mag)
     dips = dip_deg(norm.down / down_norm[:, None], mag)
-    ok = usable & np.isfinite(norm_m)
-    f0 = f_ref if f_ref else (median(norm_m[ok], overwrite=True) if ok.any() else np.nan)
-    i0 = incl if incl is not None else (median(dips[ok & qs], overwrite=True) if (ok & qs).any() else np.nan)
     if references is not None:
-        f0, i0 = references
+        f0, i0 = references          # a later chunk: the first chunk's, so its own medians are not taken
+    else:
+        ok = usable & np.isfinite(norm_m)
+        f0 = f_ref if f_ref else (median(norm_m[ok], overwrite=True) if ok.any() else np.nan)
+        i0 = incl if incl is not None else (median(dips[ok & qs], overwrite=True) if (ok & qs).any() else np.nan)
     with np.errstate(invalid="ignore"):
         dist = (np.abs(norm_m / f0 - 1.0) > NORM_TOLERANCE) | (np.abs(dips - i0) > DIP_TOLERANCE_DEG) | ~usable
     why = ("fusion off (--fusion off)" if fusion == "off" else "the vqf package is not installed" if no_vqf

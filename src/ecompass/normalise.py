@@ -17,6 +17,7 @@ from .errors import UserError
 from .median import median
 from .plausible import screen
 from .recording import Recording
+from .rows import row_finite
 
 
 @dataclass
@@ -136,14 +137,14 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
                                    "--accel-scale")
     conv.mag_scale = parse_scale(mag_scale if mag_scale is not None else fmt.get("mag_scale", 1.0),
                                  "--mag-scale")
-    accel = rec.accel @ pa.T
-    mag = rec.mag @ pm.T
+    accel = to_body_axes(rec.accel, pa)
+    mag = to_body_axes(rec.mag, pm)
     # x / 1 and x * 1 are x exactly: a pass over the arrays saved for each factor that is 1.
     if conv.accel_scale != 1.0:
         accel = accel / conv.accel_scale
     if conv.mag_scale != 1.0:
         mag = mag / conv.mag_scale
-    gyro = None if rec.gyro is None else rec.gyro @ pa.T
+    gyro = None if rec.gyro is None else to_body_axes(rec.gyro, pa)
 
     au = pick("accel_units", accel_units)
     if au == "auto":
@@ -182,8 +183,8 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     fr = pick("frame", frame)
     if fr == "auto":
         # The axis nearer to down most of the time tells which way z points.
-        ok = np.all(np.isfinite(down), axis=1)
-        zdown = median(down[ok, 2], overwrite=True) >= 0 if ok.any() else True
+        ok = row_finite(down)
+        zdown = median(down[:, 2][ok], overwrite=True) >= 0 if ok.any() else True
         fr = Frame.Z_DOWN.value if zdown else Frame.Z_UP.value
         conv.detected["frame"] = "median down-z " + ("positive" if zdown else "negative")
         msgs.append(f"frame: detected {fr} (body z points {'down' if zdown else 'up'} on average); "
@@ -198,6 +199,30 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
             raise UserError(why)
     msgs.extend(screened)
     return Normalised(rec.t, down, mag, gyro, conv, msgs, warns)
+
+
+def to_body_axes(v: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``v @ p.T``: a sensor's file columns onto body axes (``p`` from :func:`ecompass.conventions.parse_axes`).
+
+    The identity map returns ``v`` itself when every value is finite and
+    non-zero: there ``1 x + 0 y + 0 z`` is ``x`` exactly. A NaN or inf
+    elsewhere in a row (``0 * inf`` is NaN) and ``-0.0`` (``-0 + 0`` is
+    ``+0``) are where the product differs, so then it is computed. A 10^6-row
+    log saves two passes and two fresh arrays.
+
+    Parameters
+    ----------
+    v : numpy.ndarray, shape (N, 3)
+        Readings in the file's axes, any unit.
+    p : numpy.ndarray, shape (3, 3)
+        Signed permutation, ``body = p @ file``.
+    """
+    if (p == _EYE).all() and v.dtype == np.float64 and v.ndim == 2 and np.isfinite(v).all() and (v != 0).all():
+        return v
+    return v @ p.T
+
+
+_EYE = np.eye(3)
 
 
 def improper_map_warnings(accel_axes: str, mag_axes: str, has_gyro: bool) -> list:

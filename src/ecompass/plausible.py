@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import UserError
-from .rows import row_max_abs
+from .rows import row_finite, row_max_abs
 
 #: |m| beyond this (Gauss) is no magnetometer reading: the widest common parts (AK09916, MMC5983,
 #: LIS3MDL) saturate at 16-49 G; the calibration loader uses the same bound for offsets.
@@ -59,7 +59,7 @@ def screen(down: np.ndarray, mag: np.ndarray, gyro: np.ndarray | None = None,
     if n_bad == 0:
         return down, mag, gyro, []
     where = f"{source}: " if source else ""
-    finite = np.all(np.isfinite(mag), axis=1) & np.all(np.isfinite(down), axis=1)
+    finite = row_finite(mag) & row_finite(down)
     if n_bad > 0.5 * max(int(finite.sum()), 1):
         what = "magnetometer" if m_big.sum() >= a_big.sum() else "accelerometer"
         flag = "--mag-units" if what == "magnetometer" else "--accel-units"

@@ -264,7 +264,9 @@ class stream_writer:
             if self._pq is None:
                 import pyarrow.parquet as pq
 
-                self._pq = pq.ParquetWriter(self._f, table.schema)
+                # No dictionary pages: measured float columns hardly repeat, and trying the dictionary
+                # first took a third of the write (10^6 rows: 0.27 -> 0.18 s of CPU).
+                self._pq = pq.ParquetWriter(self._f, table.schema, use_dictionary=False)
             self._pq.write_table(table)
             return
         for block in csv_blocks(columns, self.precision, header=self._header):
