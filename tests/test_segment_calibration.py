@@ -1,4 +1,6 @@
 """Per-segment calibration on BROAD 32 (a magnet attached from about 38 to 95 s)."""
+import json
+
 import numpy as np
 import pytest
 
@@ -55,3 +57,24 @@ def test_fused_heading_through_the_magnet(run32):
     main_only = type(cal)(**{**cal.__dict__, "segments": None})
     alone = heading_run.run_heading(norm, rec, main_only, gyro=gyro, earth="enu")
     assert alone.mag_disturbed[magnet].mean() > 0.9
+
+
+def test_without_the_file_parts_the_calibration_is_the_same(run32):
+    """calibrate(file_parts=False), as the fleet runs it: no motions still needed, no other segments' fits;
+    the calibration and its quality otherwise bit for bit those of the full run."""
+    norm, _, cal = run32
+    lean = pipeline.calibrate(norm, file_parts=False).calibration
+    assert cal.segments and "motion_needed" in cal.quality
+    assert lean.segments is None and "motion_needed" not in lean.quality
+    assert lean.model == cal.model and lean.field_strength == cal.field_strength
+    np.testing.assert_array_equal(lean.offset, cal.offset)
+    np.testing.assert_array_equal(lean.matrix, cal.matrix)
+    skip = {"motion_needed", "report_lines"}
+
+    def text(q):             # quality holds arrays: compared as their JSON text
+        return json.dumps({k: v for k, v in q.items() if k not in skip}, sort_keys=True,
+                          default=lambda a: np.asarray(a).tolist())
+
+    assert text(lean.quality) == text(cal.quality)
+    # The report lines lose only the motion and segment-calibration lines.
+    assert set(lean.quality["report_lines"]) <= set(cal.quality["report_lines"])

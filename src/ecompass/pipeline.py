@@ -212,7 +212,7 @@ class CalibrationRun:
 def calibrate(norm: Normalised, model: str = "auto", field_strength: float | None = None,
               messages: list | None = None, inclination_deg: float | None = None,
               align: str = "auto", segment="auto", reference_field_g: float | None = None,
-              algebraic=None) -> CalibrationRun:
+              algebraic=None, file_parts: bool = True) -> CalibrationRun:
     """Fit a calibration to normalised data and wrap it with its conventions.
 
     Step changes of the distortion are looked for first
@@ -239,6 +239,11 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
         The algebraic start streamed over every sample of the file when ``norm`` is a thinned set of it
         (:mod:`ecompass.calibrate_stream`); used only when no step change splits the log (it holds all
         the segments' samples together).
+    file_parts : bool
+        Also work out what only the calibration file and its report show: the motions still needed
+        (``quality.motion_needed``, :mod:`ecompass.motion_needed`) and, after a step change, the calibrations
+        of the other distortion states (``segments``, :mod:`ecompass.segment_calibration`). The calibration
+        itself (offset, matrix, model, quality) is the same without them; ``ecompass fleet`` uses neither.
 
     Raises
     ------
@@ -299,12 +304,13 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                    f"would mix them. Calibrated on segment {k}{with_same}; choose another with --segment N")
         q.setdefault("segment_lines", [sg.describe(i + 1) for i, sg in enumerate(segs)])
     _physical_checks(norm, rows, res, q, inclination_deg, reference_field_g)
-    from .motion_needed import motions_for_field
+    if file_parts:
+        from .motion_needed import motions_for_field
 
-    # On every row fitted (the coverage figure counts the same rows), at the fitted dip.
-    q["motion_needed"] = [m.to_dict() for m in motions_for_field(
-        apply_calibration(norm.mag[rows], res.offset, res.matrix), q.get("dip_deg"),
-        norm.conventions.frame or "z-down")]
+        # On every row fitted (the coverage figure counts the same rows), at the fitted dip.
+        q["motion_needed"] = [m.to_dict() for m in motions_for_field(
+            apply_calibration(norm.mag[rows], res.offset, res.matrix), q.get("dip_deg"),
+            norm.conventions.frame or "z-down")]
     q["report_lines"] = report_lines(q, res)
     if "field_ratio_wmm" in q:
         q["report_lines"].append(f"field: the data measure {q['field_measured_g']:.4f} G, "
@@ -331,7 +337,7 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
     usable_or_refused(cal)
     from .segment_calibration import describe, fit_segments
 
-    cal.segments = fit_segments(norm, idx, segs, chosen, res, model)
+    cal.segments = fit_segments(norm, idx, segs, chosen, res, model) if file_parts else None
     if cal.segments:
         cal.quality["report_lines"] = list(q["report_lines"]) + ["segment calibrations (applied by heading to their own time "
                                                        "spans): " + line for line in describe(cal.segments)]

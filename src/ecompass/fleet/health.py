@@ -311,7 +311,9 @@ def _instance_row(path, digest, fmt, inst, onboard, tel, model, notes, clock) ->
         notes.append(f"no GPS: the field points up ({dip:+.1f} deg in the autopilot's corrected field, whose axes "
                      f"the {fmt} format fixes): southern hemisphere; the fresh calibration takes that dip as its "
                      "inclination")
-    opts = dict(site, model=model, reference_field_g=row.get("wmm_field_g"))
+    # The row takes the calibration and its quality: not the motions still needed or the other segments' fits
+    # (a fifth of the CPU per log).
+    opts = dict(site, model=model, reference_field_g=row.get("wmm_field_g"), file_parts=False)
     # Motor interference: current where logged, else throttle.
     series = tel.current if tel.current is not None else tel.throttle
     kind = "current" if tel.current is not None else ("throttle" if tel.throttle is not None else None)
