@@ -176,6 +176,77 @@ def _compare_detected(rec: Recording, cal: Calibration, given: dict, opts: dict,
                         f"but {cal_path} was fitted with --accel-convention {cc.accel_convention}; " + fix)
 
 
+#: Rows the check of a file's own axes looks at (evenly spaced): enough for the dip spread and inspect.
+OWN_AXES_ROWS = 20000
+
+
+def check_own_axes(rec: Recording, norm, given: dict) -> None:
+    """Refuse a heading without a calibration when the file's own magnetometer axes are not the accelerometer's.
+
+    Without a calibration nothing else compares the two sensors' axes, and a swapped or mirrored map
+    gives a wrong heading everywhere. Only where neither the user nor the format fixes the map, and only
+    when the dip angle of the file's own axes varies by more than a right map allows
+    (:data:`ecompass.physical.MAX_DIP_SPREAD_DEG`, cheap), is the axis search of ``ecompass inspect``
+    run, on at most :data:`OWN_AXES_ROWS` rows; it refuses when that search finds another map
+    unambiguously.
+
+    Parameters
+    ----------
+    rec : Recording
+        The file as read (file axes and units).
+    norm : ecompass.normalise.Normalised
+        ``rec`` normalised as the heading will use it.
+    given : dict
+        Convention options the user gave (``None`` or missing = not given).
+    """
+    from .physical import MAX_DIP_SPREAD_DEG
+
+    if "mag_axes" in (rec.conventions or {}) or given.get("mag_axes") not in (None, "auto") or len(rec) < 20:
+        return
+    rows = np.unique(np.linspace(0, len(rec) - 1, min(len(rec), OWN_AXES_ROWS)).astype(int))
+    down, mag = norm.down[rows], norm.mag[rows]
+    still = np.all(np.isfinite(down), axis=1) & np.all(np.isfinite(mag), axis=1) \
+        & (np.abs(np.linalg.norm(down, axis=1) - 1.0) < STATIC_TOL) & (np.linalg.norm(mag, axis=1) > 0)
+    if np.count_nonzero(still) < 20:
+        return
+    spread = float(np.std(dip_angles_deg(down[still], mag[still])))
+    if spread <= MAX_DIP_SPREAD_DEG:
+        return
+    from .inspect import inspect_recording
+
+    nc = norm.conventions
+    conv = {"accel_units": nc.accel_units, "mag_units": nc.mag_units, "accel_scale": nc.accel_scale,
+            "mag_scale": nc.mag_scale, "accel_axes": board_axes(nc.accel_axes, nc.forward)}
+    if given.get("accel_convention") not in (None, "auto"):
+        conv["accel_convention"] = given["accel_convention"]
+    try:
+        ins = inspect_recording(rec.subset(rows), **conv)
+    except UserError:
+        return
+    own = board_axes(nc.mag_axes, nc.forward)
+    if ins.mag_axes_ambiguous or ins.mag_axes == own:
+        return
+    flags = f"--mag-axes {ins.mag_axes} --accel-convention {ins.accel_convention}"
+    if ins.accel_axes != conv["accel_axes"]:
+        flags += f" --accel-axes {ins.accel_axes}"          # the gyro's handedness fix
+    if ins.accel_convention == "gravity" and given.get("accel_convention") in (None, "auto"):
+        # Negating both sensors keeps every dip and every turn (the gyro's too): the mirrored map with the
+        # sign real sensors have fits as well.
+        mirror = format_axes(-parse_axes(ins.mag_axes))
+        raise UserError(f"{rec.source}: the magnetometer's axes are not the accelerometer's: with the file's own "
+                        f"--mag-axes {own} the dip angle varies by {spread:.1f} deg (std; a right map leaves "
+                        f"under {MAX_DIP_SPREAD_DEG:.0f} deg); ecompass inspect finds {flags}, or, as well, the "
+                        f"mirrored --mag-axes {mirror} --accel-convention specific-force (what real "
+                        "accelerometers read; two columns swapped look like this); the data cannot tell them apart "
+                        "(negating both sensors keeps every dip and turn), so every heading would be wrong or "
+                        "mirrored: give the right --mag-axes and --accel-convention")
+    raise UserError(f"{rec.source}: the magnetometer's axes are not the accelerometer's: with the file's own "
+                    f"--mag-axes {own} the dip angle varies by {spread:.1f} deg (std; a right map leaves under "
+                    f"{MAX_DIP_SPREAD_DEG:.0f} deg), and ecompass inspect finds {flags} (gravity-field angle "
+                    f"spread {ins.angle_spread_deg:.2f} deg); every heading would be wrong: give {flags} (or "
+                    "calibrate first: it detects them)")
+
+
 def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_path: str = "the calibration",
                         forward: str | None = None) -> tuple[Calibration, str | None]:
     """Express a calibration in the body axes of other axis maps, exactly, or refuse.

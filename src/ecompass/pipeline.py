@@ -31,10 +31,17 @@ def split_options(options: dict):
 
 
 def load_normalised(path: str, inclination_deg: float | None = None, **options) -> tuple[Normalised, object]:
-    """Read ``path`` and normalise it; returns ``(normalised, recording)``."""
+    """Read ``path`` and normalise it; returns ``(normalised, recording)``.
+
+    Used where no calibration is applied: a file whose own magnetometer axes are not the
+    accelerometer's is refused (:func:`ecompass.consistency.check_own_axes`).
+    """
+    from .consistency import check_own_axes
+
     conv, rd = split_options(options)
     rec = io.read(path, **rd)
     norm = normalise(rec, inclination_deg=inclination_deg, **conv)
+    check_own_axes(rec, norm, conv)
     # The reader's warnings (a log cut short ...) come first among the notes the commands print.
     norm.messages[:0] = [f"{path}: {w}" for w in rec.info.get("warnings", [])]
     return norm, rec

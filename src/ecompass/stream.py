@@ -107,6 +107,10 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
     else:
         opts = dict(conv)
     norm = normalise(first, inclination_deg=inclination_deg, **opts)
+    if cal is None:
+        from .consistency import check_own_axes
+
+        check_own_axes(first, norm, conv)
     if cal is not None:
         cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
                                                     cal_path, norm.conventions.forward)
