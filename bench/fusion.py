@@ -40,6 +40,9 @@ calibration) against ``vqf.offlineVQF`` on the same samples, in turns in the
 same run (best of 5; wall clock and CPU time); and ``ecompass heading`` end
 to end on 10^6 synthetic rows.
 
+``--floor`` adds what the distorted trial 01 can reach (:func:`floor`): the true inverse of the added
+distortion, and every model fitted with and without the alignment on the distorted and the recorded field.
+
 Output: a Markdown table on stdout and in ``build/bench/fusion.md``.
 """
 from __future__ import annotations
@@ -271,12 +274,57 @@ def end_to_end(n=1_000_000):
     return time.perf_counter() - t0
 
 
+def floor(name: str, seed: int) -> list:
+    """What the distorted trial's heading can reach: the true inverse of the added distortion (the oracle)
+    and each model fitted with and without the alignment, on the distorted and on the recorded field.
+
+    Every field is fused the same way (:func:`ecompass.fuse`, offline, the calibration applied throughout)
+    and scored by :func:`score`. ``M A`` is the fitted matrix times the added soft iron: what the fit
+    leaves of the distortion (singular values relative to their mean, and its rotation). Fits are made on
+    the trial without its gyro columns: a model asked for is judged against ``none`` by the dip test,
+    which the gyro's still samples (one rest orientation) make refuse.
+    """
+    from ecompass.apply import apply_calibration
+
+    t, acc, rec_mag, gyr, ref, mv = load(name)
+    b, a = distortion(seed)
+    dist_mag = rec_mag @ a.T + b
+
+    def scored(mag):
+        r = fuse(t, -acc, mag, gyr, earth="enu", frame="z-up")
+        return "{:.2f} | {:.2f}".format(*score(r.q, ref, mv)[::2])
+
+    out = [f"| {name[:2]} | field | model (--align) | M A: singular values / mean, rotation (deg) | "
+           "heading RMSE (deg) | offset removed (deg) |", "|---|---|---|---|---|---|",
+           f"| {name[:2]} | recorded | (as recorded) | | {scored(rec_mag)} |",
+           f"| {name[:2]} | distorted | (as distorted, no calibration) | | {scored(dist_mag)} |",
+           f"| {name[:2]} | distorted | oracle: the added distortion's true inverse | | "
+           f"{scored((dist_mag - b) @ np.linalg.inv(a).T)} |"]
+    for form, seed_or_none, added in (("recorded", None, np.eye(3)), ("distorted", seed, a)):
+        norm, _ = pipeline.load_for_calibration(trial_files(name, seed_or_none)[0])
+        for model in ("auto", "offset", "diagonal", "full"):
+            for align in ("off", "on"):
+                try:
+                    c = pipeline.calibrate(norm, model=model, align=align).calibration
+                except CalibrationRefused as e:
+                    out.append(f"| {name[:2]} | {form} | {model} ({align}) | refused: {e.summary} | | |")
+                    continue
+                u, sv, vt = np.linalg.svd(np.asarray(c.matrix) @ added)
+                rot = np.degrees(np.arccos(np.clip((np.trace(u @ vt) - 1) / 2, -1, 1)))
+                out.append(f"| {name[:2]} | {form} | {model}{' -> ' + c.model if model == 'auto' else ''} ({align}) | "
+                           f"{', '.join(f'{x:.3f}' for x in sv / sv.mean())}; {rot:.2f} | "
+                           f"{scored(apply_calibration(norm.mag, c.offset, c.matrix))} |")
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=7, help="seed of the added hard and soft iron (one sensor: the "
                                                         "same distortion for every trial)")
     ap.add_argument("--no-imufusion", action="store_true", help="skip imufusion (slow Python loop)")
     ap.add_argument("--no-e2e", action="store_true", help="skip the 10^6-row end-to-end run")
+    ap.add_argument("--floor", action="store_true", help="also: the distorted trial 01 against the true inverse of "
+                                                        "its distortion and every model fitted (what a fit can reach)")
     args = ap.parse_args(argv)
     lines = ["| trial | magnetometer | method | heading RMSE (deg) | heading RMSE, offset removed (deg) | "
              "total RMSE (deg) | flagged disturbed % |",
@@ -312,6 +360,9 @@ def main(argv=None):
                      f"{1000 * best[('fuse', c)]:.1f} ms ({best[('fuse', c)] / v:.2f}x); run_heading with the "
                      f"calibration (gyro conventions + gyro check + fuse + flags) "
                      f"{1000 * best[('run_heading', c)]:.1f} ms ({best[('run_heading', c)] / v:.2f}x)")
+    if args.floor:
+        lines.append("")
+        lines += floor(TRIALS[0], args.seed)
     print("\n".join(lines), flush=True)
     if not args.no_e2e:
         lines.append(f"ecompass heading end to end, 10^6 rows with a gyro column (CSV in, CSV out): "

@@ -109,3 +109,57 @@ def test_offset_search_is_the_definitions_on_broad(shift_s, max_offset_s):
     assert ref is not None
     assert gc.estimate_offset(t, down, mag, g, max_offset_s) == ref
     assert gc.estimate_offset(t, down, mag, g, max_offset_s, static=gc._StaticOrientation(down, mag)) == ref
+
+
+def azimuth_residual_by_definition(q6, mag, valid, window):
+    from scipy.ndimage import uniform_filter1d
+
+    m = np.where(valid[:, None], mag, 0.0)
+    w, a, b, c = q6[:, 0], q6[:, 1], q6[:, 2], q6[:, 3]
+    ex = (1 - 2 * (b * b + c * c)) * m[:, 0] + 2 * (a * b - w * c) * m[:, 1] + 2 * (a * c + w * b) * m[:, 2]
+    ey = 2 * (a * b + w * c) * m[:, 0] + (1 - 2 * (a * a + c * c)) * m[:, 1] + 2 * (b * c - w * a) * m[:, 2]
+    h = np.hypot(ex, ey)
+    ok = valid & (h > 0) & np.isfinite(h)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cx, cy = np.where(ok, ex / h, 0.0), np.where(ok, ey / h, 0.0)
+    mx, my = uniform_filter1d(cx, window, mode="nearest"), uniform_filter1d(cy, window, mode="nearest")
+    r = np.degrees(np.arctan2(cy * mx - cx * my, cx * mx + cy * my))
+    return np.where(ok & ((mx != 0) | (my != 0)), r, np.nan)
+
+
+@pytest.mark.parametrize("n", [0, 1, 8191, 8192, 20001])
+def test_blocked_row_steps_are_the_whole_arrays(n):
+    from ecompass import quaternion as quat
+    from ecompass.fusion import _attitude, dip_deg
+    from ecompass.heading import roll_pitch_deg
+
+    rng = np.random.default_rng(n)
+    q = rng.standard_normal((n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    m = rng.standard_normal((n, 3))
+    m[::97] = np.nan
+    valid = np.all(np.isfinite(m), axis=1) & (rng.random(n) > 0.05)
+    assert np.array_equal(azimuth_residual_deg(q, m, valid, 301), azimuth_residual_by_definition(q, m, valid, 301),
+                          equal_nan=True)
+    for earth, frame in (("ned", "z-down"), ("enu", "z-up")):
+        qe = quat.to_earth(q, earth)
+        d = quat.down_in_body(qe, earth)
+        ref = (qe, *roll_pitch_deg(d, frame), quat.heading_deg(qe, earth), np.sqrt(np.einsum("ij,ij->i", m, m)),
+               dip_deg(d, m))
+        for got, want in zip(_attitude(q, m, earth, frame), ref):
+            assert got.shape == want.shape and np.array_equal(got, want, equal_nan=True)
+            assert np.array_equal(np.signbit(got), np.signbit(want))
+
+
+def test_clean_zeroes_bad_rows_and_leaves_the_input_alone():
+    from ecompass.fusion import _clean
+
+    x = np.arange(12.0).reshape(4, 3)
+    assert _clean(x) is x                       # nothing to clean: no copy
+    y = x.copy()
+    y[1, 2], y[3, 0] = np.nan, -np.inf
+    before = y.copy()
+    got = _clean(y)
+    assert np.array_equal(y, before, equal_nan=True)
+    assert np.array_equal(got, np.where(np.all(np.isfinite(y), axis=1)[:, None], y, 0.0))
+    assert got.flags.c_contiguous and _clean(x[:, ::-1]).flags.c_contiguous

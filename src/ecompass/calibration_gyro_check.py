@@ -37,6 +37,8 @@ WINDOW_S = 10.0
 MIN_IMPROVEMENT = 0.95
 #: Rate (Hz) the gyro + accelerometer orientation of the check runs at (block means above it).
 CHECK_RATE_HZ = 50.0
+#: Rows per block of the row-by-row steps (their temporaries stay in cache).
+BLOCK_ROWS = 8192
 #: Spans with fewer usable rows than this are not judged (the calibration is kept there).
 MIN_ROWS = 200
 CHOICES = ("auto", "always")
@@ -159,19 +161,31 @@ def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, win
     """
     from scipy.ndimage import uniform_filter1d
 
-    m = np.where(valid[:, None], mag, 0.0)
     r00, r01, r02, r10, r11, r12 = horizontal_rows(q6) if rows is None else rows
-    # The horizontal (first two) earth components of R(q) m, closed form.
-    ex = r00 * m[:, 0] + r01 * m[:, 1] + r02 * m[:, 2]
-    ey = r10 * m[:, 0] + r11 * m[:, 1] + r12 * m[:, 2]
-    h = np.hypot(ex, ey)
-    ok = valid & (h > 0) & np.isfinite(h)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cx, cy = np.where(ok, ex / h, 0.0), np.where(ok, ey / h, 0.0)
+    mag, valid = np.asarray(mag, float), np.asarray(valid, bool)
+    n = len(mag)
+    cx, cy, r = np.empty(n), np.empty(n), np.empty(n)
+    ok = np.empty(n, bool)
+    # Block by block (every step but the moving mean is row by row: the whole arrays' bits), so that
+    # the temporaries stay in cache.
+    for i in range(0, n, BLOCK_ROWS):
+        s = slice(i, i + BLOCK_ROWS)
+        m = np.where(valid[s, None], mag[s], 0.0)
+        # The horizontal (first two) earth components of R(q) m, closed form.
+        ex = r00[s] * m[:, 0] + r01[s] * m[:, 1] + r02[s] * m[:, 2]
+        ey = r10[s] * m[:, 0] + r11[s] * m[:, 1] + r12[s] * m[:, 2]
+        h = np.hypot(ex, ey)
+        ok[s] = valid[s] & (h > 0) & np.isfinite(h)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cx[s], cy[s] = np.where(ok[s], ex / h, 0.0), np.where(ok[s], ey / h, 0.0)
     # Rows left out add zero: they do not move the mean direction.
     mx, my = uniform_filter1d(cx, window, mode="nearest"), uniform_filter1d(cy, window, mode="nearest")
-    r = np.degrees(np.arctan2(cy * mx - cx * my, cx * mx + cy * my))    # angle of z * conj(mean)
-    return np.where(ok & ((mx != 0) | (my != 0)), r, np.nan)
+    for i in range(0, n, BLOCK_ROWS):
+        s = slice(i, i + BLOCK_ROWS)
+        a, b, u, v = cx[s], cy[s], mx[s], my[s]
+        ang = np.degrees(np.arctan2(b * u - a * v, a * u + b * v))    # angle of z * conj(mean)
+        r[s] = np.where(ok[s] & ((u != 0) | (v != 0)), ang, np.nan)
+    return r
 
 
 def _identity(cal: np.ndarray, raw: np.ndarray) -> bool:

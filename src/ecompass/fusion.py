@@ -165,10 +165,61 @@ def sample_time(t: np.ndarray, what: str = "the data") -> float:
 
 
 def _clean(x: np.ndarray) -> np.ndarray:
+    """``x`` as contiguous float rows with every row holding a NaN or inf set to zero; ``x`` itself (not a
+    copy) when it is already that: VQF only reads its inputs."""
     # VQF skips an all-zero accelerometer or magnetometer sample; NaN would poison its state.
-    x = np.array(x, float)
-    x[~row_finite(x)] = 0.0
+    x = np.asarray(x, float)
+    bad = ~row_finite(x)
+    if bad.any():
+        x = x.copy()
+        x[bad] = 0.0
     return np.ascontiguousarray(x)
+
+
+#: Rows per block of the per-row outputs: each temporary stays in cache (and below the allocator's
+#: mmap threshold) instead of being a fresh array of the whole recording.
+BLOCK_ROWS = 8192
+
+
+def _attitude(q_enu: np.ndarray, mag: np.ndarray, earth: str, frame: str):
+    """Per-row outputs of the filter's quaternions, block by block (every step is row by row, so the
+    blocks give the whole arrays' bits).
+
+    Parameters
+    ----------
+    q_enu : numpy.ndarray, shape (N, 4)
+        Body-to-ENU quaternions (VQF's), scalar first.
+    mag : numpy.ndarray, shape (N, 3)
+        Calibrated field, body axes, Gauss.
+    earth : {"ned", "enu"}
+    frame : {"z-down", "z-up"}
+
+    Returns
+    -------
+    q : numpy.ndarray, shape (N, 4)
+        Body-to-earth quaternions in ``earth``, ``w >= 0``.
+    roll, pitch, heading : numpy.ndarray, shape (N,)
+        Degrees.
+    norm_m : numpy.ndarray, shape (N,)
+        ``|m|``, Gauss.
+    dips : numpy.ndarray, shape (N,)
+        Dip of the field below the filter's horizontal, degrees.
+    """
+    q_enu = np.asarray(q_enu, float)
+    n = len(q_enu)
+    q = np.empty((n, 4))
+    roll, pitch, head, norm_m, dips = (np.empty(n) for _ in range(5))
+    for i in range(0, n, BLOCK_ROWS):
+        s = slice(i, i + BLOCK_ROWS)
+        qb = quat.to_earth(q_enu[s], earth)
+        q[s] = qb
+        d_body = quat.down_in_body(qb, earth)
+        roll[s], pitch[s] = roll_pitch_deg(d_body, frame)
+        head[s] = quat.heading_deg(qb, earth)
+        m = mag[s]
+        norm_m[s] = np.sqrt(np.einsum("ij,ij->i", m, m))
+        dips[s] = dip_deg(d_body, m)
+    return q, roll, pitch, head, norm_m, dips
 
 
 def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame: str = "z-down",
@@ -266,9 +317,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
             j = np.clip(np.searchsorted(t[src], t_f, side="right") - 1, 0, src.size - 1)
             mag_f = mag[src[j]]
     acc_f = _clean(-down_f * STANDARD_GRAVITY)   # VQF wants specific force, m/s^2
-    gyr_f = np.array(gyro_f, float)
-    gyr_f[~row_finite(gyr_f)] = 0.0
-    gyr_f = np.ascontiguousarray(gyr_f)
+    gyr_f = _clean(gyro_f)
     mag_f = _clean(mag_f)
 
     if mode == "offline":
@@ -284,16 +333,10 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         dist, bias = dist_f[idx], bias_f[idx]
     else:
         dist, bias = dist_f, bias_f
-    q = quat.to_earth(q_enu, earth)
-
-    d_body = quat.down_in_body(q, earth)
-    roll, pitch = roll_pitch_deg(d_body, frame)
-    head = quat.heading_deg(q, earth)
+    q, roll, pitch, head, norm_m, dips = _attitude(q_enu, mag, earth, frame)
 
     # Own disturbance test: the calibrated field against the calibration's field and inclination.
     refs = {}
-    norm_m = np.sqrt(np.einsum("ij,ij->i", mag, mag))
-    dips = dip_deg(d_body, mag)
     if field_strength is not None and np.isfinite(field_strength) and field_strength > 0:
         f_ref, refs["field"] = float(field_strength), "calibration"
     else:
