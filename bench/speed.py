@@ -87,6 +87,11 @@ def best_child(fn, repeat: int) -> tuple[float, float]:
     return t, c
 
 
+def _one_blas_thread():
+    from ecompass.blas import _limit
+    return _limit()
+
+
 def rate(n, t):
     return f"{n / t / 1e6:.1f} M/s"
 
@@ -118,15 +123,20 @@ def bench_kernels(sizes, repeat):
         t_h = best(lambda: heading_deg(down, mag), r)
         t_a = best(lambda: attitude_deg(down, mag, "z-down"), r)
         mt = truth.matrix.T
-        t_mm = best(lambda: raw @ mt, r)
-        t_ap = best(lambda: apply_calibration(raw, truth.offset, truth.matrix), r)
+        # The CLI runs with one BLAS thread (cli/__init__.py): the product is measured so, beside
+        # BLAS's default threads (it threads from about 10^5 rows; apply's 4096-row blocks do not).
+        t_mm_threads = best(lambda: raw @ mt, r)
+        with _one_blas_thread():
+            t_mm = best(lambda: raw @ mt, r)
+            t_ap = best(lambda: apply_calibration(raw, truth.offset, truth.matrix), r)
         rows += [
             (f"`heading_deg`, N={n:.0e}", rate(n, t_h), f"one np.arctan2 pass {rate(n, t_ref)}",
              f"{t_ref / t_h:.2f}× its rate (target ≥ 0.3)"),
             (f"heading+roll+pitch (`attitude_deg`), N={n:.0e}", rate(n, t_a), f"np.arctan2 {rate(n, t_ref)}",
              f"{t_ref / t_a:.2f}× (target ≥ 0.15)"),
-            (f"`apply_calibration`, N={n:.0e}", rate(n, t_ap), f"one 3×3 matmul pass {rate(n, t_mm)}",
-             f"{t_mm / t_ap:.2f}× (target ≥ 0.5)"),
+            (f"`apply_calibration`, N={n:.0e}", rate(n, t_ap),
+             f"one 3×3 matmul pass {rate(n, t_mm)} (1 BLAS thread; {rate(n, t_mm_threads)} with BLAS's threads)",
+             f"{t_mm / t_ap:.2f}× (target ≥ 0.5; {t_mm_threads / t_ap:.2f}× against BLAS's threads)"),
         ]
     return rows
 

@@ -40,3 +40,15 @@ def test_no_block_of_one_row(n):
         M = np.eye(3) + 0.3 * rng.normal(size=(3, 3))
         np.testing.assert_array_equal(apply_calibration(m, b, M), (m - b) @ M.T)
         np.testing.assert_array_equal(apply_calibration(m[::2], b, M), (m[::2] - b) @ M.T)
+
+
+@pytest.mark.parametrize("n", [3, CHUNK + 2, 2 * CHUNK + 5])
+def test_strided_and_reversed_rows(n):
+    # The compiled subtraction takes each block's address from the first row's and the row stride:
+    # rows of a wider table, every other row, and rows in reverse order (a negative stride).
+    rng = np.random.default_rng(n)
+    wide = rng.normal(size=(2 * n, 7))
+    b = rng.normal(size=3)
+    M = np.eye(3) + 0.2 * rng.normal(size=(3, 3))
+    for m in (wide[:, 2:5], wide[::2, 1:4], wide[::-1, 4:7], np.ascontiguousarray(wide[:, :3])[::-1]):
+        np.testing.assert_array_equal(apply_calibration(m, b, M), (m - b) @ M.T)

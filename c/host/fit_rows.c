@@ -4,14 +4,28 @@
  *
  * numpy builds them from some forty whole-array passes with temporaries;
  * on the few thousand thinned samples of a fit that overhead, not the
- * arithmetic, was most of the fit's time. Here each sample is one pass.
+ * arithmetic, was most of the fit's time. Here the samples go in blocks
+ * that stay in the L1 cache: one pass makes each sample's field direction
+ * and gradient, then each Jacobian column is a short loop over the block
+ * that the compiler vectorises (built for AVX2 and AVX-512 too where
+ * supported, the best chosen at load time; IEEE operations, so the same
+ * numbers on every variant).
  */
 #include <math.h>
 
 #include "ecompass_fit_rows.h"
 
+#if defined(__x86_64__) && defined(__linux__) && (defined(__GNUC__) || defined(__clang__)) && \
+    !defined(ECOMPASS_NO_CLONES)
+#define ECOMPASS_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define ECOMPASS_CLONES
+#endif
+
 /* Clip of the dip sine inside asin: ecompass.fit.geometric._XMAX. */
 #define XMAX (1.0 - 1e-9)
+/* Samples per block (7 columns of doubles: 14 KB). */
+#define BLOCK 256
 
 /* np.clip: NaN stays NaN (the comparisons are false). */
 static double clip(double v)
@@ -19,16 +33,45 @@ static double clip(double v)
     return v > XMAX ? XMAX : (v < -XMAX ? -XMAX : v);
 }
 
-/* c = M (m - b) for one sample; returns |c|. */
-static double field(const double *mag, const double *b, const double *m, double *x, double *c)
+/* One block of samples as columns: x = m - b, and the dip part's gravity. */
+typedef struct {
+    double x[3][BLOCK], d[3][BLOCK];
+} xblock;
+
+static void block_rows(size_t k, const double *v, const double *b, double (*out)[BLOCK])
 {
-    x[0] = mag[0] - b[0];
-    x[1] = mag[1] - b[1];
-    x[2] = mag[2] - b[2];
-    for (int a = 0; a < 3; a++) {
-        c[a] = x[0] * m[3 * a] + x[1] * m[3 * a + 1] + x[2] * m[3 * a + 2];
+    for (size_t i = 0; i < k; i++) {
+        for (int a = 0; a < 3; a++) {
+            out[a][i] = v[3 * i + (size_t)a] - b[a];
+        }
     }
-    return sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+}
+
+ECOMPASS_CLONES
+static void block_r1(size_t k, const xblock *bl, const double *m, double g, double s1, double *restrict r1)
+{
+    const double *restrict x0 = bl->x[0], *restrict x1 = bl->x[1], *restrict x2 = bl->x[2];
+    for (size_t i = 0; i < k; i++) {
+        const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];
+        const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];
+        const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];
+        const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        r1[i] = ((n - 1.0) / g) / s1;
+    }
+}
+
+ECOMPASS_CLONES
+static void block_t2(size_t k, const xblock *bl, const double *m, double *restrict t2)
+{
+    const double *restrict x0 = bl->x[0], *restrict x1 = bl->x[1], *restrict x2 = bl->x[2];
+    const double *restrict d0 = bl->d[0], *restrict d1 = bl->d[1], *restrict d2 = bl->d[2];
+    for (size_t i = 0; i < k; i++) {
+        const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];
+        const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];
+        const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];
+        const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        t2[i] = clip((d0[i] * c0 + d1[i] * c1 + d2[i] * c2) / n);
+    }
 }
 
 void ecompass_fit_residuals(size_t n1, const double *mag1, size_t n2, const double *mag2, const double *down2,
@@ -36,15 +79,18 @@ void ecompass_fit_residuals(size_t n1, const double *mag1, size_t n2, const doub
 {
     const double *b = coef, *m = coef + 3;
     const double g = coef[13], s1 = coef[14];
-    double x[3], c[3];
-    for (size_t i = 0; i < n1; i++) {
-        const double n = field(mag1 + 3 * i, b, m, x, c);
-        r1[i] = ((n - 1.0) / g) / s1;
+    static const double zero[3] = {0.0, 0.0, 0.0};
+    xblock bl;
+    for (size_t i0 = 0; i0 < n1; i0 += BLOCK) {
+        const size_t k = n1 - i0 < BLOCK ? n1 - i0 : BLOCK;
+        block_rows(k, mag1 + 3 * i0, b, bl.x);
+        block_r1(k, &bl, m, g, s1, r1 + i0);
     }
-    for (size_t i = 0; i < n2; i++) {
-        const double *d = down2 + 3 * i;
-        const double n = field(mag2 + 3 * i, b, m, x, c);
-        t2[i] = clip((d[0] * c[0] + d[1] * c[1] + d[2] * c[2]) / n);
+    for (size_t i0 = 0; i0 < n2; i0 += BLOCK) {
+        const size_t k = n2 - i0 < BLOCK ? n2 - i0 : BLOCK;
+        block_rows(k, mag2 + 3 * i0, b, bl.x);
+        block_rows(k, down2 + 3 * i0, zero, bl.d);
+        block_t2(k, &bl, m, t2 + i0);
     }
 }
 
@@ -72,97 +118,100 @@ static void nonzero_columns(size_t np, const double *jmb, columns *c)
     c->start[np] = t;
 }
 
-/* row[j] = d(gv . M x)/dp_j - (gv^T M) db/dp_j: numpy's dm @ jm - (gv @ m) @ jb, summing only
- * the non-zero terms (each column of the linear models has one or two; a full dense sum
- * would be a chain of 12 dependent additions per parameter). */
-static void chain(size_t np, const columns *cols, const double *m, const double *gv, const double *x,
-                  double *row)
+/* One block's field gradient gv (3 columns), x = m - b (3 columns) and the gain-term factor q. */
+typedef struct {
+    double gv[3][BLOCK], x[3][BLOCK], q[BLOCK];
+} block;
+
+/*
+ * The Jacobian columns of one block of k samples, col[j * stride + i]: numpy's
+ *   (dm @ jm - (gv @ m) @ jb) * scale - q dvec      (dm = gv x^T, row by row)
+ * summing only the non-zero entries of jm and jb in their order (a column of a
+ * linear model has one or two; the others are exact zeros), and, for the dip
+ * part, d(-delta)/d delta = -1 on the last column before the scaling.
+ */
+ECOMPASS_CLONES
+static void block_columns(size_t k, const block *bl, const columns *cols, const double *m, size_t np,
+                          double scale, const double *dvec, int dip, double *col, size_t stride)
 {
-    double e[12];
-    for (int a = 0; a < 3; a++) {
-        for (int k = 0; k < 3; k++) {
-            e[3 * a + k] = gv[a] * x[k];
-        }
-        e[9 + a] = -(gv[0] * m[a] + gv[1] * m[3 + a] + gv[2] * m[6 + a]);
-    }
     for (size_t j = 0; j < np; j++) {
-        double s = 0.0;
+        double *restrict o = col + j * stride;
+        for (size_t i = 0; i < k; i++) {
+            o[i] = 0.0;
+        }
         for (size_t t = cols->start[j]; t < cols->start[j + 1]; t++) {
-            s += e[cols->k[t]] * cols->v[t];
+            const int e = cols->k[t];
+            const double v = cols->v[t];
+            if (e < 9) {
+                const double *restrict ga = bl->gv[e / 3], *restrict xb = bl->x[e % 3];
+                for (size_t i = 0; i < k; i++) {
+                    o[i] += (ga[i] * xb[i]) * v;
+                }
+            } else {
+                const double m0 = m[e - 9], m1 = m[3 + e - 9], m2 = m[6 + e - 9];
+                const double *restrict g0 = bl->gv[0], *restrict g1 = bl->gv[1], *restrict g2 = bl->gv[2];
+                for (size_t i = 0; i < k; i++) {
+                    o[i] += -(g0[i] * m0 + g1[i] * m1 + g2[i] * m2) * v;
+                }
+            }
         }
-        row[j] = s;
+        if (dip && j == np - 1) {
+            for (size_t i = 0; i < k; i++) {
+                o[i] -= 1.0;
+            }
+        }
+        /* Only M's parameters change the gain (dvec is 0 elsewhere, and q may be huge). */
+        const double dj = dvec[j];
+        if (dj != 0.0) {
+            const double *restrict q = bl->q;
+            for (size_t i = 0; i < k; i++) {
+                o[i] = o[i] * scale - q[i] * dj;
+            }
+        } else {
+            for (size_t i = 0; i < k; i++) {
+                o[i] *= scale;
+            }
+        }
     }
 }
 
-/* The models whose M is linear in the parameters (ecompass.fit.geometric._linear_derivatives):
- * their dM/dp and db/dp are fixed patterns of ones, so their columns are a product or a sum of
- * two. Which one (if any) the given derivatives are is checked entry by entry. */
-enum { GENERIC, NONE, OFFSET, DIAGONAL, FULL };
-
-static int linear_layout(size_t np, const double *jmb)
+/* The magnitude part's gradient u = c / |c| (c = M x; |c| taken as 1 where it is 0) and q. */
+ECOMPASS_CLONES
+static void block_magnitude(size_t k, const double *m, double gg1, block *bl)
 {
-    static const int iu[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
-    int layout;
-    switch (np) {
-    case 2: layout = NONE; break;
-    case 5: layout = OFFSET; break;
-    case 7: layout = DIAGONAL; break;
-    case 10: layout = FULL; break;
-    default: return GENERIC;
+    const double *restrict x0 = bl->x[0], *restrict x1 = bl->x[1], *restrict x2 = bl->x[2];
+    for (size_t i = 0; i < k; i++) {
+        const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];
+        const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];
+        const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];
+        const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        const double nn = n > 0 ? n : 1.0;
+        bl->gv[0][i] = c0 / nn;
+        bl->gv[1][i] = c1 / nn;
+        bl->gv[2][i] = c2 / nn;
+        bl->q[i] = (nn - 1.0) / gg1;
     }
-    double want[12 * 10] = {0};
-    if (layout != NONE) {
-        for (size_t b = 0; b < 3; b++) {
-            want[(9 + b) * np + b] = 1.0;
-        }
-    }
-    if (layout == NONE || layout == OFFSET) {
-        const size_t col = layout == NONE ? 0 : 3;
-        want[0 * np + col] = want[4 * np + col] = want[8 * np + col] = 1.0;
-    } else if (layout == DIAGONAL) {
-        want[0 * np + 3] = want[4 * np + 4] = want[8 * np + 5] = 1.0;
-    } else {
-        for (size_t col = 0; col < 6; col++) {
-            const size_t i = (size_t)iu[col][0], j = (size_t)iu[col][1];
-            want[(3 * i + j) * np + 3 + col] = 1.0;
-            want[(3 * j + i) * np + 3 + col] = 1.0;
-        }
-    }
-    for (size_t k = 0; k < 12 * np; k++) {
-        if (jmb[k] != want[k]) {
-            return GENERIC;
-        }
-    }
-    return layout;
 }
 
-/* chain() for a linear layout, written out: numpy's _chain_linear. */
-static void chain_linear(int layout, const double *m, const double *gv, const double *x, double *row)
+/* The dip part's gradient (d - (d.u) u) / (|c| sqrt(1 - (d.u)^2)) and q = r2 / w^2. */
+ECOMPASS_CLONES
+static void block_dip(size_t k, const double *m, const double *down, const double *r2, double ww, block *bl)
 {
-    if (layout == NONE) {
-        row[0] = gv[0] * x[0] + gv[1] * x[1] + gv[2] * x[2];
-        row[1] = 0.0;
-        return;
-    }
-    for (int b = 0; b < 3; b++) {
-        row[b] = -(gv[0] * m[b] + gv[1] * m[3 + b] + gv[2] * m[6 + b]);
-    }
-    if (layout == OFFSET) {
-        row[3] = gv[0] * x[0] + gv[1] * x[1] + gv[2] * x[2];
-        row[4] = 0.0;
-    } else if (layout == DIAGONAL) {
-        row[3] = gv[0] * x[0];
-        row[4] = gv[1] * x[1];
-        row[5] = gv[2] * x[2];
-        row[6] = 0.0;
-    } else {
-        row[3] = gv[0] * x[0];
-        row[4] = gv[0] * x[1] + gv[1] * x[0];
-        row[5] = gv[0] * x[2] + gv[2] * x[0];
-        row[6] = gv[1] * x[1];
-        row[7] = gv[1] * x[2] + gv[2] * x[1];
-        row[8] = gv[2] * x[2];
-        row[9] = 0.0;
+    const double *restrict x0 = bl->x[0], *restrict x1 = bl->x[1], *restrict x2 = bl->x[2];
+    for (size_t i = 0; i < k; i++) {
+        const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];
+        const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];
+        const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];
+        const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        const double nn = n > 0 ? n : 1.0;
+        const double u0 = c0 / nn, u1 = c1 / nn, u2 = c2 / nn;
+        const double d0 = down[3 * i], d1 = down[3 * i + 1], d2 = down[3 * i + 2];
+        const double dd = clip(d0 * u0 + d1 * u1 + d2 * u2);
+        const double den = nn * sqrt(1.0 - dd * dd);
+        bl->gv[0][i] = (d0 - dd * u0) / den;
+        bl->gv[1][i] = (d1 - dd * u1) / den;
+        bl->gv[2][i] = (d2 - dd * u2) / den;
+        bl->q[i] = r2[i] / ww;
     }
 }
 
@@ -176,47 +225,21 @@ int ecompass_fit_jacobian(size_t n1, const double *mag1, size_t n2, const double
     const double g = coef[13], s1 = coef[14], w = coef[15];
     const double *dg = deriv + 12 * np, *dw = deriv + 13 * np;
     columns cols;
-    const int layout = linear_layout(np, deriv);
-    if (layout == GENERIC) {
-        nonzero_columns(np, deriv, &cols);
-    }
+    nonzero_columns(np, deriv, &cols);
     const double a1 = 1.0 / (g * s1), gg1 = g * g * s1, a2 = 1.0 / w, ww = w * w;
-    double x[3], c[3];
-    for (size_t i = 0; i < n1; i++) {
-        const double n = field(mag1 + 3 * i, b, m, x, c);
-        const double nn = n > 0 ? n : 1.0;
-        const double u[3] = {c[0] / nn, c[1] / nn, c[2] / nn};
-        double *row = jac + i * np;
-        if (layout == GENERIC) {
-            chain(np, &cols, m, u, x, row);
-        } else {
-            chain_linear(layout, m, u, x, row);
-        }
-        const double q = (nn - 1.0) / gg1;
-        for (size_t j = 0; j < np; j++) {
-            /* Only M's parameters change the gain (dg is 0 elsewhere, and q may be huge). */
-            row[j] = dg[j] != 0.0 ? row[j] * a1 - q * dg[j] : row[j] * a1;
-        }
+    const size_t rows = n1 + n2;
+    block bl;
+    for (size_t i0 = 0; i0 < n1; i0 += BLOCK) {
+        const size_t k = n1 - i0 < BLOCK ? n1 - i0 : BLOCK;
+        block_rows(k, mag1 + 3 * i0, b, bl.x);
+        block_magnitude(k, m, gg1, &bl);
+        block_columns(k, &bl, &cols, m, np, a1, dg, 0, jac + i0, rows);
     }
-    for (size_t i = 0; i < n2; i++) {
-        const double *d = down2 + 3 * i;
-        const double n = field(mag2 + 3 * i, b, m, x, c);
-        const double nn = n > 0 ? n : 1.0;
-        const double u[3] = {c[0] / nn, c[1] / nn, c[2] / nn};
-        const double dd = clip(d[0] * u[0] + d[1] * u[1] + d[2] * u[2]);
-        const double den = nn * sqrt(1.0 - dd * dd);
-        const double gv[3] = {(d[0] - dd * u[0]) / den, (d[1] - dd * u[1]) / den, (d[2] - dd * u[2]) / den};
-        double *row = jac + (n1 + i) * np;
-        if (layout == GENERIC) {
-            chain(np, &cols, m, gv, x, row);
-        } else {
-            chain_linear(layout, m, gv, x, row);
-        }
-        row[np - 1] -= 1.0; /* d(-delta)/d delta */
-        const double q = r2[i] / ww;
-        for (size_t j = 0; j < np; j++) {
-            row[j] = dw[j] != 0.0 ? row[j] * a2 - q * dw[j] : row[j] * a2;
-        }
+    for (size_t i0 = 0; i0 < n2; i0 += BLOCK) {
+        const size_t k = n2 - i0 < BLOCK ? n2 - i0 : BLOCK;
+        block_rows(k, mag2 + 3 * i0, b, bl.x);
+        block_dip(k, m, down2 + 3 * i0, r2 + i0, ww, &bl);
+        block_columns(k, &bl, &cols, m, np, a2, dw, 1, jac + n1 + i0, rows);
     }
     return 0;
 }

@@ -8,7 +8,7 @@
  * 1/Gauss), n = |c|:
  *   r1 = ((n - 1) / g) / s1                               (all n1 rows)
  *   r2 = (asin(clip(d . c / n)) - delta) / w              (n2 rows, d unit gravity)
- * with the clip at +/-(1 - 1e-9). The Jacobian rows follow
+ * with the clip at +/-(1 - 1e-9). The Jacobian follows
  * ecompass.fit.geometric._scaled_rows: dM/dp and db/dp are given as dense
  * (9, P) and (3, P) row-major matrices (only their non-zero entries are
  * used), dg/dp and dw/dp as P-vectors; the last parameter is delta.
@@ -37,7 +37,8 @@ extern "C" {
 void ecompass_fit_residuals(size_t n1, const double *mag1, size_t n2, const double *mag2, const double *down2,
                             const double *coef, double *r1, double *t2);
 
-/* The Jacobian of (r1 / s1, r2 / w), (n1 + n2) x np row-major, into jac.
+/* The Jacobian of (r1 / s1, r2 / w), (n1 + n2) x np, into jac column by column
+ * (column-major: parameter j of row i at jac[j * (n1 + n2) + i]).
  * deriv: dM/dp (9 x np), db/dp (3 x np), dg/dp (np), dw/dp (np), row-major.
  * r2: the unscaled dip residuals asin(t2) - delta (n2).
  * Returns 0, or -1 when np is 0 or above ECOMPASS_FIT_MAX_PARAMS (nothing written). */

@@ -49,22 +49,31 @@ def apply_calibration(mag: np.ndarray, offset: np.ndarray, matrix: np.ndarray,
         del bounds[-2]
     tmp = np.empty((min(n, CHUNK + 1), 3))
     b = np.ascontiguousarray(b)
+    sub = _subtract_rows(mag, b, tmp)
     for i, j in zip(bounds[:-1], bounds[1:]):
         t = tmp[:j - i]
-        _minus_offset(mag[i:j], b, t)
+        if sub is None:
+            np.subtract(mag[i:j], b, out=t)
+        else:
+            sub(i, j)
         np.matmul(t, mt, out=out[i:j])
     return out
 
 
-def _minus_offset(mag: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """``out[...] = mag - b`` for (k, 3) rows, by the compiled kernel where built (numpy's
-    broadcast over rows of 3 takes longer than the 3 x 3 product itself)."""
+def _subtract_rows(mag: np.ndarray, b: np.ndarray, tmp: np.ndarray):
+    """``f(i, j)``: ``tmp[:j - i] = mag[i:j] - b`` by the compiled kernel, or None where it is not
+    built or ``mag``'s rows are not of 3 contiguous doubles (then numpy's subtraction runs: the same
+    bits; the kernel because numpy's broadcast over rows of 3 takes longer than the 3 x 3 product).
+    Addresses are taken once per call, not per block (the per-call cost matters at 10^4 rows)."""
     from . import compiled
 
     lib = compiled.columns()
-    if lib is None or mag.strides[1] != 8 or mag.strides[0] % 8 or not out.flags.c_contiguous:
-        np.subtract(mag, b, out=out)
-        return
-    if len(mag):
-        lib.ecompass_subtract_rows(len(mag), compiled.address(mag), mag.strides[0] // 8, compiled.address(b),
-                                   compiled.address(out))
+    if lib is None or mag.strides[1] != 8 or mag.strides[0] % 8 or not tmp.flags.c_contiguous:
+        return None
+    fn = lib.ecompass_subtract_rows
+    base, step = compiled.address(mag), mag.strides[0]
+    stride, pb, pt = step // 8, compiled.address(b), compiled.address(tmp)
+
+    def sub(i, j):
+        fn(j - i, base + i * step, stride, pb, pt)
+    return sub

@@ -20,12 +20,19 @@ every case.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 EPS = np.finfo(float).eps
 #: Smallest eigenvalue ratio of the scaled normal matrix (its condition number is
 #: the square of the Jacobian's) for which the normal equations are trusted.
 MIN_EIG_RATIO = 1e-13
+
+
+def _norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a vector, as it computes it (``sqrt(v . v)``), without its dispatch."""
+    return math.sqrt(v.dot(v))
 
 
 def _huber(f: np.ndarray, f_scale: float, cost_only: bool = False):
@@ -108,11 +115,11 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
     # The column norms of the Jacobian (scipy's x_scale="jac") are the root of J^T J's diagonal.
     scale_inv = np.sqrt(np.diag(jtj)).copy()
     scale_inv[scale_inv == 0] = 1
-    delta = np.linalg.norm(x * scale_inv)
+    delta = _norm(x * scale_inv)
     if delta == 0:
         delta = 1.0
     while True:
-        if np.linalg.norm(g, ord=np.inf) < gtol:
+        if np.abs(g).max() < gtol:
             return x, 1
         if nfev >= max_nfev:
             return None
@@ -123,7 +130,7 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
         if not (w[0] > MIN_EIG_RATIO * w[-1] > 0):
             return None
         step_h = -np.linalg.solve(a, g_h)
-        step_h_norm = np.linalg.norm(step_h)
+        step_h_norm = _norm(step_h)
         if not step_h_norm <= delta:
             return None          # scipy would solve the trust-region problem here
         step = d * step_h
@@ -148,9 +155,9 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
             delta = 0.25 * step_h_norm
         elif ratio > 0.75 and step_h_norm > 0.95 * delta:
             delta *= 2.0
-        step_norm = np.linalg.norm(step)
+        step_norm = _norm(step)
         ftol_ok = actual < ftol * cost and ratio > 0.25
-        xtol_ok = step_norm < xtol * (xtol + np.linalg.norm(x))
+        xtol_ok = step_norm < xtol * (xtol + _norm(x))
         x, f, cost = x_new, f_new, cost_new
         if ftol_ok or xtol_ok:
             return x, (4 if ftol_ok and xtol_ok else 2 if ftol_ok else 3)

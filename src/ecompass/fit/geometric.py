@@ -242,10 +242,14 @@ def residual_parts(p, spec: Spec, prob: Problem):
     b, m, mu = unpack(p, spec)
     if rows_kernel.available():
         n = len(prob.mag)
-        dip = np.flatnonzero(prob.use_dip)
-        r = rows_kernel.Rows(prob.mag, prob.mag[dip], prob.down[dip]).residuals(b, m, p[-1], gain(m))
+        dip = np.asarray(prob.use_dip, bool)
+        if dip.all():
+            r = rows_kernel.Rows(prob.mag, prob.mag, prob.down).residuals(b, m, p[-1], gain(m))
+            return r[:n], r[n:]
+        rows = np.flatnonzero(dip)
+        r = rows_kernel.Rows(prob.mag, prob.mag[rows], prob.down[rows]).residuals(b, m, p[-1], gain(m))
         r2 = np.full(n, np.nan)
-        r2[dip] = r[n:]
+        r2[rows] = r[n:]
         return r[:n], r2
     c = (prob.mag - b) @ m.T
     n = np.sqrt(np.einsum("ij,ij->i", c, c))
@@ -452,8 +456,8 @@ class _Rows:
 
     def __init__(self, prob: Problem, rows1, rows2):
         self.mag1, self.mag2 = prob.mag[rows1], prob.mag[rows2]
-        self.down1, self.down2 = prob.down[rows1], prob.down[rows2]
-        self.last = None          # (parameters, _Eval) of the last evaluation (numpy path)
+        self.down2 = prob.down[rows2]
+        self.last = None          # (parameters, what the last evaluation computed)
         self.kernel = rows_kernel.Rows(self.mag1, self.mag2, self.down2) if rows_kernel.available() else None
 
     def evaluate(self, p, spec: Spec) -> "_Eval":
@@ -506,6 +510,11 @@ _LINEAR = ("none", "offset", "diagonal", "full")
 
 
 def _linear_derivatives(spec: Spec):
+    """``(db/dp, dM/dp, dmu/dp)`` of a linear model: constants, made once per model (read-only)."""
+    return _LINEAR_DERIVS[spec.model]
+
+
+def _make_linear_derivatives(spec: Spec):
     k = {"none": 0, "offset": 3, "diagonal": 3, "full": 3}[spec.model]
     n = spec.n_params + 1
     jb = np.zeros((3, n))
@@ -522,7 +531,12 @@ def _linear_derivatives(spec: Spec):
             jm[3 * j + i, 3 + col] = 1.0
     jmu = np.zeros(n)
     jmu[-1] = 1.0
+    for a in (jb, jm, jmu):
+        a.flags.writeable = False
     return jb, jm, jmu
+
+
+_LINEAR_DERIVS = {name: _make_linear_derivatives(Spec(name)) for name in _LINEAR}
 
 
 def _chain_linear(spec: Spec, gv, x, m, out) -> None:
@@ -548,20 +562,29 @@ def _derivatives(p, spec: Spec):
 
 
 def _scaled_rows_kernel(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool):
-    """:func:`_scaled_rows` by the compiled kernel (:mod:`ecompass.fit.rows_kernel`)."""
-    b, m, _ = unpack(p, spec)
-    g = gain(m)
-    w = float(np.sqrt(sa * sa + (s1 * g) ** 2))        # dip_scale(m, s1, sa)
-    r = sub.kernel.residuals(b, m, p[-1], g, s1)
-    n1 = len(sub.mag1)
-    r2 = r[n1:].copy()
-    r[n1:] /= w
+    """:func:`_scaled_rows` by the compiled kernel (:mod:`ecompass.fit.rows_kernel`).
+
+    The solver asks for the Jacobian at the point it has just evaluated, so that
+    evaluation's residuals are kept (``sub.last``) and not computed again.
+    """
+    key = (np.asarray(p, float).tobytes(), s1, sa)
+    if sub.last is not None and sub.last[0] == key:
+        b, m, g, w, r, r2 = sub.last[1]
+    else:
+        b, m, _ = unpack(p, spec)
+        g = gain(m)
+        w = float(np.sqrt(sa * sa + (s1 * g) ** 2))        # dip_scale(m, s1, sa)
+        r = sub.kernel.residuals(b, m, p[-1], g, s1)
+        n1 = len(sub.mag1)
+        r2 = r[n1:].copy()
+        r[n1:] /= w
+        sub.last = (key, (b, m, g, w, r, r2))
     if not want_jac:
-        return r
+        return r.copy()
     jb, jm, _ = _derivatives(p, spec)
     dg = (g / 3.0) * (np.linalg.inv(m).T.ravel() @ jm)      # d det^(1/3) = g/3 tr(M^-1 dM)
     dw = (s1 * s1 * g / w) * dg
-    return r, sub.kernel.jacobian(b, m, p[-1], g, s1, w, r2, jb, jm, dg, dw)
+    return r.copy(), sub.kernel.jacobian(b, m, p[-1], g, s1, w, r2, jb, jm, dg, dw)
 
 
 def _scaled_rows(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool = False):
@@ -635,17 +658,17 @@ def noise_scales(p, spec: Spec, prob: Problem, rows1=None, rows2=None, robust: b
     Robust (median absolute deviation) or RMS over the given rows.
     """
     r1, r2 = residual_parts(p, spec, prob)
-    rows1 = np.arange(len(r1)) if rows1 is None else rows1
-    rows2 = np.flatnonzero(prob.use_dip) if rows2 is None else rows2
+    a1 = r1 if rows1 is None else r1[rows1]
+    a2 = r2[prob.use_dip] if rows2 is None else r2[rows2]
     if robust:
-        s1 = mad_sigma(r1[rows1])
-        s2 = mad_sigma(r2[rows2]) if len(rows2) else 0.0
+        s1 = mad_sigma(a1)
+        s2 = mad_sigma(a2) if len(a2) else 0.0
     else:
-        s1 = float(np.sqrt(np.mean(r1[rows1] ** 2))) if len(rows1) else 0.0
-        s2 = float(np.sqrt(np.mean(r2[rows2] ** 2))) if len(rows2) else 0.0
+        s1 = float(np.sqrt(np.mean(a1 ** 2))) if len(a1) else 0.0
+        s2 = float(np.sqrt(np.mean(a2 ** 2))) if len(a2) else 0.0
     s1 = max(s1, _MIN_SIGMA * 0.1)
     _, m, _ = unpack(p, spec)
-    if not len(rows2):
+    if not len(a2):
         return s1, 1.0, 1.0
     s2 = max(s2, _MIN_SIGMA)
     field_part = s1 * gain(m)

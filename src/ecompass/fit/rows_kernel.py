@@ -1,11 +1,13 @@
 """The geometric fit's residuals and Jacobian from the compiled kernel (``c/host/fit_rows.c``).
 
 :mod:`ecompass.fit.geometric` builds both from about forty numpy passes
-over the few thousand thinned samples of a fit; the kernel makes one pass
-per sample (the ``asin`` of the dip residual stays with numpy's vectorised
-``arcsin``). It sums each 3-term dot product left to right, where BLAS and
-``einsum`` may sum in another order, so the two paths agree to rounding
-(about 1e-15 relative), not bit for bit; the solver's tolerances are 1e-8.
+over the few thousand thinned samples of a fit; the kernel goes through the
+samples in cache-sized blocks, with loops the compiler vectorises (the
+``asin`` of the dip residual stays with numpy's vectorised ``arcsin``), and
+writes the Jacobian column by column. It sums each 3-term dot product left
+to right, where BLAS and ``einsum`` may sum in another order, so the two
+paths agree to rounding (about 1e-15 relative), not bit for bit; the
+solver's tolerances are 1e-8.
 Without the compiled kernels (no C compiler, ``ECOMPASS_NO_COMPILED=1``, or
 a build of older sources) :func:`available` is False and the numpy code runs.
 """
@@ -61,7 +63,7 @@ class Rows:
         return r
 
     def jacobian(self, b, m, delta: float, g: float, s1: float, w: float, r2, jb, jm, dg, dw) -> np.ndarray:
-        """Jacobian of ``r1 / s1`` and ``r2 / w``, shape (N1 + N2, P), the last parameter ``delta``.
+        """Jacobian of ``r1 / s1`` and ``r2 / w``, shape (N1 + N2, P) (Fortran order), the last parameter ``delta``.
 
         ``w`` the divisor of ``r2`` (radians); ``r2`` the unscaled dip residuals (radians, N2); ``jb`` = db/dp (3, P), ``jm`` = dM/dp
         (9, P, row-major entries of ``M``), ``dg`` = dg/dp and ``dw`` = dw/dp (P,).
@@ -71,13 +73,13 @@ class Rows:
         d = np.concatenate([np.ravel(jm), np.ravel(jb), dg, dw]).astype(np.float64, copy=False)
         r2 = np.ascontiguousarray(r2, dtype=np.float64)
         n1 = len(self.mag1)
-        jac = np.empty((n1 + len(self.mag2), npar))
+        cols = np.empty((npar, n1 + len(self.mag2)))       # the kernel writes column by column
         status = compiled.kernel("ecompass_fit_jacobian")(n1, *self._a, compiled.address(coef), npar,
                                                           compiled.address(d), compiled.address(r2),
-                                                          compiled.address(jac))
+                                                          compiled.address(cols))
         if status != 0:
             raise ValueError(f"ecompass_fit_jacobian: {npar} parameters, at most {MAX_PARAMS}")
-        return jac
+        return cols.T
 
 
 def _coef(b, m, delta, g, s1, w) -> np.ndarray:
