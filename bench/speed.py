@@ -324,7 +324,7 @@ def bench_fit(sizes, repeat):
         r = 1 if n >= 1_000_000 else repeat
         # The fit runs on one thread (one BLAS thread): its CPU time is what it costs on an idle core.
         t, cpu = best_cpu(lambda: fit_calibration(down, raw), r)
-        pts.append((n, t))
+        pts.append((n, t, cpu))
         ref, ratio = "", ""
         if n == 1_000_000:
             try:
@@ -334,14 +334,18 @@ def bench_fit(sizes, repeat):
             except ImportError:
                 ref, ratio = "magcc not installed", "—"
         elif n == 10_000:
-            ref, ratio = "a live refit needs 0.1 s", f"{t / 0.1:.2f}× (target ≤ 1)"
+            ref, ratio = "a live refit needs 0.1 s", f"{t / 0.1:.2f}× in wall time, {cpu / 0.1:.2f}× in CPU time (target ≤ 1)"
         rows.append((f"default `auto` fit, N={n:.0e}", f"{t:.3f} s (CPU {cpu:.3f} s)", ref, ratio))
     if len(pts) >= 2:
+        # Of the wall and of the CPU time: on a shared machine the CPU time's slope is the steadier.
         x = np.log10([p[0] for p in pts])
-        y = np.log10([p[1] for p in pts])
-        slope = float(np.polyfit(x, y, 1)[0])
-        tail = float((y[-1] - y[-2]) / (x[-1] - x[-2]))
-        rows.append(("fit growth with N (log-log slope)", f"{slope:.2f} overall, {tail:.2f} over the last decade",
+        slopes = []
+        for k in (1, 2):
+            y = np.log10([p[k] for p in pts])
+            slopes.append((float(np.polyfit(x, y, 1)[0]), float((y[-1] - y[-2]) / (x[-1] - x[-2]))))
+        (sw, tw), (sc, tc) = slopes
+        rows.append(("fit growth with N (log-log slope)",
+                     f"wall {sw:.2f} overall, {tw:.2f} over the last decade; CPU {sc:.2f}, {tc:.2f}",
                      "1.00 = linear", "streaming algebraic stage only grows with N"))
     return rows
 
