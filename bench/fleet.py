@@ -200,7 +200,7 @@ def main(argv=None) -> int:
 
     per = {k: float(np.mean(v)) for k, v in serial["parts"].items()}
     total = sum(per.values())
-    print("\nper-log cost (serial, mean):")
+    print("\nper-log cost (serial, mean wall time of each stage, the rows' read_s, calibrate_s, report_s):")
     for k, v in per.items():
         print(f"  {k:9s} {v:.3f} s ({100 * v / total:.0f} %)")
     res = runs["engine's worker settings"]["res"]
@@ -209,6 +209,10 @@ def main(argv=None) -> int:
     for k in (10 ** 4, 10 ** 6):
         print(f"  {k:>9,d} logs: {k / per_worker_hour:,.1f} worker-hours "
               f"({k / per_worker_hour / 2:,.1f} h on these 2 workers)")
+    r = runs["engine's worker settings"]
+    cpu_bound = 3600.0 * r["res"].processed / (r["worker_cpu"] + r["client_cpu"])
+    print(f"  CPU-bound (a worker with a core of its own, from the engine's CPU per log): {cpu_bound:.0f} logs per "
+          f"worker-hour; 10^6 logs: {1e6 / cpu_bound:,.1f} worker-hours")
     return 0
 
 
