@@ -180,6 +180,16 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
         msgs.append("fusion: the data have a gyro, but the vqf package is not installed, so the heading is per "
                     "sample; pip install 'ecompass[fusion]' to fuse the gyro (--fusion vqf refuses without it)")
     if fusion != "off" and raw_gyro is not None and not no_vqf:
+        from .recording import time_step_back
+
+        back = time_step_back(norm.t)
+        if back is not None:
+            # The filter integrates the gyro from one row to the next: rows out of time order turn it wrongly.
+            src = getattr(rec, "source", "the data")
+            raise UserError(f"{src}: time goes back at data row {back + 1} ({norm.t[back - 1]:.4f} s, then "
+                            f"{norm.t[back]:.4f} s): the gyro fusion needs the rows in time order; sort the file by "
+                            "time, split it where two recordings were joined, or give --fusion off for the "
+                            "per-sample heading")
         amap = gyro_axes or norm.conventions.accel_axes
         pg = parse_axes(amap, "--gyro-axes")
         units = gyro_units or rec.conventions.get("gyro_units") or "auto"

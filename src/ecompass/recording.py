@@ -119,3 +119,19 @@ class Recording:
                          None if self.gyro is None else self.gyro[idx],
                          self.source, self.format, dict(self.conventions), dict(self.info),
                          self.has_time, self.imu)
+
+
+def time_step_back(t: np.ndarray) -> int | None:
+    """Index of the first sample whose time is earlier than the one before it (NaN times skipped), or None.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample times, seconds.
+    """
+    t = np.asarray(t, float)
+    idx = np.flatnonzero(np.isfinite(t))
+    if idx.size < 2:
+        return None
+    back = np.flatnonzero(np.diff(t[idx]) < 0)
+    return int(idx[back[0] + 1]) if back.size else None
