@@ -136,6 +136,37 @@ def test_given_gyro_units_that_disagree_with_the_data_are_refused():
     _, info = resolve_gyro(norm.t, norm.down, norm.mag, g, units="rad/s")
     assert info.units == "rad/s"
 
+
+def test_a_gyro_that_does_not_measure_the_motion_is_refused(tmp_path, capsys):
+    # Before, a gyro of zeros was "assumed rad/s (the data turn too little)" and one of noise "detected
+    # rad/s ... check the gyro scale", and both were fused with exit 0 (every sample flagged disturbed).
+    from ecompass.cli import main
+    from ecompass.gyro_conventions import resolve_gyro
+    from ecompass.errors import UserError
+
+    base, _, _ = _broad("01_undisturbed_slow_rotation_A")
+    norm, _ = pipeline.load_normalised(base + ".csv")
+    g = np.loadtxt(base + "_gyr.csv", delimiter=",", skiprows=1)[:, 1:]     # rad/s
+    with pytest.raises(UserError, match="^b.csv: the gyro reads zero while the accelerometer and magnetometer turn"):
+        resolve_gyro(norm.t, norm.down, norm.mag, np.zeros_like(g), source="b.csv")
+    noise = np.random.default_rng(0).normal(0.0, 0.5, g.shape)
+    with pytest.raises(UserError, match="fits neither rad/s nor deg/s"):
+        resolve_gyro(norm.t, norm.down, norm.mag, noise)
+    # Raw counts (16.4 LSB per deg/s) are 940x rad/s: no unit either.
+    with pytest.raises(UserError, match="fits neither rad/s nor deg/s"):
+        resolve_gyro(norm.t, norm.down, norm.mag, np.degrees(g) * 16.4)
+    # End to end: one line naming the file, nothing written; --fusion off still gives the per-sample heading.
+    rows = slice(None, None, 16)
+    data = np.loadtxt(base + ".csv", delimiter=",", skiprows=1)[rows]
+    src = tmp_path / "zero_gyro.csv"
+    np.savetxt(src, np.column_stack([data[:, :7], np.zeros((len(data), 3))]), delimiter=",",
+               header="t,ax,ay,az,mx,my,mz,gx,gy,gz", comments="", fmt="%.7g")
+    out = tmp_path / "h.csv"
+    assert main(["heading", str(src), "-o", str(out)]) == 2
+    err = [x for x in capsys.readouterr().err.splitlines() if "error" in x]
+    assert len(err) == 1 and str(src) in err[0] and "--fusion off" in err[0] and not out.exists()
+    assert main(["heading", str(src), "--fusion", "off", "-o", str(out)]) == 0
+
 def test_no_gyro_says_share_not_quasi_static():
     rng = np.random.default_rng(0)
     from ecompass.normalise import normalise

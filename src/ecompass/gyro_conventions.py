@@ -137,12 +137,15 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
     -------
     theta, gint : numpy.ndarray, shape (M, 3)
         Radians, and file units times seconds.
+    turning : int
+        Windows whose static rotation is in range, whatever the gyro reads (M counts those where the
+        gyro integrates to more than zero).
     """
     t = np.asarray(t, float)
     n = len(t)
     ts = float(np.median(np.diff(t))) if n > 1 else 0.0
     if n < 3 or not ts > 0:
-        return np.zeros((0, 3)), np.zeros((0, 3))
+        return np.zeros((0, 3)), np.zeros((0, 3)), 0
     lag = max(1, int(round(window_s / ts)))
     a = np.arange(0, n - lag, max(1, lag // 2))
     b = a + lag
@@ -159,8 +162,9 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
     cum = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(t)[:, None], axis=0)])
     gint = cum[b] - cum[a]
     turn = np.degrees(np.linalg.norm(theta, axis=1))
-    keep = (turn > MIN_TURN_DEG) & (turn < MAX_TURN_DEG) & (np.linalg.norm(gint, axis=1) > 0)
-    return theta[keep], gint[keep]
+    turning = (turn > MIN_TURN_DEG) & (turn < MAX_TURN_DEG)
+    keep = turning & (np.linalg.norm(gint, axis=1) > 0)
+    return theta[keep], gint[keep], int(np.count_nonzero(turning))
 
 
 def _signed_perms():
@@ -180,8 +184,16 @@ def axes_string(p: np.ndarray) -> str:
     return ",".join(out)
 
 
+def _refusal(source: str | None, text: str):
+    """A :class:`ecompass.errors.UserError` naming the data file first."""
+    from .errors import UserError
+
+    return UserError(f"{source}: {text}" if source else text)
+
+
 def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str = "x,y,z",
-                 offset: str | float | None = "auto") -> tuple[np.ndarray, GyroConventions]:
+                 offset: str | float | None = "auto", source: str | None = None
+                 ) -> tuple[np.ndarray, GyroConventions]:
     """Units, axes check and time offset of a body-axis gyro; returns it in rad/s.
 
     Parameters
@@ -201,27 +213,41 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
     offset : "auto", "off" or float
         Gyro time offset in seconds (positive: the gyro lags), ``auto`` to
         estimate and apply when significant, ``off`` to leave the gyro as it is.
+    source : str, optional
+        The data file, named first in a refusal.
 
     Returns
     -------
     gyro_rad_s : numpy.ndarray, shape (N, 3)
     conventions : GyroConventions
     """
-    from .errors import UserError
 
     gyro = np.asarray(gyro, float)
     static = _StaticOrientation(down, mag)        # |m| and its median once, for both searches
-    theta, gint = static_rotations(t, down, mag, gyro, static=static)
+    theta, gint, turning = static_rotations(t, down, mag, gyro, static=static)
     m = len(theta)
     info = GyroConventions(units="rad/s", windows=m)
     enough = m >= MIN_WINDOWS
     if enough:
         s = float(np.median(np.linalg.norm(theta, axis=1) / np.linalg.norm(gint, axis=1)))
         info.scale_observed = s
+    elif turning >= MIN_WINDOWS:
+        # The accelerometer and magnetometer turn, the gyro reads nothing: it is not this motion's gyro.
+        raise _refusal(source, f"the gyro reads zero while the accelerometer and magnetometer turn by "
+                        f"{MIN_TURN_DEG:.0f}-{MAX_TURN_DEG:.0f} deg in {turning} windows of {WINDOW_S} s: the gyro "
+                        "columns do not measure this motion (a logger writing zeros, another sensor's); check "
+                        "them, or give --fusion off for the per-sample heading")
     if units in (None, "auto"):
         if enough:
             best = min(UNITS, key=lambda u: abs(np.log(info.scale_observed / UNITS[u])))
             info.units = best
+            if abs(np.log(info.scale_observed / UNITS[best])) > np.log(3.0):
+                # As for given units: a factor of 3 from both is no unit, and fusing it turns the heading wrongly.
+                raise _refusal(source, f"the gyro fits neither rad/s nor deg/s: its integrated rate has to be scaled by "
+                                f"{info.scale_observed:.4g} to match the accelerometer/magnetometer rotation over "
+                                f"{m} windows (rad/s needs 1, deg/s {UNITS['deg/s']:.4g}): the gyro columns or "
+                                "their scale are wrong (raw counts? another sensor's?); check them, or give "
+                                "--fusion off for the per-sample heading")
             far = abs(np.log(info.scale_observed / UNITS[best])) > np.log(1.5)
             info.messages.append(
                 f"gyro-units: detected {best} (the integrated rate times {info.scale_observed:.4g} matches the "
@@ -236,13 +262,13 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
                                  "magnetometer; override with --gyro-units rad/s|deg/s")
     else:
         if units not in UNITS:
-            raise UserError(f"--gyro-units {units!r}: use rad/s or deg/s")
+            raise _refusal(source, f"--gyro-units {units!r}: use rad/s or deg/s")
         info.units = units
         if enough and abs(np.log(info.scale_observed / UNITS[units])) > np.log(3.0):
             other = min(UNITS, key=lambda u: abs(np.log(info.scale_observed / UNITS[u])))
             # A factor of 3 or more is never noise over MIN_WINDOWS windows; fusing it would turn the
             # heading with a wrong rate, so the disagreement is refused, not flagged.
-            raise UserError(f"--gyro-units {units} disagrees with the data: the integrated rate has to be scaled "
+            raise _refusal(source, f"--gyro-units {units} disagrees with the data: the integrated rate has to be scaled "
                             f"by {info.scale_observed:.4g} to match the accelerometer/magnetometer rotation over "
                             f"{m} windows, which fits {other}; give --gyro-units {other} (or leave it out to detect)")
     k = UNITS[info.units]
@@ -261,7 +287,7 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
             suggest = axes_string(p @ parse_axes(axes_map))
             why = ("a reflection: the gyro's frame has the other handedness" if not info.handedness_ok
                    else "a rotation of the axes")
-            raise UserError(f"--gyro-axes {axes_map}: the gyro disagrees with the accelerometer and magnetometer: "
+            raise _refusal(source, f"--gyro-axes {axes_map}: the gyro disagrees with the accelerometer and magnetometer: "
                             f"their rotation matches the gyro mapped by {info.axes_found} ({why}, "
                             f"over {m} windows); pass --gyro-axes {suggest}")
         info.messages.append(f"gyro-axes: {axes_map} (checked: the gyro turns as the accelerometer and "

@@ -194,7 +194,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
         pg = parse_axes(amap, "--gyro-axes")
         units = gyro_units or rec.conventions.get("gyro_units") or "auto"
         g_body, ginfo = resolve_gyro(norm.t, norm.down, mag, np.asarray(raw_gyro, float) @ pg.T,
-                                     units=units, axes_map=amap, offset=gyro_offset)
+                                     units=units, axes_map=amap, offset=gyro_offset,
+                                     source=getattr(rec, "source", None))
         msgs += ginfo.messages
         imu = imu_body(rec, norm)
         if imu is not None:
