@@ -166,3 +166,48 @@ def test_reading_tables_starts_no_arrow_thread_pool(tmp_path):
     assert r.returncode == 0, r.stderr
     before, after = map(int, r.stdout.split())
     assert after - before <= 1, f"{after - before} threads started by the readers"
+
+
+def _units_file(tmp_path, name, acc_head, mag_head, acc_k, mag_k):
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(200, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    m = rng.normal(size=(200, 3))
+    m *= 0.45 / np.linalg.norm(m, axis=1, keepdims=True)
+    rows = "\n".join(",".join(f"{x:.6f}" for x in [i * 0.01, *(d[i] * acc_k), *(m[i] * mag_k)]) for i in range(200))
+    head = "t," + ",".join(f"a{c} {acc_head}" for c in "xyz") + "," + ",".join(f"m{c} {mag_head}" for c in "xyz")
+    return write(tmp_path, name, head + "\n" + rows + "\n")
+
+
+def test_units_stated_in_the_header_are_used_and_said(tmp_path):
+    from ecompass.normalise import normalise
+
+    rec = io.read(_units_file(tmp_path, "u.csv", "[m/s^2]", "[uT]", 9.80665, 100.0))
+    assert rec.conventions["mag_units"] == "ut" and rec.conventions["accel_units"] == "m/s2"
+    norm = normalise(rec)
+    assert norm.conventions.mag_units == "ut" and norm.conventions.accel_units == "m/s2"
+    assert np.allclose(np.linalg.norm(norm.mag, axis=1), 0.45, rtol=1e-5)
+    assert any(m.startswith("mag-units: ut, as the header ('mx [uT]') states") for m in norm.messages)
+    # mG and uT give the same magnitudes for the Earth's field: the header settles which.
+    norm = normalise(io.read(_units_file(tmp_path, "mg.csv", "[g]", "[mG]", 1.0, 1000.0)))
+    assert norm.conventions.mag_units == "mgauss"
+
+
+@pytest.mark.parametrize("acc_head,mag_head,acc_k,mag_k,says", [
+    ("[g]", "[G]", 1.0, 100.0, "states the magnetometer in gauss, but the data read as ut"),
+    ("[g]", "[uT]", 1.0, 1.0, "states the magnetometer in ut, but the data read as gauss"),
+    ("[m/s^2]", "[G]", 1.0, 1.0, "states the accelerometer in m/s2, but the data read as g"),
+    ("[g]", "[G]", 9.80665, 1.0, "states the accelerometer in g, but the data read as m/s2"),
+])
+def test_units_stated_in_the_header_that_the_numbers_contradict_are_refused(tmp_path, capsys, acc_head, mag_head,
+                                                                           acc_k, mag_k, says):
+    from ecompass.cli import main
+
+    p = _units_file(tmp_path, "bad.csv", acc_head, mag_head, acc_k, mag_k)
+    assert main(["heading", p, "-o", str(tmp_path / "h.csv")]) == 2
+    err = [x for x in capsys.readouterr().err.splitlines() if "error" in x]
+    assert len(err) == 1 and p in err[0] and says in err[0] and "fix the header's unit" in err[0]
+    # The user's option settles it.
+    fix = ["--mag-units", says.split("read as ")[1]] if "magnetometer" in says else \
+        ["--accel-units", says.split("read as ")[1]]
+    assert main(["heading", p, *fix, "-o", str(tmp_path / "h2.csv")]) == 0

@@ -73,6 +73,33 @@ def normalise(rec: Recording, *args, **kwargs) -> Normalised:
         raise
 
 
+#: A magnitude this far from the Earth's in the units a header states (hard iron and a magnet beside the
+#: sensor reach about 3x) is in other units: Gauss after conversion, and g.
+STATED_FIELD_G = (0.07, 2.0)
+STATED_ACCEL_G = (0.3, 3.0)
+
+
+def _stated_units_agree(rec: Recording, key: str, stated: str, v: np.ndarray) -> None:
+    """Refuse units a file's header states when the data's magnitude says another unit (the user's two
+    statements disagree: the header and the numbers)."""
+    n = np.linalg.norm(v, axis=1)
+    n = n[np.isfinite(n) & (n > 0)]
+    if n.size < 10:
+        return
+    med = float(median(n, overwrite=True))
+    if key == "mag_units":
+        value, (lo, hi), det = med * TO_GAUSS[MagUnits(stated)], STATED_FIELD_G, detect_mag_units(v)
+        what, option = "magnetometer", "--mag-units"
+    else:
+        value = med / (STANDARD_GRAVITY if stated == AccelUnits.MPS2.value else 1.0)
+        (lo, hi), det, what, option = STATED_ACCEL_G, detect_accel_units(v), "accelerometer", "--accel-units"
+    if lo <= value <= hi or det.value == stated:
+        return
+    raise UserError(f"{rec.source}: {rec.conventions[key + '_from']} states the {what} in {stated}, but the data "
+                    f"read as {det.value} ({det.reason}): the header and the numbers disagree; fix the header's "
+                    f"unit, or give {option} {det.value} if the numbers are right")
+
+
 def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: str | None = None,
               accel_units: str | None = None, accel_axes: str | None = None,
               mag_axes: str | None = None, frame: str | None = None,
@@ -147,6 +174,9 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     gyro = None if rec.gyro is None else to_body_axes(rec.gyro, pa)
 
     au = pick("accel_units", accel_units)
+    if accel_units is None and "accel_units_from" in fmt:
+        _stated_units_agree(rec, "accel_units", au, accel)
+        msgs.append(f"accel-units: {au}, as {fmt['accel_units_from']} states; override with --accel-units")
     if au == "auto":
         det = detect_accel_units(accel)
         au = det.value
@@ -157,6 +187,9 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
         accel = accel / STANDARD_GRAVITY
 
     mu = pick("mag_units", mag_units)
+    if mag_units is None and "mag_units_from" in fmt:
+        _stated_units_agree(rec, "mag_units", mu, mag)
+        msgs.append(f"mag-units: {mu}, as {fmt['mag_units_from']} states; override with --mag-units")
     if mu == "auto":
         det = detect_mag_units(mag)
         mu = det.value

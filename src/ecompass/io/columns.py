@@ -37,6 +37,13 @@ LAYOUTS = {6: ["ax", "ay", "az", "mx", "my", "mz"],
 #: Gyro units a header may state in brackets: canonical text -> units recorded.
 GYRO_UNITS = {"rad/s": "rad/s", "rads": "rad/s", "rad/sec": "rad/s", "deg/s": "deg/s", "dps": "deg/s",
               "°/s": "deg/s", "degs": "deg/s", "deg/sec": "deg/s"}
+#: Magnetometer and accelerometer units a header may state in brackets (lower case; "[G]" on a
+#: magnetometer column is Gauss, "[g]" on an accelerometer column is g).
+MAG_UNITS = {"g": "gauss", "gauss": "gauss", "ut": "ut", "µt": "ut", "μt": "ut", "microtesla": "ut",
+             "nt": "nt", "nanotesla": "nt", "mg": "mgauss", "mgauss": "mgauss", "milligauss": "mgauss",
+             "t": "tesla", "tesla": "tesla"}
+ACCEL_UNITS = {"g": "g", "m/s^2": "m/s2", "m/s2": "m/s2", "m/s²": "m/s2", "ms^-2": "m/s2", "ms-2": "m/s2",
+               "m/s/s": "m/s2"}
 #: At most this many names are listed in a message (a header can have 300 000).
 MAX_LISTED = 12
 
@@ -79,12 +86,15 @@ class Columns:
         not taken as time.
     """
 
-    def __init__(self, index, t_scale=1.0, names=None, gyro_units=None, sample_column=None):
+    def __init__(self, index, t_scale=1.0, names=None, gyro_units=None, sample_column=None,
+                 mag_units=None, accel_units=None):
         self.index = dict(index)
         self.t_scale = float(t_scale)
         self.names = dict(names or {k: k for k in index})
         self.gyro_units = gyro_units
         self.sample_column = sample_column
+        self.mag_units = mag_units
+        self.accel_units = accel_units
 
     @property
     def has_gyro(self) -> bool:
@@ -138,10 +148,16 @@ def from_names(path: str, names, where: str = "header") -> Columns:
                         f"{', '.join(k for k in GYRO if k not in index)}; give all three or none")
     gyro_units = None
     if len(partial) == 3:
-        units = {GYRO_UNITS.get(bracket_unit(names_of[k]) or "") for k in GYRO}
-        if len(units) == 1:
-            gyro_units = units.pop()
-    return Columns(index, t_scale, names_of, gyro_units, sample_column)
+        gyro_units = _stated_units(names_of, GYRO, GYRO_UNITS)
+    return Columns(index, t_scale, names_of, gyro_units, sample_column,
+                   _stated_units(names_of, ("mx", "my", "mz"), MAG_UNITS),
+                   _stated_units(names_of, ("ax", "ay", "az"), ACCEL_UNITS))
+
+
+def _stated_units(names_of: dict, keys, table: dict) -> str | None:
+    """The units all three columns state in brackets (``table`` value), else None."""
+    units = {table.get(bracket_unit(names_of[k]) or "") for k in keys}
+    return units.pop() if len(units) == 1 else None
 
 
 def from_count(path: str, ncol: int, where: str) -> Columns:
@@ -222,6 +238,11 @@ def build(path: str, fmt: str, cols: Columns, data: dict, t0: float | None, rate
     conventions = {}
     if gyro is not None and cols.gyro_units:
         conventions["gyro_units"] = cols.gyro_units
+    # Units the header states are the user's: normalise uses them, and says so where the data disagree.
+    for key, first in (("mag_units", "mx"), ("accel_units", "ax")):
+        if getattr(cols, key, None):
+            conventions[key] = getattr(cols, key)
+            conventions[key + "_from"] = f"the header ({cols.names[first]!r})"
     info["rows"] = n
     return Recording(t, accel, mag, gyro, source=path, format=fmt, conventions=conventions, info=info,
                      has_time=has_time)
