@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import shared
-from ecompass.calibration_gyro_ranking import GyroScorer, rank
+from ecompass.calibration_gyro_ranking import GyroScorer, against_none, rank
 
 pytest.importorskip("vqf")
 
@@ -27,7 +27,15 @@ def test_rank_overrules_the_fit_only_for_a_clear_and_stable_gain():
     assert "diagonal is used" in line
     # The other way round: no calibration is clearly better than the fit's.
     used, _, rec, line = rank(scores | {"none": (2.0, _blocks(2.0, seed=2))}, "diagonal")
-    assert used == "none" and "none is used (--model diagonal gives the fit's choice)" in line
+    assert used == "none" and "none is used (--model diagonal is refused by the same test)" in line
+    # The model asked for, judged against none by the same rule: refused.
+    refuse, rec, line = against_none({k: scores[k] for k in ("diagonal",)} | {"none": (2.0, _blocks(2.0, seed=2))},
+                                     "diagonal")
+    assert refuse and rec["witness"] == "gyro" and rec["asked_for"] == "diagonal" and "makes the heading worse" in line
+    # Another model preferred to the fit's: --model still gives the fit's choice.
+    used, _, rec, line = rank({"none": (4.0, _blocks(4.0)), "offset": (3.5, _blocks(3.5, seed=3)),
+                               "diagonal": (2.0, _blocks(2.0, seed=2))}, "offset")
+    assert used == "diagonal" and "(--model offset gives the fit's choice)" in line
     # 3 % lower is within the margin: the fit's choice stays, and keeps its own stability.
     close = {"none": (4.0, _blocks(4.0)), "diagonal": (3.88, _blocks(3.88, seed=1))}
     used, stab, rec, line = rank(close, "none")
@@ -128,3 +136,84 @@ def test_rows_with_gaps_are_not_ranked():
     z = np.zeros((len(t), 3))
     scorer, why = gyro_scorer(t, z + [0, 0, 1], z + [0.2, 0, 0.4], z, np.ones(len(t), bool))
     assert scorer is None and "not evenly spaced" in why
+
+
+def test_against_none_keeps_the_model_asked_for_unless_none_clearly_wins():
+    a = np.full(20, 16.0)
+    b = np.full(20, 16.5)
+    b[0] = 0.0
+    # none lower on average, but one block carries it: the model asked for is kept.
+    refuse, rec, line = against_none({"none": (3.7, b), "full": (4.0, a)}, "full")
+    assert not refuse and rec["preferred"] == "none" and rec["share"] < 0.9 and "full is kept" in line
+    refuse, rec, line = against_none({"none": (5.0, a), "full": (4.0, b)}, "full")
+    assert not refuse and rec["preferred"] == "full" and "kept" in line
+
+
+def _broad01_inline(path, transform):
+    """BROAD trial 01 with its gyro columns inline, the magnetometer passed through ``transform``."""
+    base = shared(BROAD01 + ".csv")[:-4]
+    data = np.loadtxt(base + ".csv", delimiter=",", skiprows=1)
+    gyro = np.loadtxt(base + "_gyr.csv", delimiter=",", skiprows=1)
+    data[:, 4:7] = transform(data[:, 4:7])
+    cols = [data, gyro[:, 1:]]
+    np.savetxt(path, np.column_stack(cols), delimiter=",", fmt="%.6f",
+               header="t,ax,ay,az,mx,my,mz" + (",gx,gy,gz" if len(cols) > 1 else ""), comments="")
+    return str(path)
+
+
+def _seeded_distortion(mag, seed=7):
+    # As bench/fusion.py distorts the trials: 0.1-0.4 G hard iron, 10-25 % soft iron.
+    rng = np.random.default_rng(seed)
+    direction = rng.normal(size=3)
+    b = direction / np.linalg.norm(direction) * rng.uniform(0.1, 0.4)
+    a = np.eye(3) + np.diag(rng.uniform(-0.25, 0.25, 3))
+    off = rng.uniform(-0.1, 0.1, (3, 3))
+    return mag @ (a + (off + off.T) / 2 * (1 - np.eye(3))).T + b
+
+
+def test_distorted_broad01_a_model_asked_for_is_judged_by_the_gyro_as_auto_is(tmp_path, capsys):
+    from ecompass.cli import main
+
+    path = _broad01_inline(tmp_path / "d01.csv", _seeded_distortion)
+    out = tmp_path / "d.json"
+    assert main(["calibrate", path, "--model", "diagonal", "-o", str(out)]) == 0
+    q = json.loads(out.read_text())["quality"]
+    gm = q["gyro_model_check"]
+    assert q["against_none"] == {"model": "diagonal", "witness": "gyro"} and gm["asked_for"] == "diagonal"
+    # 25 % soft iron: the raw field's azimuth scatters an order of magnitude more against the gyro.
+    assert gm["scatter_deg"]["diagonal"] < 5.0 < 20.0 < gm["scatter_deg"]["none"]
+    assert "--model diagonal against no calibration" in capsys.readouterr().out
+    # auto picks the same model by the same witness.
+    assert main(["calibrate", path, "-o", str(tmp_path / "a.json")]) == 0
+    assert json.loads((tmp_path / "a.json").read_text())["model"] == "diagonal"
+
+
+def test_without_the_gyro_the_dip_test_still_judges_the_model_asked_for(tmp_path, capsys):
+    from ecompass.cli import main
+
+    base = shared(BROAD01 + ".csv")[:-4]
+    data = np.loadtxt(base + ".csv", delimiter=",", skiprows=1)
+    data[:, 4:7] = _seeded_distortion(data[:, 4:7])
+    path = tmp_path / "d01_nogyro.csv"
+    np.savetxt(path, data, delimiter=",", fmt="%.6f", header="t,ax,ay,az,mx,my,mz", comments="")
+    assert main(["calibrate", str(path), "--model", "diagonal", "-o", str(tmp_path / "n.json")]) == 0
+    q = json.loads((tmp_path / "n.json").read_text())["quality"]
+    assert "against_none" not in q and "gyro_model_check" not in q
+    assert any(s.startswith("against no calibration: held-out dip spread") for s in q["selection"])
+
+
+def test_a_model_that_turns_the_field_against_the_gyro_is_still_refused(tmp_path, capsys):
+    from ecompass.cli import main
+
+    def magnitude_only(mag):
+        # The field's strength varies with its body-x component while its direction stays right (a site whose
+        # field varies from place to place, seen as soft iron): fitting the ellipsoid turns the direction.
+        u = mag / np.linalg.norm(mag, axis=1, keepdims=True)
+        return mag * (1 + 0.3 * (u[:, 0] ** 2 - 1 / 3))[:, None]
+
+    path = _broad01_inline(tmp_path / "w01.csv", magnitude_only)
+    out = tmp_path / "w.json"
+    assert main(["calibrate", path, "--model", "diagonal", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "the diagonal calibration would make these data worse" in err and "  - gyro: " in err
+    assert "diagonal makes the heading worse" in err and not out.exists()

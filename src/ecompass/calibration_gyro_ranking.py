@@ -208,9 +208,56 @@ def rank(scores: dict, fit_choice: str) -> tuple[str, float | None, dict, str]:
                  f"scatter, lower in {100 * share:.0f} % of {choice.RESAMPLES} block-bootstrap resamples of "
                  f"{WINDOW_S:.0f} s blocks; ")
         if switch:
-            line += f"{preferred} is used" + (f" (--model {fit_choice} gives the fit's choice)"
-                                              if fit_choice != "none" else "")
+            # A model asked for is judged against none by this same rule (against_none): it is refused.
+            line += f"{preferred} is used" + ("" if fit_choice == "none" else
+                                              f" (--model {fit_choice} is refused by the same test)"
+                                              if preferred == "none" else
+                                              f" (--model {fit_choice} gives the fit's choice)")
         else:
             line += (f"{fit_choice} is kept (overruling the fit takes {100 * (1 - MIN_IMPROVEMENT):.0f} % less "
                      f"scatter in {100 * choice.KEEP_SHARE:.0f} % of the resamples)")
     return used, (share if switch else None), record, line
+
+
+def against_none(scores: dict, asked: str) -> tuple[bool, dict, str]:
+    """Judge a model the user asked for (``--model``) against no calibration by the gyro, as ``auto`` is.
+
+    The same rule as :func:`rank`, with the asked-for model in the fit choice's place: ``none`` overrules
+    it (and the model is refused) only where ``none``'s scatter is below
+    :data:`ecompass.calibration_gyro_check.MIN_IMPROVEMENT` of the model's and it is lower in
+    :data:`ecompass.fit.choice.KEEP_SHARE` of the block-bootstrap resamples.
+
+    Parameters
+    ----------
+    scores : dict
+        ``{"none": (rms_deg, blocks), asked: (rms_deg, blocks)}`` from a :class:`GyroScorer` (deg, deg^2).
+    asked : str
+        The asked-for model's name (with ``+align`` where the alignment was applied).
+
+    Returns
+    -------
+    refuse : bool
+        True where the gyro shows the model makes the heading worse than the raw readings.
+    record : dict
+        As :func:`rank`'s, with ``asked_for`` (the model) and ``witness`` ("gyro").
+    line : str
+        What was measured and decided, for the report.
+    """
+    from .fit import choice
+
+    used, _, record, _ = rank(scores, asked)
+    refuse = used == "none"
+    record.update(asked_for=asked, witness="gyro")
+    sc = record["scatter_deg"]
+    line = (f"model (gyro): --model {asked.split('+')[0]} against no calibration: the field's earth-frame "
+            f"azimuth, held against the gyro's rotation, scatters {sc[asked]:.2f} deg RMS with {asked}, {sc['none']:.2f} raw "
+            f"({WINDOW_S:.0f} s windows); ")
+    if record["preferred"] == asked:
+        line += f"{asked} makes the field agree better with the gyro: kept"
+    else:
+        line += (f"the raw readings scatter {100 * (1 - record['ratio']):.0f} % less, lower in "
+                 f"{100 * record['share']:.0f} % of {choice.RESAMPLES} block-bootstrap resamples; ")
+        line += (f"{asked} makes the heading worse" if refuse else
+                 f"{asked} is kept (refusing it takes {100 * (1 - MIN_IMPROVEMENT):.0f} % less scatter in "
+                 f"{100 * choice.KEEP_SHARE:.0f} % of the resamples)")
+    return refuse, record, line

@@ -280,7 +280,7 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
         rows = idx[np.concatenate([np.arange(sg.start, sg.stop) for sg in chosen])]
         gyro = None if norm.gyro is None else norm.gyro[rows]
         score, no_score = None, ""
-        if gyro is not None and model == "auto":
+        if gyro is not None and model in ("auto", "offset", "diagonal", "full"):
             from .calibration_gyro_ranking import gyro_scorer
 
             # The gyro orientation runs over the whole recording (the chosen segments need not be adjacent).
@@ -335,7 +335,12 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
         q["gyro_model_check"] = {k: v for k, v in gyro_rank.items() if k != "line"}
         q["report_lines"].append(gyro_rank["line"])
     elif no_score:
-        q["report_lines"].append(f"model (gyro): not ranked by the gyro: {no_score}")
+        q["report_lines"].append(f"model (gyro): not ranked by the gyro: {no_score}"
+                                 + (f"; --model {model} was judged against no calibration by the held-out "
+                                    "dip spread" if model != "auto" else ""))
+    if gyro is not None and model in ("offset", "diagonal", "full"):
+        # Which witness judged the asked-for model against no calibration (without a gyro: always the dip test).
+        q["against_none"] = {"model": model, "witness": "gyro" if gyro_rank else "dip"}
     cal = Calibration(offset=res.offset, matrix=res.matrix, model=res.model,
                       conventions=norm.conventions, field_strength=res.field_strength,
                       residual_pct=res.residual_pct, samples=res.samples,

@@ -72,7 +72,8 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         a thinned set of it); default: the algebraic fit of ``mag``.
     gyro_score : ecompass.calibration_gyro_ranking.GyroScorer, optional
         With ``model="auto"`` on 3-D data, ranks the determined models by how well each makes the
-        field agree with the gyro (:mod:`ecompass.calibration_gyro_ranking`); what it measured is
+        field agree with the gyro (:mod:`ecompass.calibration_gyro_ranking`); with a 3-D model asked
+        for, judges it against ``none`` by the same rule instead of the dip test. What it measured is
         ``details["gyro_model_check"]``.
 
     Returns
@@ -163,6 +164,8 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
             fit = None
         if fit is None and model != "auto":
             raise _refuse(down, mag, vis, f"cannot fit the {model} model", refusal, planar, None, tilt95)
+        if model != "auto" and gyro_score is not None:
+            _gyro_against_none(fit, gyro_score, details, log)
     elif model == "2d":
         log.append("2d model (--model 2d)")
     else:
@@ -268,6 +271,27 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         from ..quality import assess as _assess
         res.quality = _assess(down, mag, res, gyro=gyro, priors=priors, static=qs, orientation=vis)
     return res
+
+
+def _gyro_against_none(fit, gyro_score, details, log) -> None:
+    """Judge the asked-for 3-D ``fit`` against ``none`` by the gyro, as ``auto``'s ranking does
+    (:func:`ecompass.calibration_gyro_ranking.against_none`); raises :class:`CalibrationRefused` where the
+    gyro shows it makes the heading worse. Where the gyro scores nothing finite, the dip test judges."""
+    from ..calibration_gyro_ranking import against_none
+
+    name = fit.spec.name()
+    b, mn, _ = unpack(fit.p, fit.spec)
+    scores = {"none": gyro_score(np.zeros(3), np.eye(3)), name: gyro_score(b, mn)}
+    if not all(np.isfinite(v[0]) for v in scores.values()):
+        log.append("against no calibration: the gyro scored no finite azimuth scatter; the dip test judges")
+        return
+    refuse, record, line = against_none(scores, name)
+    log.append(line)
+    details["gyro_model_check"] = dict(record, line=line)
+    if refuse:
+        raise CalibrationRefused(f"the {fit.spec.model} calibration would make these data worse",
+                                 [f"gyro: {line.split(': ', 1)[1]}; use --model auto (it then keeps the raw "
+                                  "readings) or record again away from steel, turning slowly"])
 
 
 def _never_worse_than_none(prob, fit, model, priors, log, choices):
