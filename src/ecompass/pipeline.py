@@ -310,7 +310,7 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                    f"{len({sg.state for sg in segs})} distortion states); a calibration over the whole log "
                    f"would mix them. Calibrated on segment {k}{with_same}; choose another with --segment N")
         q.setdefault("segment_lines", [sg.describe(i + 1) for i, sg in enumerate(segs)])
-    _physical_checks(norm, rows, res, q, inclination_deg, reference_field_g)
+    _physical_checks(norm, rows, res, q, inclination_deg, reference_field_g, field_strength)
     if file_parts:
         from .motion_needed import motions_for_field
 
@@ -376,7 +376,7 @@ def usable_or_refused(cal: Calibration) -> None:
 
 
 def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclination_deg: float | None,
-                     reference_field_g: float | None = None) -> None:
+                     reference_field_g: float | None = None, field_strength: float | None = None) -> None:
     """Refuse a fit whose field, dip or alignment is physically impossible (see :mod:`ecompass.physical`)."""
     from .fit import CalibrationRefused
     from .physical import (SITE_FIELD_FACTOR, WMM_RATIO_WARN, accel_range_reason, convention_reasons,
@@ -421,6 +421,15 @@ def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclinati
             add_reason(q, "field-ratio", f"field: the data measure {measured:.4f} G, {ratio:.2f} times the World "
                        f"Magnetic Model's {reference_field_g:.4f} G, and M is scaled by {1 / ratio:.2f} to the "
                        "model's: the site's field is disturbed (steel, buildings, vehicles) or the units are off")
+    if field_strength and not (reference_field_g and np.isclose(field_strength, reference_field_g)):
+        # A field the user gave (--field): the fit scales M to it, so a disagreement must be said.
+        ratio = measured / field_strength
+        q["field_ratio_given"] = ratio
+        if not (1 / WMM_RATIO_WARN <= ratio <= WMM_RATIO_WARN):
+            add_reason(q, "field-given", f"field: the data measure {measured:.4f} G, {ratio:.2f} times the "
+                       f"--field {field_strength:.4f} G given, and M is scaled by {1 / ratio:.2f} to it: the two "
+                       "disagree; check --field (Gauss, the site's total field) and the magnetometer units, or "
+                       "leave --field out")
     if reasons:
         raise CalibrationRefused("the fit says the conventions or units are wrong (nothing is fitted away)",
                                  reasons)
