@@ -310,7 +310,12 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
                    f"{len({sg.state for sg in segs})} distortion states); a calibration over the whole log "
                    f"would mix them. Calibrated on segment {k}{with_same}; choose another with --segment N")
         q.setdefault("segment_lines", [sg.describe(i + 1) for i, sg in enumerate(segs)])
-    _physical_checks(norm, rows, res, q, inclination_deg, reference_field_g, field_strength)
+    try:
+        _physical_checks(norm, rows, res, q, inclination_deg, reference_field_g, field_strength)
+    except CalibrationRefused:
+        if inclination_deg is not None and res.model not in ("2d", "note-2d"):
+            _inclination_disagrees(norm, rows, res, inclination_deg, model, field_strength, align)
+        raise
     if file_parts:
         from .motion_needed import motions_for_field
 
@@ -373,6 +378,32 @@ def usable_or_refused(cal: Calibration) -> None:
         raise CalibrationRefused("the fit does not give a usable calibration",
                                  [reason + "; the samples do not determine this model: record more "
                                   "varied motion, or choose a simpler --model"]) from None
+
+
+def _inclination_disagrees(norm: Normalised, rows: np.ndarray, res, inclination_deg: float, model: str,
+                           field_strength: float | None, align: str) -> None:
+    """On a refusal with an inclination prior: when the fit without it is sound and dips elsewhere, the
+    prior and the data disagree, and that, not an axis map, is the reason (raised as the refusal)."""
+    from .fit import CalibrationRefused
+    from .physical import convention_reasons
+
+    try:
+        free = fit_calibration(norm.down[rows], norm.mag[rows], model=model, field_strength=field_strength,
+                               inclination_deg=None, align=align)
+    except (CalibrationRefused, np.linalg.LinAlgError):
+        return
+    dip = (free.quality or {}).get("dip_deg")
+    if dip is None or convention_reasons(free.quality, free.details or {}, None) or \
+            abs(dip - inclination_deg) <= 2.0:
+        return
+    ang = (res.details or {}).get("alignment_deg", (res.details or {}).get("alignment_tested_deg"))
+    raise CalibrationRefused(
+        "the inclination given disagrees with the data (nothing is fitted away)",
+        [f"inclination: {inclination_deg:+.1f} deg was given (--inclination, or the World Magnetic Model's at "
+         f"--location), but fitted without it the field dips {dip:+.1f} deg and the conventions check out"
+         + (f"; held to it, the fit needs a {ang:.0f} deg magnetometer rotation" if ang is not None else "")
+         + f": a local disturbance moves the dip by a few degrees, not {abs(dip - inclination_deg):.0f}; check "
+           "--inclination or --location, or leave them out"])
 
 
 def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclination_deg: float | None,
