@@ -100,7 +100,17 @@ def imu_body(rec, norm: Normalised):
     return imu.t, down, imu.gyro
 
 
-def _describe_disturbance(t, flag, what="magnetometer flagged disturbed") -> str:
+def _describe_disturbance(t, flag, what="magnetometer flagged disturbed", no_sample=None, held="") -> str:
+    """The share and spans of ``flag``; rows in ``no_sample`` (no magnetometer reading) are said apart,
+    since a slower magnetometer is no disturbance."""
+    if no_sample is not None and no_sample.any():
+        have = ~no_sample
+        sp = spans(t, flag & have)
+        shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:6]) + (f" and {len(sp) - 6} more" if len(sp) > 6 else "")
+        share = 100 * np.count_nonzero(flag & have) / max(1, np.count_nonzero(have))
+        return (f"magnetometer: {100 * np.mean(no_sample):.1f} % of rows have no reading (NaN: a slower "
+                f"magnetometer or gaps{held}; mag_disturbed is 1 there); {what}: {share:.1f} % of the rows "
+                "with one" + (f" ({shown})" if sp else ""))
     sp = spans(t, flag)
     shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:6]) + (f" and {len(sp) - 6} more" if len(sp) > 6 else "")
     return f"{what}: {100 * np.mean(flag):.1f} % of samples" + (f" ({shown})" if sp else "")
@@ -230,7 +240,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
             field_what = "calibrated magnetometer"
         msgs.append(f"heading: fused with VQF ({res.method}, gyro + accelerometer + {field_what}, "
                     f"{res.rate_hz:.0f} Hz); --fusion off gives the per-sample heading")
-        msgs.append(_describe_disturbance(res.t, res.mag_disturbed)
+        msgs.append(_describe_disturbance(res.t, res.mag_disturbed, no_sample=~np.all(np.isfinite(norm.mag), axis=1),
+                                          held=": the filter carries the heading on the gyro between readings")
                     + f" (|m| more than {100 * NORM_TOLERANCE:.0f} % from {res.field_ref_g:.3f} G "
                       f"({res.references['field']}), dip more than {DIP_TOLERANCE_DEG:.0f} deg from "
                       f"{res.inclination_ref_deg:.1f} deg ({res.references['inclination']}), or VQF's rejection: "
@@ -266,7 +277,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                 f"{QUASI_STATIC_TOL_G} g from 1 g), so their tilt and heading are wrong"
                 + ("; record the gyro and fuse it (--gyro FILE) for a heading that holds while moving"
                    if fusion != "off" and not no_vqf else ""))
-    msgs.append(_describe_disturbance(norm.t, dist))
+    msgs.append(_describe_disturbance(norm.t, dist, no_sample=~np.all(np.isfinite(norm.mag), axis=1),
+                                      held=": those rows have no per-sample heading"))
     return HeadingRun(norm.t, roll, pitch, h, q, dist, h, earth, "per-sample", None, None, qs_frac, msgs, f0, i0)
 
 
