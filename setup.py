@@ -27,7 +27,7 @@ class BuildPlainC(build_ext):
 setup(
     ext_modules=[Extension("ecompass._columns", sources=["c/host/columns.c", "c/host/fixed_text.c", "c/host/fit_rows.c"],
                            include_dirs=["c/include"], depends=["c/include/ecompass_columns.h", "c/include/ecompass_fixed_text.h",
-                                                                "c/include/ecompass_fit_rows.h"],
+                                                                "c/include/ecompass_fit_rows.h", "c/include/ecompass_clones.h"],
                            optional=True)],
     cmdclass={"build_ext": BuildPlainC},
 )

@@ -10,17 +10,11 @@
 #include <float.h>
 #include <math.h>
 
+#include "ecompass_clones.h"
 #include "ecompass_columns.h"
 
 /* NAN is a float; the loops need a double. */
 #define NAN_D ((double)NAN)
-
-#if defined(__x86_64__) && defined(__linux__) && (defined(__GNUC__) || defined(__clang__)) && \
-    !defined(ECOMPASS_NO_CLONES)
-#define ECOMPASS_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-#else
-#define ECOMPASS_CLONES
-#endif
 
 #define ECOMPASS_HEADING_ROW(dx, dy, dz, mx, my, mz)                         \
     const double s = dy * dy + dz * dz;                                      \

@@ -13,17 +13,18 @@
  */
 #include <math.h>
 
+#include "ecompass_clones.h"
 #include "ecompass_fit_rows.h"
-
-#if defined(__x86_64__) && defined(__linux__) && (defined(__GNUC__) || defined(__clang__)) && \
-    !defined(ECOMPASS_NO_CLONES)
-#define ECOMPASS_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-#else
-#define ECOMPASS_CLONES
-#endif
 
 /* Clip of the dip sine inside asin: ecompass.fit.geometric._XMAX. */
 #define XMAX (1.0 - 1e-9)
+/* c = M x of sample i of a block's columns x0, x1, x2, and n = |c| (a macro, so the loops stay
+ * vectorisable; the same operations in the same order everywhere). */
+#define FIELD_ROW(i)                                                       \
+    const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];          \
+    const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];          \
+    const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];          \
+    const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2)
 /* Samples per block (7 columns of doubles: 14 KB). */
 #define BLOCK 256
 
@@ -52,10 +53,7 @@ static void block_r1(size_t k, const xblock *bl, const double *m, double g, doub
 {
     const double *restrict x0 = bl->x[0], *restrict x1 = bl->x[1], *restrict x2 = bl->x[2];
     for (size_t i = 0; i < k; i++) {
-        const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];
-        const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];
-        const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];
-        const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        FIELD_ROW(i);
         r1[i] = ((n - 1.0) / g) / s1;
     }
 }
@@ -66,10 +64,7 @@ static void block_t2(size_t k, const xblock *bl, const double *m, double *restri
     const double *restrict x0 = bl->x[0], *restrict x1 = bl->x[1], *restrict x2 = bl->x[2];
     const double *restrict d0 = bl->d[0], *restrict d1 = bl->d[1], *restrict d2 = bl->d[2];
     for (size_t i = 0; i < k; i++) {
-        const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];
-        const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];
-        const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];
-        const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        FIELD_ROW(i);
         t2[i] = clip((d0[i] * c0 + d1[i] * c1 + d2[i] * c2) / n);
     }
 }
@@ -181,10 +176,7 @@ static void block_magnitude(size_t k, const double *m, double gg1, block *bl)
 {
     const double *restrict x0 = bl->x[0], *restrict x1 = bl->x[1], *restrict x2 = bl->x[2];
     for (size_t i = 0; i < k; i++) {
-        const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];
-        const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];
-        const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];
-        const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        FIELD_ROW(i);
         const double nn = n > 0 ? n : 1.0;
         bl->gv[0][i] = c0 / nn;
         bl->gv[1][i] = c1 / nn;
@@ -199,10 +191,7 @@ static void block_dip(size_t k, const double *m, const double *down, const doubl
 {
     const double *restrict x0 = bl->x[0], *restrict x1 = bl->x[1], *restrict x2 = bl->x[2];
     for (size_t i = 0; i < k; i++) {
-        const double c0 = x0[i] * m[0] + x1[i] * m[1] + x2[i] * m[2];
-        const double c1 = x0[i] * m[3] + x1[i] * m[4] + x2[i] * m[5];
-        const double c2 = x0[i] * m[6] + x1[i] * m[7] + x2[i] * m[8];
-        const double n = sqrt(c0 * c0 + c1 * c1 + c2 * c2);
+        FIELD_ROW(i);
         const double nn = n > 0 ? n : 1.0;
         const double u0 = c0 / nn, u1 = c1 / nn, u2 = c2 / nn;
         const double d0 = down[3 * i], d1 = down[3 * i + 1], d2 = down[3 * i + 2];
