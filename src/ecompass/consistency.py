@@ -229,22 +229,21 @@ def check_own_axes(rec: Recording, norm, given: dict) -> None:
     flags = f"--mag-axes {ins.mag_axes} --accel-convention {ins.accel_convention}"
     if ins.accel_axes != conv["accel_axes"]:
         flags += f" --accel-axes {ins.accel_axes}"          # the gyro's handedness fix
+    why = (f"{rec.source}: the magnetometer's axes are not the accelerometer's: with the file's own --mag-axes "
+           f"{own} the dip angle varies by {spread:.1f} deg (std; a right map leaves under "
+           f"{MAX_DIP_SPREAD_DEG:.0f} deg)")
     if ins.accel_convention == "gravity" and given.get("accel_convention") in (None, "auto"):
         # Negating both sensors keeps every dip and every turn (the gyro's too): the mirrored map with the
         # sign real sensors have fits as well.
         mirror = format_axes(-parse_axes(ins.mag_axes))
-        raise UserError(f"{rec.source}: the magnetometer's axes are not the accelerometer's: with the file's own "
-                        f"--mag-axes {own} the dip angle varies by {spread:.1f} deg (std; a right map leaves "
-                        f"under {MAX_DIP_SPREAD_DEG:.0f} deg); ecompass inspect finds {flags}, or, as well, the "
-                        f"mirrored --mag-axes {mirror} --accel-convention specific-force (what real "
-                        "accelerometers read; two columns swapped look like this); the data cannot tell them apart "
-                        "(negating both sensors keeps every dip and turn), so every heading would be wrong or "
-                        "mirrored: give the right --mag-axes and --accel-convention")
-    raise UserError(f"{rec.source}: the magnetometer's axes are not the accelerometer's: with the file's own "
-                    f"--mag-axes {own} the dip angle varies by {spread:.1f} deg (std; a right map leaves under "
-                    f"{MAX_DIP_SPREAD_DEG:.0f} deg), and ecompass inspect finds {flags} (gravity-field angle "
-                    f"spread {ins.angle_spread_deg:.2f} deg); every heading would be wrong: give {flags} (or "
-                    "calibrate first: it detects them)")
+        raise UserError(f"{why}; ecompass inspect finds {flags}, or, as well, the mirrored --mag-axes {mirror} "
+                        "--accel-convention specific-force (what real accelerometers read; two columns swapped "
+                        "look like this); the data cannot tell them apart (negating both sensors keeps every dip "
+                        "and turn), so every heading would be wrong or mirrored: give the right --mag-axes and "
+                        "--accel-convention")
+    raise UserError(f"{why}, and ecompass inspect finds {flags} (gravity-field angle spread "
+                    f"{ins.angle_spread_deg:.2f} deg); every heading would be wrong: give {flags} (or calibrate "
+                    "first: it detects them)")
 
 
 def calibration_in_axes(cal: Calibration, accel_axes: str, mag_axes: str, cal_path: str = "the calibration",

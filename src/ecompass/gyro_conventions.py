@@ -184,6 +184,15 @@ def axes_string(p: np.ndarray) -> str:
     return ",".join(out)
 
 
+def _units_off(scale: float, unit: str) -> float:
+    """How far (|log| of the ratio) an observed scale (radians per file unit) is from ``unit``'s."""
+    return abs(np.log(scale / UNITS[unit]))
+
+
+def _nearest_unit(scale: float) -> str:
+    return min(UNITS, key=lambda u: _units_off(scale, u))
+
+
 def _refusal(source: str | None, text: str):
     """A :class:`ecompass.errors.UserError` naming the data file first."""
     from .errors import UserError
@@ -239,16 +248,16 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
                         "them, or give --fusion off for the per-sample heading")
     if units in (None, "auto"):
         if enough:
-            best = min(UNITS, key=lambda u: abs(np.log(info.scale_observed / UNITS[u])))
+            best = _nearest_unit(info.scale_observed)
             info.units = best
-            if abs(np.log(info.scale_observed / UNITS[best])) > np.log(3.0):
+            if _units_off(info.scale_observed, best) > np.log(3.0):
                 # As for given units: a factor of 3 from both is no unit, and fusing it turns the heading wrongly.
                 raise _refusal(source, f"the gyro fits neither rad/s nor deg/s: its integrated rate has to be scaled by "
                                 f"{info.scale_observed:.4g} to match the accelerometer/magnetometer rotation over "
                                 f"{m} windows (rad/s needs 1, deg/s {UNITS['deg/s']:.4g}): the gyro columns or "
                                 "their scale are wrong (raw counts? another sensor's?); check them, or give "
                                 "--fusion off for the per-sample heading")
-            far = abs(np.log(info.scale_observed / UNITS[best])) > np.log(1.5)
+            far = _units_off(info.scale_observed, best) > np.log(1.5)
             info.messages.append(
                 f"gyro-units: detected {best} (the integrated rate times {info.scale_observed:.4g} matches the "
                 f"accelerometer/magnetometer rotation over {m} windows"
@@ -264,8 +273,8 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
         if units not in UNITS:
             raise _refusal(source, f"--gyro-units {units!r}: use rad/s or deg/s")
         info.units = units
-        if enough and abs(np.log(info.scale_observed / UNITS[units])) > np.log(3.0):
-            other = min(UNITS, key=lambda u: abs(np.log(info.scale_observed / UNITS[u])))
+        if enough and _units_off(info.scale_observed, units) > np.log(3.0):
+            other = _nearest_unit(info.scale_observed)
             # A factor of 3 or more is never noise over MIN_WINDOWS windows; fusing it would turn the
             # heading with a wrong rate, so the disagreement is refused, not flagged.
             raise _refusal(source, f"--gyro-units {units} disagrees with the data: the integrated rate has to be scaled "

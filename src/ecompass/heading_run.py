@@ -103,17 +103,16 @@ def imu_body(rec, norm: Normalised):
 def _describe_disturbance(t, flag, what="magnetometer flagged disturbed", no_sample=None, held="") -> str:
     """The share and spans of ``flag``; rows in ``no_sample`` (no magnetometer reading) are said apart,
     since a slower magnetometer is no disturbance."""
-    if no_sample is not None and no_sample.any():
-        have = ~no_sample
-        sp = spans(t, flag & have)
-        shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:6]) + (f" and {len(sp) - 6} more" if len(sp) > 6 else "")
-        share = 100 * np.count_nonzero(flag & have) / max(1, np.count_nonzero(have))
-        return (f"magnetometer: {100 * np.mean(no_sample):.1f} % of rows have no reading (NaN: a slower "
-                f"magnetometer or gaps{held}; mag_disturbed is 1 there); {what}: {share:.1f} % of the rows "
-                "with one" + (f" ({shown})" if sp else ""))
-    sp = spans(t, flag)
-    shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:6]) + (f" and {len(sp) - 6} more" if len(sp) > 6 else "")
-    return f"{what}: {100 * np.mean(flag):.1f} % of samples" + (f" ({shown})" if sp else "")
+    have = ~no_sample if no_sample is not None and no_sample.any() else None
+    sp = spans(t, flag if have is None else flag & have)
+    shown = (" (" + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:6])
+             + (f" and {len(sp) - 6} more" if len(sp) > 6 else "") + ")") if sp else ""
+    if have is None:
+        return f"{what}: {100 * np.mean(flag):.1f} % of samples{shown}"
+    share = 100 * np.count_nonzero(flag & have) / max(1, np.count_nonzero(have))
+    return (f"magnetometer: {100 * np.mean(no_sample):.1f} % of rows have no reading (NaN: a slower "
+            f"magnetometer or gaps{held}; mag_disturbed is 1 there); {what}: {share:.1f} % of the rows "
+            f"with one{shown}")
 
 
 def wants_fusion(path: str, fusion: str, gyro_path: str | None, options: dict) -> bool:
