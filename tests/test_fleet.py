@@ -365,15 +365,28 @@ def test_a_task_that_raises_is_a_row_with_its_error(tmp_path, monkeypatch):
 
     # A worker thread in this process (in-process comms), so that it sees the patched check.
     monkeypatch.setattr(health, "log_health", boom)
+    out = str(tmp_path / "out.parquet")
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
                       scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as cluster:
-        res = engine.run_fleet([str(logs)], str(tmp_path / "out.parquet"), scheduler=cluster.scheduler_address,
-                               progress=False)
-    assert (res.processed, res.verdicts) == (2, {"unreadable": 2})
-    rows = {os.path.basename(r["file"]): r for r in read_fleet(str(tmp_path / "out.parquet")).to_pylist()}
-    for name in ("a.ulg", "b.bin"):
-        assert rows[name]["verdict"] == "unreadable"
-        assert f"the task failed on its worker (RuntimeError: out of luck on {name})" in rows[name]["error"]
+        def fleet(**kw):
+            return engine.run_fleet([str(logs)], out, scheduler=cluster.scheduler_address, progress=False, **kw)
+
+        res = fleet()
+        assert (res.processed, res.verdicts) == (2, {"unreadable": 2})
+        rows = {os.path.basename(r["file"]): r for r in read_fleet(out).to_pylist()}
+        for name in ("a.ulg", "b.bin"):
+            assert rows[name]["verdict"] == "unreadable"
+            assert f"the task failed on its worker (RuntimeError: out of luck on {name})" in rows[name]["error"]
+            # The row carries its file's content hash, so that a rerun skips it as it skips any other row.
+            assert rows[name]["hash"] == health.file_hash(str(logs / name))
+        again = fleet()
+        assert (again.already, again.skipped, again.processed, again.rows) == (2, 2, 0, 0)
+        forced = fleet(force=True)
+        assert (forced.already, forced.skipped, forced.processed, forced.verdicts) == (2, 0, 2, {"unreadable": 2})
+    redone = {os.path.basename(r["file"]): r for r in read_fleet(out).to_pylist()}
+    # Redone: one row per log still, the old rows replaced by newer ones.
+    assert set(redone) == {"a.ulg", "b.bin"} and len(read_fleet(out)) == 2
+    assert all(redone[n]["processed_utc"] > rows[n]["processed_utc"] for n in redone)
 
 
 def test_file_discovery(tmp_path):

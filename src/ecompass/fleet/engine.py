@@ -215,7 +215,8 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
             if fut.status == "error" or isinstance(got, BaseException):
                 # The task raised (got: type, exception, traceback) or was cancelled (its worker died).
                 e = got[1] if isinstance(got, tuple) else got
-                digest, rows = "", [_failed_row(p, "", e)]
+                digest = _hash_here(p)
+                rows = [_failed_row(p, digest, e)]
             else:
                 digest, rows = got
             del fut, got
@@ -254,6 +255,20 @@ def _tick(bar, failed, run) -> None:
     bar.update(1)
     bar.set_postfix_str(f"checked {run.processed}, unreadable {failed}, skipped {run.skipped}, "
                         f"remaining {bar.total - bar.n}", refresh=False)
+
+
+def _hash_here(path: str) -> str:
+    """The content hash of a log whose task failed, computed here for that file only (``""`` if unreadable here).
+
+    The task's own hash is lost with its result; with it, the log's row has its identity and a rerun skips
+    it as it skips any other row (``--force`` redoes it).
+    """
+    from .health import file_hash
+
+    try:
+        return file_hash(path)
+    except OSError:
+        return ""
 
 
 def _failed_row(path: str, digest: str, e: BaseException) -> dict:
