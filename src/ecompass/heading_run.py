@@ -347,7 +347,8 @@ def heading_of_file(path: str, cal=None, cal_path: str | None = None, gyro_path:
                                               inclination_deg=inclination_deg)
     for m in norm.messages + notes:
         tell("note: " + m)
-    for w in warnings:
+    # The normalisation's own (a reflecting axis map, the hemisphere assumed, the units) come first.
+    for w in norm.warnings + warnings:
         tell("warning: " + w)
     gyro = pipeline.sidecar_gyro(rec, gyro_path, fusion, tell)
     run = run_heading(norm, rec, cal, fusion=fusion, earth=earth, mode=mode, gyro=gyro, gyro_units=gyro_units,

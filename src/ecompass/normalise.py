@@ -75,8 +75,7 @@ def normalise(rec: Recording, *args, **kwargs) -> Normalised:
 
 #: A magnitude this far from the Earth's in the units a header states (hard iron and a magnet beside the
 #: sensor reach about 3x) is in other units: Gauss after conversion, and g.
-STATED_FIELD_G = (0.07, 2.0)
-STATED_ACCEL_G = (0.3, 3.0)
+from .physical import RAW_FIELD_G as STATED_FIELD_G, STATED_ACCEL_G  # noqa: E402
 
 
 def _stated_units_agree(rec: Recording, key: str, stated: str, v: np.ndarray) -> None:

@@ -45,6 +45,11 @@ WMM_RATIO_WARN = 1.15
 SITE_FIELD_FACTOR = 3.0
 #: Median |a| (g) of any recording of a sensor that is not in free fall or a centrifuge.
 ACCEL_RANGE_G = (0.8, 1.25)
+#: A raw (uncalibrated) field's median magnitude, Gauss, in its right units: the Earth's widened by
+#: the hard iron and a magnet beside the sensor (about 3x). A units mistake is a factor of 10 or more.
+RAW_FIELD_G = (0.07, 2.0)
+#: A raw accelerometer's median magnitude, g, in the units a file's header states (widened for vibration).
+STATED_ACCEL_G = (0.3, 3.0)
 
 
 def accel_range_reason(median_g: float, accel_units: str, accel_scale: float = 1.0) -> str | None:
@@ -63,8 +68,14 @@ def accel_range_reason(median_g: float, accel_units: str, accel_scale: float = 1
     if lo <= median_g <= hi:
         return None
     raw = median_g * (STANDARD_GRAVITY if accel_units == "m/s2" else 1.0) * accel_scale
-    hint = (f"for raw integer readings give --accel-units g --accel-scale {raw:.5g} (counts per g)"
-            if raw > 20 else "check --accel-units and --accel-scale")
+    # The same numbers read in the other unit (g against m/s^2, a factor of 9.81).
+    other, factor = ("g", STANDARD_GRAVITY) if accel_units == "m/s2" else ("m/s2", 1.0 / STANDARD_GRAVITY)
+    if raw > 20:
+        hint = f"for raw integer readings give --accel-units g --accel-scale {raw:.5g} (counts per g)"
+    elif lo <= median_g * factor <= hi:
+        hint = f"the file is probably in {other} (--accel-units {other})"
+    else:
+        hint = "check --accel-units and --accel-scale"
     return (f"the accelerometer reads {median_g:.4g} g (median |a|, read as {accel_units}); at rest and in "
             f"ordinary motion it is about 1 g: {hint}")
 
@@ -253,3 +264,59 @@ def x_vertical_warning(rows_x_vertical: int, rows: int) -> str | None:
             f"rows ({100 * rows_x_vertical / rows:.0f} %): the heading of +x is ill-defined and noisy there. For a "
             "board mounted upright, name the axis that points forward: --forward z (or -z, y, ...) at calibrate "
             "and heading time (README: 'Forward axis')")
+
+
+def recorded_units_check(down: np.ndarray, mag: np.ndarray, accel_units: str, accel_scale: float,
+                         mag_units: str, source: str, calibrated: bool) -> list:
+    """Refuse an accelerometer whose units cannot be gravity's; warn of a raw field in no Earth's units.
+
+    For the heading. The accelerometer's magnitude feeds the quasi-static share and the fusion
+    filter's rest detection, so units that put its median outside :data:`ACCEL_RANGE_G` are
+    refused. The heading's direction does not depend on the magnetometer's units, but the field
+    strengths it reports do: a raw field outside :data:`RAW_FIELD_G` is said, and the units that fit
+    are named. With a calibration the field is checked after applying it
+    (:func:`ecompass.consistency.check_applied`), so only the accelerometer is checked here.
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction after the units and scale, g.
+    mag : numpy.ndarray, shape (N, 3)
+        Field after the units and scale, Gauss.
+    accel_units, mag_units : str
+        Units the sensors were read in.
+    accel_scale : float
+        Counts per accelerometer unit it was read with.
+    source : str
+        The file, for the messages.
+    calibrated : bool
+        Whether a calibration is applied to ``mag``.
+
+    Returns
+    -------
+    warnings : list of str
+
+    Raises
+    ------
+    ecompass.errors.UserError
+        Where the accelerometer's units are wrong.
+    """
+    from .errors import UserError
+
+    a = row_norm(down)
+    a = a[np.isfinite(a)]
+    if a.size >= 10:
+        why = accel_range_reason(float(median(a, overwrite=True)), accel_units, accel_scale)
+        if why:
+            raise UserError(f"{source}: {why}")
+    if calibrated:
+        return []
+    m = row_norm(mag)
+    m = m[np.isfinite(m) & (m > 0)]
+    if m.size < 10:
+        return []
+    field_g = float(median(m, overwrite=True))
+    if RAW_FIELD_G[0] <= field_g <= RAW_FIELD_G[1]:
+        return []
+    return [f"{source}: {field_range_reason(field_g, mag_units)}; the heading's direction does not depend on the "
+            "units, but every field strength said here does"]

@@ -42,9 +42,18 @@ def load_normalised(path: str, inclination_deg: float | None = None, **options) 
     rec = io.read(path, **rd)
     norm = normalise(rec, inclination_deg=inclination_deg, **conv)
     check_own_axes(rec, norm, conv)
+    norm.warnings += units_check(norm, path, calibrated=False)
     # The reader's warnings (a log cut short ...) come first among the notes the commands print.
     norm.messages[:0] = [f"{path}: {w}" for w in rec.info.get("warnings", [])]
     return norm, rec
+
+
+def units_check(norm: Normalised, path: str, calibrated: bool) -> list:
+    """The heading's units check (:func:`ecompass.physical.recorded_units_check`) on a normalised recording."""
+    from .physical import recorded_units_check
+
+    c = norm.conventions
+    return recorded_units_check(norm.down, norm.mag, c.accel_units, c.accel_scale, c.mag_units, path, calibrated)
 
 
 def load_for_calibration(path: str, inclination_deg: float | None = None, **options):
@@ -157,6 +166,7 @@ def load_for_heading(path: str, cal: Calibration, cal_path: str = "the calibrati
     rec = io.read(path, **rd)
     opts, notes = consistency.heading_conventions(rec, cal, conv, cal_path)
     norm = normalise(rec, inclination_deg=inclination_deg, **opts)
+    units_check(norm, path, calibrated=True)
     norm.messages[:0] = [f"{path}: {w}" for w in rec.info.get("warnings", [])]
     cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
                                                 cal_path, norm.conventions.forward)

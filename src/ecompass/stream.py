@@ -111,6 +111,7 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         from .consistency import check_own_axes
 
         check_own_axes(first, norm, conv)
+    norm.warnings += pipeline.units_check(norm, path, calibrated=cal is not None)
     if cal is not None:
         cal, note = consistency.calibration_in_axes(cal, norm.conventions.accel_axes, norm.conventions.mag_axes,
                                                     cal_path, norm.conventions.forward)
