@@ -42,3 +42,44 @@ def test_repr_round_trip(data, sep, engine, rows, block):
     finally:
         text_table._ENGINE, text_table.POLARS_MIN_BYTES = old
         os.unlink(path)
+
+
+def _blocks_by_cutting(data: bytes, start: int, size: int, first: int):
+    """The blocks as defined: read ``size`` bytes, keep them up to their last line end (the rest
+    starts the next block); a block without a line end is read larger."""
+    pos, want, out = start, first, []
+    while pos < len(data):
+        chunk = data[pos:pos + want]
+        cut = chunk.rfind(b"\n")
+        if cut < 0:
+            if pos + want >= len(data):
+                out.append((pos, chunk + b"\n"))
+                break
+            want *= 2
+            continue
+        out.append((pos, chunk[:cut + 1]))
+        pos += cut + 1
+        want = size
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(lines=st.lists(st.integers(0, 40), min_size=1, max_size=60), size=st.integers(1, 120),
+       first=st.integers(1, 120), probe=st.integers(1, 50), start=st.integers(0, 5), last_end=st.booleans())
+def test_blocks_found_by_a_probe_are_the_blocks_cut_after_reading(lines, size, first, probe, start, last_end):
+    # The reader finds a block's last line end by reading PROBE_BYTES before the block's end;
+    # lines longer than the probe (and a last line without a line end) take the cutting path.
+    data = b"\n".join(b"x" * n for n in lines) + (b"\n" if last_end else b"")
+    fd, path = tempfile.mkstemp(suffix=".csv")
+    old = text_table.PROBE_BYTES
+    text_table.PROBE_BYTES = probe
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        with open(path, "rb") as f:
+            got = list(text_table._blocks(path, f, start, size, first))
+        assert got == _blocks_by_cutting(data, start, size, first)
+        assert b"".join(b for _, b in got).rstrip(b"\n") == data[start:].rstrip(b"\n")
+    finally:
+        text_table.PROBE_BYTES = old
+        os.unlink(path)

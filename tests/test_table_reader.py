@@ -211,3 +211,17 @@ def test_units_stated_in_the_header_that_the_numbers_contradict_are_refused(tmp_
     fix = ["--mag-units", says.split("read as ")[1]] if "magnetometer" in says else \
         ["--accel-units", says.split("read as ")[1]]
     assert main(["heading", p, *fix, "-o", str(tmp_path / "h2.csv")]) == 0
+
+
+@pytest.mark.parametrize("block", [64, 1 << 24])
+def test_a_comment_line_whose_first_column_is_not_read_is_skipped_in_any_block(tmp_path, block):
+    # The comment sits in a column that is not read ("idx") and has the table's field count: only
+    # comment handling (polars' when the block holds a "#", pyarrow's cleaning) keeps it out.
+    rows = [f"{k},0,0,1,0.2,{k / 10},0.4" for k in range(20)]
+    clean = write(tmp_path, "clean.csv", "idx,ax,ay,az,mx,my,mz\n" + "\n".join(rows) + "\n")
+    noted = write(tmp_path, "noted.csv", "idx,ax,ay,az,mx,my,mz\n" + "\n".join(rows[:15] + ["#note,9,9,9,9,9,9"]
+                                                                              + rows[15:]) + "\n")
+    from ecompass.io.text_table import read_text_table
+
+    want, got = read_text_table(clean, block_bytes=block), read_text_table(noted, block_bytes=block)
+    assert len(got) == 20 and got.accel.tobytes() == want.accel.tobytes() and got.mag.tobytes() == want.mag.tobytes()

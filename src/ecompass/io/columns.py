@@ -171,6 +171,8 @@ def from_count(path: str, ncol: int, where: str) -> Columns:
 
 def first_finite(t: np.ndarray) -> float | None:
     """The first finite value of ``t``, or None."""
+    if len(t) and np.isfinite(t[0]):
+        return float(t[0])                 # the usual case, without a pass over the block
     k = np.flatnonzero(np.isfinite(t))
     return float(t[k[0]]) if k.size else None
 

@@ -42,6 +42,8 @@ FIRST_BLOCK_BYTES_PER_ROW = 256
 PARSE_BLOCK_BYTES = 1 << 20
 #: The longest line accepted, bytes.
 MAX_LINE_BYTES = 1 << 20
+#: Bytes read before a block's end to find its last line end (a longer last line: the block is cut after reading).
+PROBE_BYTES = 1 << 16
 #: Cell texts taken as a missing value (``nan`` is parsed as the number NaN).
 NULLS = [""]
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?|inf|infinity|nan)",
@@ -134,11 +136,31 @@ def _read_layout(path: str, f) -> _Layout:
     return _Layout(delim, len(cells), cols, lineno, line_start, lineno, False)
 
 
+def _cut_before(f, start: int, end: int) -> int | None:
+    """File offset just past the last line end in the :data:`PROBE_BYTES` before byte ``end`` (not before
+    ``start``), or None."""
+    lo = max(end - PROBE_BYTES, start)
+    f.seek(lo)
+    cut = f.read(end - lo).rfind(b"\n")
+    return None if cut < 0 else lo + cut + 1
+
+
 def _blocks(path: str, f, start: int, block_bytes: int, first_bytes: int | None = None):
     """Blocks of whole lines from byte ``start``: ``(offset, bytes)``; the first of ``first_bytes`` when given."""
     pos = start
     size = max(int(first_bytes or block_bytes), 1)
+    file_size = os.fstat(f.fileno()).st_size
     while True:
+        if pos + size < file_size:
+            # The block's end found first in a small read: the block is then read once, to the
+            # byte, not read whole and copied again without its cut line (16 MB per block).
+            end = _cut_before(f, pos, pos + size)
+            if end is not None and end > pos:
+                f.seek(pos)
+                yield pos, f.read(end - pos)
+                pos = end
+                size = max(int(block_bytes), 1)
+                continue
         f.seek(pos)
         chunk = f.read(size)
         if not chunk:
@@ -242,27 +264,46 @@ def _field_counts_ok(text: bytes, delim: bytes, ncol: int) -> bool:
     return bool(np.all(per_line == ncol - 1))
 
 
+def _flat(pieces: list) -> np.ndarray:
+    """One column of a block as one float array (its pieces concatenated)."""
+    if len(pieces) == 1:
+        return pieces[0]
+    return np.concatenate(pieces) if pieces else np.empty(0)
+
+
+def _rows(d: dict) -> int:
+    """Rows of a block's ``{key: pieces}``."""
+    return sum(len(v) for v in d["ax"])
+
+
 def _parse_block(path: str, block: bytes, lay: _Layout) -> dict:
-    """Columns of one block as float arrays ``{key: (n,)}``.
+    """Columns of one block as the parser's own pieces, float arrays: ``{key: [(n_i,) ...]}``.
+
+    The pieces are the parser's chunks, not copied into one array: the
+    whole-file reader copies each straight into its output, once.
 
     The block goes to the parser as it is; only when the parser refuses it
     or returns missing values are comment, blank and whitespace-only lines
     taken out and the block parsed again (scanning every block for them
-    would cost more than parsing it).
+    would cost more than parsing it). A block holding a ``#`` at all (one
+    memchr) is cleaned first for pyarrow, and parsed with polars' comment
+    handling, which slows every line, only then.
     """
     keys = list(lay.cols.index)
     needed = [lay.cols.index[k] for k in keys]
     text = block if lay.delim is not None else _WS_RUN.sub(b",", _WS_EDGES.sub(b"", block))
     parse = _parse_polars if lay.engine == "polars" else _parse_pyarrow
-    try:
-        out, nulls = parse(text, lay, keys, needed)
-        if not nulls:
-            return out
-    except _Refused:
-        pass
+    # pyarrow has no comment lines: one in a column that is not read would be taken as a row.
+    if lay.engine == "polars" or b"#" not in text:
+        try:
+            out, nulls = parse(text, lay, keys, needed)
+            if not nulls:
+                return out
+        except _Refused:
+            pass
     clean = _SKIP.sub(b"", text)
     if not clean.strip():
-        return {k: np.empty(0) for k in keys}
+        return {k: [] for k in keys}
     out, nulls = parse(clean, lay, keys, needed)
     # A missing value may be a row with too few fields (polars fills those with nulls).
     if nulls and not _field_counts_ok(clean if clean.endswith(b"\n") else clean + b"\n",
@@ -280,12 +321,15 @@ def _parse_polars(text: bytes, lay: _Layout, keys, needed):
         df = pl.read_csv(text, has_header=False, new_columns=names,
                          schema_overrides={names[j]: pl.Float64 for j in needed}, separator=lay.delim or ",",
                          quote_char='"', infer_schema=False, null_values=[""], raise_if_empty=False,
-                         comment_prefix="#")
+                         # polars' comment handling slows every line (0.16 -> 0.10 s for 10^6 rows):
+                         # asked for only when the block holds a "#" at all.
+                         comment_prefix="#" if b"#" in text else None)
     except Exception as e:  # polars raises ComputeError, ShapeError ... on a bad row
         raise _Refused(needed, str(e).splitlines()[0]) from None
     cols = [df.get_column(names[j]) for j in needed]
     nulls = sum(c.null_count() for c in cols)
-    return {k: np.asarray(c.to_numpy(), dtype=float) for k, c in zip(keys, cols)}, nulls
+    # Chunk by chunk: Series.to_numpy of a column in several chunks (one per parse thread) copies it.
+    return {k: [np.asarray(p.to_numpy(), dtype=float) for p in c.get_chunks()] for k, c in zip(keys, cols)}, nulls
 
 
 def _parse_pyarrow(text: bytes, lay: _Layout, keys, needed) -> dict:
@@ -309,21 +353,20 @@ def _parse_pyarrow(text: bytes, lay: _Layout, keys, needed) -> dict:
     except pa.ArrowException as e:
         raise _Refused(needed, str(e).splitlines()[0]) from None
     if table.num_rows == 0:
-        return {k: np.empty(0) for k in keys}, 0
+        return {k: [] for k in keys}, 0
     cols = [table.column(names[j]) for j in needed]
     return {k: _to_float(c) for k, c in zip(keys, cols)}, sum(c.null_count for c in cols)
 
 
-def _to_float(col) -> np.ndarray:
-    """A float64 pyarrow column as one numpy array, nulls as NaN (array by array: no pandas detour)."""
+def _to_float(col) -> list:
+    """A float64 pyarrow column as numpy arrays, one per chunk, nulls as NaN (no pandas detour)."""
     if col.null_count:
         import pyarrow.compute as pc
 
         col = pc.fill_null(col, np.nan)
     # The data buffer itself, as Array.to_numpy would give it without nulls: to_numpy imports
     # pandas when it is installed (0.5 s of a small file's start-up).
-    parts = [np.frombuffer(c.buffers()[1], np.float64, len(c), c.offset * 8) for c in col.chunks]
-    return np.concatenate(parts) if len(parts) != 1 else parts[0]
+    return [np.frombuffer(c.buffers()[1], np.float64, len(c), c.offset * 8) for c in col.chunks]
 
 
 def _layout_of(path: str) -> _Layout:
@@ -346,8 +389,8 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES, first_bytes: int | No
     Yields
     ------
     (Layout, dict)
-        The file's layout and ``{key: float array}`` of each block's rows
-        (time still in the file's units).
+        The file's layout and ``{key: [float array, ...]}`` of each block's
+        rows, each column in the parser's pieces (time still in the file's units).
     """
     with _open(path) as f:
         if not f.seekable():
@@ -369,9 +412,10 @@ def _iter_data(path: str, block_bytes: int, first_bytes: int | None = None):
     lay, t0, held = None, None, []
     for lay, data in iter_blocks(path, block_bytes, first_bytes):
         if "t" in lay.cols.index:
-            data["t"] = data["t"] * lay.cols.t_scale
+            if lay.cols.t_scale != 1.0:
+                data["t"] = [v * lay.cols.t_scale for v in data["t"]]
             if t0 is None:
-                t0 = C.first_finite(data["t"])
+                t0 = next((x for x in map(C.first_finite, data["t"]) if x is not None), None)
                 if t0 is None:
                     held.append(data)          # wait for the first finite time
                     continue
@@ -381,20 +425,21 @@ def _iter_data(path: str, block_bytes: int, first_bytes: int | None = None):
     if lay is None:
         raise UserError(f"{path}: the file has a header but no data rows")
     if held:
-        C.time_origin(path, np.concatenate([d["t"] for d in held]))
+        C.time_origin(path, np.concatenate([_flat(d["t"]) for d in held]))
 
 
 def _rechunk(pieces, rows: int):
     """Re-cut a stream of column dicts into stacked arrays of exactly ``rows`` rows (the last one shorter)."""
     out, have = None, 0
     for d in pieces:
+        d = {k: _flat(v) for k, v in d.items()}
         n = len(d["ax"])
         a = 0
         while a < n:
             if out is None:
                 out = _Arrays(rows, "t" in d, "gx" in d)
             take = min(rows - have, n - a)
-            out.put(have, {k: v[a:a + take] for k, v in d.items()})
+            out.put(have, {k: [v[a:a + take]] for k, v in d.items()})
             have += take
             a += take
             if have == rows:
@@ -430,13 +475,16 @@ def iter_text_table(path: str, rows: int | None = None, rate: float | None = Non
     # reads only the first rows (whether a file has a gyro) without parsing 16 MB.
     first = None if rows is None else min(block_bytes, max(1 << 16, int(rows) * FIRST_BLOCK_BYTES_PER_ROW))
 
-    def pieces():
+    def blocks():
         for lay, d, t0 in _iter_data(path, block_bytes, first):
             state.update(lay=lay, t0=t0)
             yield d
 
     offset = 0
-    stream = pieces() if rows is None else _rechunk(pieces(), int(rows))
+    if rows is None:
+        stream = ({k: _flat(v) for k, v in d.items()} for d in blocks())
+    else:
+        stream = _rechunk(blocks(), int(rows))
     for d in stream:
         n = len(d["accel"] if "accel" in d else d["ax"])
         if n == 0:
@@ -469,7 +517,7 @@ def read_text_table(path: str, rate: float | None = None, block_bytes: int = BLO
     lay, t0, out, n = None, None, None, 0
     size = os.path.getsize(path) if os.path.isfile(path) else 0
     for lay, d, t0 in _iter_data(path, block_bytes):
-        k = len(d["ax"])
+        k = _rows(d)
         if out is None:
             per_row = max(block_bytes if k == 0 else min(block_bytes, size) / max(k, 1), 1.0)
             out = _Arrays(int(size / per_row * 1.02) + k + 1024, "t" in d, "gx" in d)
@@ -477,11 +525,7 @@ def read_text_table(path: str, rate: float | None = None, block_bytes: int = BLO
         n += k
     if n == 0:
         raise UserError(f"{path}: the file has {'a header but ' if lay.has_header else ''}no data rows")
-    data = out.trimmed(n)
-    if "t" in data:
-        data["t"] -= t0
-        t0 = 0.0
-    return C.build(path, "csv", lay.cols, data, t0, rate, 0)
+    return C.build(path, "csv", lay.cols, out.trimmed(n), t0, rate, 0)
 
 
 class _Arrays:
@@ -495,7 +539,8 @@ class _Arrays:
             self.a["gyro"] = np.empty((cap, 3))
 
     def put(self, at: int, d: dict) -> None:
-        k = len(d["ax"])
+        """Copy ``{key: [pieces]}`` (one block's columns) into rows ``at``... of the arrays."""
+        k = _rows(d)
         cap = len(self.a["accel"])
         if at + k > cap:
             new = max(2 * cap, at + k)
@@ -506,9 +551,16 @@ class _Arrays:
         for name, keys in (("accel", ("ax", "ay", "az")), ("mag", ("mx", "my", "mz")), ("gyro", ("gx", "gy", "gz"))):
             if name in self.a:
                 for j, key in enumerate(keys):
-                    self.a[name][at:at + k, j] = d[key]
+                    _fill(self.a[name][:, j], at, d[key])
         if "t" in self.a:
-            self.a["t"][at:at + k] = d["t"]
+            _fill(self.a["t"], at, d["t"])
 
     def trimmed(self, n: int) -> dict:
         return {name: v[:n] for name, v in self.a.items()}
+
+
+def _fill(dst: np.ndarray, at: int, pieces: list) -> None:
+    """Copy a column's pieces into ``dst[at:]``, one after the other."""
+    for v in pieces:
+        dst[at:at + len(v)] = v
+        at += len(v)
