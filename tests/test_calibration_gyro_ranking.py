@@ -217,3 +217,16 @@ def test_a_model_that_turns_the_field_against_the_gyro_is_still_refused(tmp_path
     err = capsys.readouterr().err
     assert "the diagonal calibration would make these data worse" in err and "  - gyro: " in err
     assert "diagonal makes the heading worse" in err and not out.exists()
+
+
+def test_distorted_broad01_offset_model_is_refused_as_too_simple_not_as_an_axis_error(tmp_path, capsys):
+    from ecompass.cli import main
+
+    path = _broad01_inline(tmp_path / "d01.csv", _seeded_distortion)
+    assert main(["calibrate", path, "--model", "offset", "-o", str(tmp_path / "o.json")]) == 2
+    err = capsys.readouterr().err
+    assert "the model asked for cannot fit this sensor" in err and "conventions or units are wrong" not in err
+    reason = next(ln for ln in err.splitlines() if ln.startswith("  - model:"))
+    # The soft iron the offset model leaves is taken up by the rotation tested beside it (18 deg).
+    assert "tested beside the offset model" in reason and "--model diagonal or full" in reason
+    assert "axis-map or sign error," not in reason and not (tmp_path / "o.json").exists()

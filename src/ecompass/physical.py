@@ -33,6 +33,9 @@ MAX_DIP_SPREAD_DEG = 10.0
 #: to a few degrees; axis-map and sign errors are multiples of 90 deg. 10 deg keeps a margin for
 #: hand-mounted modules and still catches every axis-map error.
 MAX_ALIGNMENT_DEG = 10.0
+#: Smallest rotation angle of an axis-map or sign error: a proper map of the axes turns by 90, 120 or
+#: 180 deg, and one partly taken up by the other parameters still by far more than this.
+AXIS_ERROR_MIN_DEG = 45.0
 #: The Earth's field strength at the surface, Gauss (World Magnetic Model extremes, rounded out).
 EARTH_FIELD_G = (0.22, 0.67)
 #: A typical mid-latitude field, Gauss, for a first guess at a raw magnetometer's scale.
@@ -158,7 +161,20 @@ def convention_reasons(quality: dict, details: dict, inclination_deg: float | No
                    "it has no horizontal part to give a heading; no calibration can make one (at a magnetic "
                    "pole a compass does not work)")
     ang = details.get("alignment_deg", details.get("alignment_tested_deg"))
-    if ang is not None and np.isfinite(ang) and ang > MAX_ALIGNMENT_DEG:
+    tested_only = "alignment_deg" not in details
+    if ang is not None and np.isfinite(ang) and ang > MAX_ALIGNMENT_DEG and tested_only \
+            and quality.get("model") in ("none", "offset") and ang < AXIS_ERROR_MIN_DEG:
+        # Such a model leaves the soft iron in the field, and a rotation tested beside it takes up part of it:
+        # the angle is neither a mounting's nor an axis map's.
+        resid = quality.get("residual_after_pct")
+        left = f" (it leaves {resid:.1f} % of field-strength residual)" if isinstance(resid, float) else ""
+        out.append(f"model: the magnetometer-to-accelerometer rotation tested beside the {quality['model']} model is "
+                   f"{ang:.1f} deg: more than chips or a mounted module are turned by ({MAX_ALIGNMENT_DEG:.0f} deg) "
+                   f"and less than an axis-map or sign error turns ({AXIS_ERROR_MIN_DEG:.0f} deg and more); that "
+                   f"model cannot hold soft iron{left}, and the rotation takes up part of it: fit a model that "
+                   "holds it (--model diagonal or full, or leave --model out); if that too needs a rotation above "
+                   f"{MAX_ALIGNMENT_DEG:.0f} deg, {fix}")
+    elif ang is not None and np.isfinite(ang) and ang > MAX_ALIGNMENT_DEG:
         out.append(f"the magnetometer-to-accelerometer rotation is {ang:.1f} deg; chips on a board or a "
                    f"mounted module are aligned within {MAX_ALIGNMENT_DEG:.0f} deg, so this is an axis-map or "
                    f"sign error, not a misalignment; {fix}")

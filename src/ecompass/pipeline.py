@@ -472,8 +472,10 @@ def _physical_checks(norm: Normalised, rows: np.ndarray, res, q: dict, inclinati
                        "disagree; check --field (Gauss, the site's total field) and the magnetometer units, or "
                        "leave --field out")
     if reasons:
-        raise CalibrationRefused("the fit says the conventions or units are wrong (nothing is fitted away)",
-                                 reasons)
+        # A model too simple for the sensor is not a convention error: the title says which it is.
+        title = ("the model asked for cannot fit this sensor" if all(r.startswith("model: ") for r in reasons)
+                 else "the fit says the conventions or units are wrong")
+        raise CalibrationRefused(title + " (nothing is fitted away)", reasons)
 
 
 @dataclass
