@@ -103,8 +103,8 @@ def test_held_out_refits_each_fold_once(monkeypatch):
     log = []
     fit, _, _ = _fit_3d(raw, prob, ("full",), "off", Priors(), log)
     calls = []
-    real = select.refine
-    monkeypatch.setattr(select, "refine", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = select.refit
+    monkeypatch.setattr(select, "refit", lambda *a, **k: calls.append(1) or real(*a, **k))
     first = select.held_out(prob, fit, fit.sigma1, fit.sigma2)
     assert len(calls) == select.FOLDS
     again = select.held_out(prob, fit, 2 * fit.sigma1, fit.sigma2)       # other scales: same refits
@@ -156,8 +156,8 @@ def test_a_copy_with_the_same_inlier_rows_reuses_the_refits(monkeypatch):
     fit, _, _ = _fit_3d(raw, prob, ("full",), "off", Priors(), [])
     first = select.held_out(prob, fit, fit.sigma1, fit.sigma2)
     calls = []
-    real = select.refine
-    monkeypatch.setattr(select, "refine", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = select.refit
+    monkeypatch.setattr(select, "refit", lambda *a, **k: calls.append(1) or real(*a, **k))
     same = _with_inliers(fit, fit.inlier1.copy(), fit.inlier2.copy())
     again = select.held_out(prob, same, fit.sigma1, fit.sigma2)
     assert calls == []
@@ -170,3 +170,37 @@ def test_a_copy_with_the_same_inlier_rows_reuses_the_refits(monkeypatch):
     assert fit.refits[(select.FOLDS, 0)][2] is fit.inlier1      # and the original's refits stay its own
     select.held_out(prob, fit, fit.sigma1, fit.sigma2)
     assert len(calls) == select.FOLDS
+
+
+@pytest.mark.parametrize("model", ["none", "offset", "full"])
+def test_refit_is_refine_on_the_subset(model):
+    # The held-out refits gather their rows once and take the start's noise scales from the whole
+    # problem's residuals: the same parameters as refine on the gathered subset, bit for bit.
+    rng = np.random.default_rng(9)
+    truth = Truth(np.array([0.08, -0.05, 0.12]), soft_iron(0.05, 9), np.eye(3), 0.5, 60.0)
+    down, raw, _ = samples(attitudes_sphere(1200, rng), truth, rng, 0.002, 0.003, 0.05, (0.05, 1.0))
+    prob = Problem(raw, unit_down(down), static_mask(down, None))
+    spec = geometric.Spec(model)
+    p0 = geometric.pack(truth.offset * 0.9, np.linalg.inv(truth.matrix) / 0.5 * 1.01, 0.85, spec)
+    keep = rng.random(len(raw)) < 0.8
+    dip_keep = keep & prob.use_dip & (rng.random(len(raw)) < 0.9)
+    rows, dip_rows = np.flatnonzero(keep), np.flatnonzero(dip_keep)
+    sub = Problem(raw[keep], prob.down[keep], dip_keep[keep])
+    want = geometric.refine(sub, spec, p0, robust=False, max_nfev=50, params_only=True)
+    start = geometric.residual_parts(p0, spec, prob)
+    for s in (start, None):
+        got = geometric.refit(prob, rows, dip_rows, spec, p0, max_nfev=50, start=s)
+        assert got.tobytes() == want.tobytes()
+
+
+def test_residual_parts_on_a_problem_reused_are_those_of_a_fresh_one():
+    rng = np.random.default_rng(10)
+    truth = Truth(np.array([0.08, -0.05, 0.12]), soft_iron(0.05, 10), np.eye(3), 0.5, 60.0)
+    down, raw, _ = samples(attitudes_sphere(500, rng), truth, rng, 0.002, 0.003, 0.05, (0.05, 1.0))
+    prob = Problem(raw, unit_down(down), rng.random(len(raw)) < 0.8)
+    spec = geometric.Spec("full")
+    for scale in (1.0, 1.1):
+        p = geometric.pack(truth.offset, np.linalg.inv(truth.matrix) * scale, 0.85, spec)
+        a = geometric.residual_parts(p, spec, prob)                    # the second time from its kept rows
+        b = geometric.residual_parts(p, spec, Problem(raw, prob.down, prob.use_dip))
+        assert all(x.tobytes() == y.tobytes() for x, y in zip(a, b))

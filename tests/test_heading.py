@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from ecompass.heading import heading_deg, horizontal_field, roll_pitch_deg
+from ecompass.heading import heading_deg, horizontal_axes, horizontal_field, roll_pitch_deg
 from synth import body_samples, earth_field, true_heading_deg
 
 M_NED = earth_field(0.5, 60.0)
@@ -108,3 +108,14 @@ def test_horizontal_field_is_level_field(yaw, pitch, roll):
     assert h[2] == pytest.approx(0.5 * np.sin(np.radians(60)), abs=1e-9)
     diff = np.degrees(np.arctan2(-h[1], h[0])) - heading_deg(down, mag)
     assert abs((diff + 180.0) % 360.0 - 180.0) < 1e-6
+
+
+def test_horizontal_field_of_a_frame_given_is_the_same():
+    # heading_coverage takes the frame once for the raw and the calibrated field.
+    rng = np.random.default_rng(4)
+    down, mag = rng.standard_normal((300, 3)), rng.standard_normal((300, 3))
+    down[0] = [1.0, 0.0, 0.0]                     # +x vertical: no horizontal x
+    frame = horizontal_axes(down)
+    for m in (mag, 2 * mag + 0.1):
+        a, b = horizontal_field(down, m), horizontal_field(down, m, frame)
+        assert a.tobytes() == b.tobytes()

@@ -22,3 +22,19 @@ def test_mad_sigma_known_values():
     r = np.array([1, 2, 3, 4, 5, 6, 7, 8, 9, 1e6, np.nan])
     assert mad_sigma(r) == 1.4826 * 2.5
     assert mad_sigma(np.array([3.0])) == 0.0
+
+
+def test_scatter_of_design_rows_given_is_the_same():
+    # The algebraic fit of one chunk makes its design rows once for all its passes.
+    from ecompass.fit.ellipsoid import design
+    from ecompass.fit.robust import conditioning, scatter
+    rng = np.random.default_rng(3)
+    mag = rng.standard_normal((2000, 3)) * [0.3, 0.25, 0.2] + [0.1, -0.05, 0.2]
+    centre, scale = conditioning(mag)
+    for model in ("offset", "diagonal", "full"):
+        rows = design((mag - centre) / scale, model)
+        v = np.linalg.eigh(scatter(mag, centre, scale, model))[1][:, 0]
+        for args in ((None, None), (v, 0.3)):
+            a = scatter(mag, centre, scale, model, *args)
+            b = scatter(mag, centre, scale, model, *args, rows=rows)
+            assert a.tobytes() == b.tobytes()

@@ -14,7 +14,7 @@ from hypothesis.extra.numpy import arrays
 from ecompass import compiled
 from ecompass.fusion import MERGE_GAP_S, spans
 from ecompass.normalise import to_body_axes
-from ecompass.rows import row_max_abs, row_norm
+from ecompass.rows import row_max_abs, row_norm, take_rows
 
 
 def same_bits(a, b):
@@ -111,3 +111,16 @@ def test_identity_map_of_clean_rows_is_the_array_itself():
     v = np.array([[0.1, -0.2, 0.9], [1.0, 2.0, 3.0]])
     assert to_body_axes(v, parse_axes("x,y,z")) is v
     assert not np.signbit(to_body_axes(np.array([[0.1, -0.0, 0.9]]), parse_axes("x,y,z"))[0, 1])  # -0 + 0 is +0
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(0, 300), st.sampled_from([1, 3, 4]))), st.integers(0, 2 ** 32 - 1))
+def test_take_rows_is_the_fancy_index_copy(v, seed):
+    rng = np.random.default_rng(seed)
+    mask = rng.random(len(v)) < 0.7
+    idx = rng.integers(0, len(v), size=rng.integers(0, 2 * len(v) + 1)) if len(v) else np.zeros(0, int)
+    for rows in (mask, idx, np.flatnonzero(mask)):
+        got = take_rows(v, rows)
+        assert same_bits(got, v[rows]) and got.flags.c_contiguous
+    # Non-contiguous input (a column slice or reversed rows) gives the same rows too.
+    assert same_bits(take_rows(v[::-1], mask), v[::-1][mask])

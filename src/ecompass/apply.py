@@ -6,6 +6,9 @@ import numpy as np
 #: Samples per block: the subtracted block (96 kB) stays in cache for the product, and below
 #: the allocator's mmap threshold (128 kB), so a call does not fault in fresh pages for it.
 CHUNK = 4096
+#: Up to this many samples the whole array is one block (384 kB of subtracted rows, still in the
+#: L2 cache for the product): at 10^4 rows the calls of three blocks cost more than the cache saves.
+ONE_BLOCK = 4 * CHUNK
 
 
 def apply_calibration(mag: np.ndarray, offset: np.ndarray, matrix: np.ndarray,
@@ -39,15 +42,16 @@ def apply_calibration(mag: np.ndarray, offset: np.ndarray, matrix: np.ndarray,
         return out
     if out is None:
         out = np.empty(mag.shape)
-    # Block by block: the subtracted block stays in cache for the product, and
+    # Block by block (one block up to ONE_BLOCK rows): the subtracted block stays in cache for the product, and
     # no full-size temporary is made for ``m - b``. No block of one row unless the
     # input is one row: numpy takes a vector product there, rounded unlike the
     # rows of a matrix product, and the result would differ from (m - b) @ M.T.
     n = len(mag)
-    bounds = list(range(0, n, CHUNK)) + [n]
+    step = max(1, n) if n <= ONE_BLOCK else CHUNK
+    bounds = list(range(0, n, step)) + [n]
     if len(bounds) > 2 and bounds[-1] - bounds[-2] == 1:
         del bounds[-2]
-    tmp = np.empty((min(n, CHUNK + 1), 3))
+    tmp = np.empty((min(n, step + 1), 3))
     b = np.ascontiguousarray(b)
     sub = _subtract_rows(mag, b, tmp)
     for i, j in zip(bounds[:-1], bounds[1:]):

@@ -111,7 +111,7 @@ def heading_coverage(down: np.ndarray, fields, static: np.ndarray | None = None)
     each : list of float
         The degrees of each field.
     """
-    from .heading import horizontal_field
+    from .heading import horizontal_axes, horizontal_field
 
     down = np.asarray(down, float)
     rows = np.arange(len(down))
@@ -121,7 +121,9 @@ def heading_coverage(down: np.ndarray, fields, static: np.ndarray | None = None)
     counted = f"{len(rows)} quasi-static samples" if used_static else f"all {len(rows)} samples"
     rows = rows[::max(1, len(rows) // HEADING_COVERAGE_SAMPLES)]
     each = []
+    d = down.take(rows, axis=0)          # take: a fancy-indexed (N, 3) copy costs ten times as much
+    frame = horizontal_axes(d)           # the same gravity for every field
     for m in fields:
-        h = horizontal_field(down[rows], np.asarray(m, float)[rows])
+        h = horizontal_field(d, np.asarray(m, float).take(rows, axis=0), frame)
         each.append(angle_coverage_deg(np.arctan2(h[:, 1], h[:, 0])))
     return max(each, default=0.0), counted, each

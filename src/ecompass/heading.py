@@ -266,7 +266,17 @@ def roll_pitch_deg(down: np.ndarray, frame: str = Frame.Z_DOWN.value):
     return roll, pitch
 
 
-def horizontal_field(down: np.ndarray, mag: np.ndarray):
+def horizontal_axes(down: np.ndarray):
+    """The axes of :func:`horizontal_field` in body axes, each shape (N, 3): unit down, the horizontal
+    projection of body +x, and the horizontal direction 90 deg clockwise from it (``down`` in any units)."""
+    d = _unit(np.atleast_2d(np.asarray(down, float)))
+    x = np.array([1.0, 0.0, 0.0])
+    fx = _unit(x - d[:, :1] * d)        # body x projected on the horizontal
+    fy = np.cross(d, fx)                # 90 deg clockwise from fx seen from above
+    return d, fx, fy
+
+
+def horizontal_field(down: np.ndarray, mag: np.ndarray, frame=None):
     """Tilt-compensated field in the heading-aligned level frame.
 
     Returns the components of ``mag`` along the horizontal projection of body
@@ -280,16 +290,15 @@ def horizontal_field(down: np.ndarray, mag: np.ndarray):
         Gravity direction, body axes.
     mag : numpy.ndarray, shape (N, 3)
         Field, body axes (Gauss).
+    frame : tuple, optional
+        ``horizontal_axes(down)``, where several fields are taken on the same gravity.
 
     Returns
     -------
     numpy.ndarray, shape (N, 3)
         ``[hx, hy, hz]`` in the units of ``mag``.
     """
-    d = _unit(np.atleast_2d(np.asarray(down, float)))
-    x = np.array([1.0, 0.0, 0.0])
-    fx = _unit(x - d[:, :1] * d)        # body x projected on the horizontal
-    fy = np.cross(d, fx)                # 90 deg clockwise from fx seen from above
+    d, fx, fy = horizontal_axes(down) if frame is None else frame
     m = np.atleast_2d(np.asarray(mag, float))
     return np.stack([np.einsum("ij,ij->i", m, fx), np.einsum("ij,ij->i", m, fy),
                      np.einsum("ij,ij->i", m, d)], axis=1)

@@ -15,6 +15,7 @@ import numpy as np
 from .apply import apply_calibration
 from .coverage import angle_coverage_deg, coverage_pct, heading_coverage  # noqa: F401 (angle_coverage_deg: public here too)
 from .heading import horizontal_field
+from .rows import take_rows
 
 #: Quasi-static tilts (95th percentile, degrees) below which data count as planar (as the fit's).
 PLANAR_TILT_DEG = 12.0
@@ -85,16 +86,16 @@ def rotation_coverage(down: np.ndarray, mag_cal: np.ndarray, static: np.ndarray 
     """
     from .fit.planar import level_rotation
 
-    d = down if static is None or np.count_nonzero(static) < 10 else down[static]
+    used_static = not (static is None or np.count_nonzero(static) < 10)
+    rows = np.flatnonzero(static) if used_static else None
+    d = take_rows(down, rows) if used_static else down
     u = level_rotation(d) if level is None else level
     dl = _unit(d) @ u.T
     rx = angle_coverage_deg(np.arctan2(dl[:, 1], dl[:, 2]))
     ry = angle_coverage_deg(np.arctan2(-dl[:, 0], dl[:, 2]))
-    h = horizontal_field(down if static is None or np.count_nonzero(static) < 10 else down[static],
-                         mag_cal if static is None or np.count_nonzero(static) < 10 else mag_cal[static])
+    h = horizontal_field(d, take_rows(mag_cal, rows) if used_static else mag_cal)
     rz = angle_coverage_deg(np.arctan2(h[:, 1], h[:, 0]))
     names = ["xyz"[int(np.argmax(np.abs(u[k])))] for k in range(3)]
-    used_static = not (static is None or np.count_nonzero(static) < 10)
     return {"x": rx, "y": ry, "vertical": rz, "axis_names": names, "samples": int(len(d)),
             "counted": f"{len(d)} quasi-static samples" if used_static else f"all {len(d)} samples"}
 
@@ -168,14 +169,18 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
     qs = static_mask(down, gyro) if static is None else static
     vis = (orientation_mask(down) if gyro is not None else qs) if orientation is None else orientation
     # The heading coverage every command prints (one definition, on all the samples).
-    vertical = heading_coverage(down, [mag, apply_calibration(mag, res.offset, res.matrix)], vis)
+    cal = apply_calibration(mag, res.offset, res.matrix)
+    vertical = heading_coverage(down, [mag, cal], vis)
     # Coverage and dip statistics do not need every sample of a long log.
     step = max(1, len(mag) // DIAGNOSTIC_SAMPLES)
-    down, mag, qs, vis = down[::step], mag[::step], qs[::step], vis[::step]
+    if step > 1:
+        down, mag, qs, vis = down[::step], mag[::step], qs[::step], vis[::step]
+        cal = apply_calibration(mag, res.offset, res.matrix)
     det = res.details or {}
-    cal = apply_calibration(mag, res.offset, res.matrix)
-    dip_b = dip_angles_deg(down[qs], mag[qs]) if qs.any() else np.zeros(0)
-    dip_a = dip_angles_deg(down[qs], cal[qs]) if qs.any() else np.zeros(0)
+    still = np.flatnonzero(qs)
+    down_q = take_rows(down, still)
+    dip_b = dip_angles_deg(down_q, take_rows(mag, still)) if still.size else np.zeros(0)
+    dip_a = dip_angles_deg(down_q, take_rows(cal, still)) if still.size else np.zeros(0)
     level = det.get("level_rotation")
     rot = rotation_coverage(down, cal, vis, None if level is None else np.asarray(level))
     rot["vertical"], rot["counted"], rot["vertical_each"] = vertical
@@ -214,7 +219,7 @@ def assess(down: np.ndarray, mag: np.ndarray, res, gyro=None, priors=None, stati
         if tilt95 is None:
             from .fit.planar import level_rotation, tilt_deg
 
-            dq = down[vis] if np.count_nonzero(vis) >= 10 else down
+            dq = take_rows(down, vis) if np.count_nonzero(vis) >= 10 else down
             tilt95 = float(np.percentile(tilt_deg(dq, level_rotation(dq)), 95)) if len(dq) else float("nan")
         counted = f"{np.count_nonzero(vis)} quasi-static samples" if np.count_nonzero(vis) >= 10 else "all samples"
         if np.isfinite(tilt95) and tilt95 >= PLANAR_TILT_DEG:

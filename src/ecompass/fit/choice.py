@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..rows import take_rows
 from . import select
 from .geometric import GeometricFit, Priors, Problem, Spec, pack, refine, unpack
 
@@ -156,7 +157,7 @@ def heading_difference_deg(prob: Problem, a: GeometricFit, b: GeometricFit) -> f
     keep = np.abs(prob.down[:, 0]) < np.cos(np.radians(X_VERTICAL_DEG))
     if not keep.any():
         return 0.0
-    d, m = prob.down[keep], prob.mag[keep]
+    d, m = take_rows(prob.down, keep), take_rows(prob.mag, keep)
     ba, ma, _ = unpack(a.p, a.spec)
     bb, mb, _ = unpack(b.p, b.spec)
     e = wrap180(heading_deg(d, apply_calibration(m, ba, ma)) - heading_deg(d, apply_calibration(m, bb, mb)))

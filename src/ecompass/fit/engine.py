@@ -8,6 +8,7 @@ from ..apply import apply_calibration
 from ..blas import one_blas_thread
 from ..errors import UserError
 from ..coverage import heading_coverage
+from ..rows import take_rows
 from . import choice, select
 from .ellipsoid import CHUNK
 from .fit2d import _fit_2d
@@ -92,8 +93,9 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     down = np.asarray(down, float)
     mag = np.asarray(mag, float)
     ok = valid_rows(down, mag)
-    down, mag = down[ok], mag[ok]
-    gyro = None if gyro is None else np.asarray(gyro, float)[ok]
+    ok = np.flatnonzero(ok)
+    down, mag = take_rows(down, ok), take_rows(mag, ok)
+    gyro = None if gyro is None else take_rows(np.asarray(gyro, float), ok)
     n = len(mag)
     need = MIN_SAMPLES[model] * 3
     if n < need:
@@ -118,9 +120,9 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     # Which orientations were visited needs no still sensor (a hand-turned log tilts while it turns).
     vis = orientation_mask(down) if gyro is not None else qs
     rows = thin_rows(n, max_fit)
-    prob = Problem(mag[rows], unit_down(down[rows]), qs[rows])
+    prob = Problem(take_rows(mag, rows), unit_down(take_rows(down, rows)), qs[rows])
     log = []
-    dq = down[vis] if np.count_nonzero(vis) >= 10 else down
+    dq = take_rows(down, vis) if np.count_nonzero(vis) >= 10 else down
     dq = dq[::max(1, len(dq) // 20000)]
     tilts = tilt_deg(dq, level_rotation(dq))
     tilt95 = float(np.percentile(tilts, 95))
@@ -128,7 +130,7 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
     still_tilt95 = None
     if vis is not qs and np.count_nonzero(qs) >= 10:
         # The gyro's still samples may all be level rests: then they cannot determine an alignment.
-        ds = down[qs][::max(1, np.count_nonzero(qs) // 20000)]
+        ds = take_rows(down, qs)[::max(1, np.count_nonzero(qs) // 20000)]
         still_tilt95 = float(np.percentile(tilt_deg(ds, level_rotation(ds)), 95))
     details = {"tilt95_deg": tilt95, "static_samples": int(np.count_nonzero(qs)), "fit_samples": int(len(rows))}
     if vis is not qs:
@@ -174,7 +176,7 @@ def fit_calibration(down: np.ndarray, mag: np.ndarray, model: str = "auto",
         if vis is not qs:
             # A planar vehicle shows its z offset only in the tilts it takes while turning: the 2-D model
             # takes every sample near 1 g, as it does without a gyro.
-            prob = Problem(mag[rows], unit_down(down[rows]), vis[rows])
+            prob = Problem(take_rows(mag, rows), unit_down(take_rows(down, rows)), vis[rows])
         if align == "on":
             log.append("alignment: not fitted for the 2d model (level turns cannot tell a rotation about "
                        "the vertical from a heading offset)")

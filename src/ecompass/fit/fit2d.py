@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..rows import take_rows
 from . import choice, select
 from .geometric import Priors, Problem, Spec, pack, refine, unpack
 from .planar import conic_fit_2d, level_rotation
@@ -18,7 +19,7 @@ Z_DETERMINED_DEG = 1.0
 
 def _fit_2d(down, mag, qs, prob: Problem, priors: Priors, log: list, rows, choices: list | None = None):
     """The improved 2-D model; returns ``(fit, info)``; the ellipse-or-circle decision goes to ``choices``."""
-    dq = down[qs] if np.count_nonzero(qs) >= 10 else down
+    dq = take_rows(down, qs) if np.count_nonzero(qs) >= 10 else down
     u = level_rotation(dq[::max(1, len(dq) // 20000)])
     ml = prob.mag @ u.T
     sel = prob.use_dip if np.count_nonzero(prob.use_dip) >= 10 else np.ones(len(ml), bool)

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..rows import take_rows
 from . import gauss_newton, rows_kernel
 from .robust import REJECT_SIGMA, mad_sigma
 
@@ -232,9 +233,25 @@ class Problem:
     mag: np.ndarray
     down: np.ndarray
     use_dip: np.ndarray
+    # The arrays are not changed after construction, so what is gathered from them is kept:
+    # the kernel's rows (:func:`residual_parts`) and the held-out folds (:func:`ecompass.fit.select.held_out`).
+    cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def subset(self, rows: np.ndarray) -> "Problem":
-        return Problem(self.mag[rows], self.down[rows], self.use_dip[rows])
+        return Problem(take_rows(self.mag, rows), take_rows(self.down, rows), self.use_dip[rows])
+
+    def kernel_rows(self):
+        """``(rows_kernel.Rows of every row and the dip rows, the dip rows or None when all are)``."""
+        hit = self.cache.get("kernel")
+        if hit is None:
+            dip = np.asarray(self.use_dip, bool)
+            if dip.all():
+                hit = (rows_kernel.Rows(self.mag, self.mag, self.down), None)
+            else:
+                rows = np.flatnonzero(dip)
+                hit = (rows_kernel.Rows(self.mag, take_rows(self.mag, rows), take_rows(self.down, rows)), rows)
+            self.cache["kernel"] = hit
+        return hit
 
 
 def residual_parts(p, spec: Spec, prob: Problem):
@@ -242,12 +259,10 @@ def residual_parts(p, spec: Spec, prob: Problem):
     b, m, mu = unpack(p, spec)
     if rows_kernel.available():
         n = len(prob.mag)
-        dip = np.asarray(prob.use_dip, bool)
-        if dip.all():
-            r = rows_kernel.Rows(prob.mag, prob.mag, prob.down).residuals(b, m, p[-1], gain(m))
+        kr, rows = prob.kernel_rows()
+        r = kr.residuals(b, m, p[-1], gain(m))
+        if rows is None:
             return r[:n], r[n:]
-        rows = np.flatnonzero(dip)
-        r = rows_kernel.Rows(prob.mag, prob.mag[rows], prob.down[rows]).residuals(b, m, p[-1], gain(m))
         r2 = np.full(n, np.nan)
         r2[rows] = r[n:]
         return r[:n], r2
@@ -454,9 +469,12 @@ class _Rows:
     the calibrated field of that evaluation is kept and reused.
     """
 
-    def __init__(self, prob: Problem, rows1, rows2):
-        self.mag1, self.mag2 = prob.mag[rows1], prob.mag[rows2]
-        self.down2 = prob.down[rows2]
+    def __init__(self, prob: Problem | None, rows1, rows2, gathered=None):
+        if gathered is None:
+            self.mag1, self.mag2 = take_rows(prob.mag, rows1), take_rows(prob.mag, rows2)
+            self.down2 = take_rows(prob.down, rows2)
+        else:
+            self.mag1, self.mag2, self.down2 = gathered
         self.last = None          # (parameters, what the last evaluation computed)
         self.kernel = rows_kernel.Rows(self.mag1, self.mag2, self.down2) if rows_kernel.available() else None
 
@@ -629,10 +647,11 @@ def _scaled_rows(p, spec: Spec, sub: _Rows, s1: float, sa: float, want_jac: bool
     return r, out
 
 
-def _solve(p0, spec, prob, s1, sa, w1, w2, priors, loss, f_scale, max_nfev):
-    rows1 = np.flatnonzero(w1)
-    rows2 = np.flatnonzero(w2 & prob.use_dip)
-    sub = _Rows(prob, rows1, rows2)
+def _solve(p0, spec, prob, s1, sa, w1, w2, priors, loss, f_scale, max_nfev, sub=None):
+    if sub is None:
+        rows1 = np.flatnonzero(w1)
+        rows2 = np.flatnonzero(w2 & prob.use_dip)
+        sub = _Rows(prob, rows1, rows2)
 
     def fun(p):
         return np.concatenate([_scaled_rows(p, spec, sub, s1, sa), _prior_rows(p, spec, priors)])
@@ -660,6 +679,11 @@ def noise_scales(p, spec: Spec, prob: Problem, rows1=None, rows2=None, robust: b
     r1, r2 = residual_parts(p, spec, prob)
     a1 = r1 if rows1 is None else r1[rows1]
     a2 = r2[prob.use_dip] if rows2 is None else r2[rows2]
+    return _scales(a1, a2, p, spec, robust)
+
+
+def _scales(a1, a2, p, spec: Spec, robust: bool = True):
+    """:func:`noise_scales` of the residuals ``a1`` (``r1``) and ``a2`` (``r2``) of the rows they are taken over."""
     if robust:
         s1 = mad_sigma(a1)
         s2 = mad_sigma(a2) if len(a2) else 0.0
@@ -735,6 +759,27 @@ def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = No
     cov = covariance_from_normal(jtj)
     rss = float(np.sum(scaled(p, spec, prob, s1n, san, rows1, rows2) ** 2))
     return GeometricFit(p, spec, s1n, s2n, in1, in2, cov, rss, success, sigma_accel=san)
+
+
+def refit(prob: Problem, rows: np.ndarray, dip_rows: np.ndarray, spec: Spec, p0: np.ndarray,
+          priors: Priors | None = None, max_nfev: int = 60, start=None) -> np.ndarray:
+    """The parameters of ``refine(sub, spec, p0, priors, robust=False, max_nfev, params_only=True)`` for the
+    subset ``sub`` of ``prob`` whose magnitude rows are ``rows`` and dip rows ``dip_rows`` (indices into
+    ``prob``, ``dip_rows`` those of ``rows`` that enter ``r2``, in the same order).
+
+    The rows are gathered from ``prob`` once. ``start`` is ``residual_parts(p0, spec, prob)``: each row's
+    residuals do not depend on the other rows, so the noise scales at the start are taken from them
+    (a problem refitted on several subsets, as the held-out folds are, evaluates them once).
+    """
+    if start is None:
+        sub = Problem(take_rows(prob.mag, rows), take_rows(prob.down, rows), np.isin(rows, dip_rows))
+        s1, sa, _ = noise_scales(p0, spec, sub)
+    else:
+        s1, sa, _ = _scales(start[0][rows], start[1][dip_rows], p0, spec)
+    sub_rows = _Rows(None, None, None, (take_rows(prob.mag, rows), take_rows(prob.mag, dip_rows),
+                                        take_rows(prob.down, dip_rows)))
+    return _solve(np.asarray(p0, float), spec, None, s1, sa, None, None, priors, "linear", 1.0, max_nfev,
+                  sub_rows)[0]
 
 
 def _prior_jac(p, spec: Spec, priors: Priors | None):

@@ -100,7 +100,7 @@ def conditioning(mag: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def scatter(mag: np.ndarray, centre: np.ndarray, scale: float, model: str, v=None, sig=None,
-            s: np.ndarray | None = None) -> np.ndarray:
+            s: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
     """Add the (Tukey-weighted, when ``v`` is given) scatter matrix of ``mag`` to ``s``, in chunks.
 
     Parameters
@@ -114,11 +114,13 @@ def scatter(mag: np.ndarray, centre: np.ndarray, scale: float, model: str, v=Non
         The previous quadric and its robust algebraic residual scale (dimensionless).
     s : numpy.ndarray, optional
         Scatter matrix to add to (a new one when not given).
+    rows : numpy.ndarray, optional
+        ``design((mag - centre) / scale, model)`` when ``mag`` is one chunk and it was made already.
     """
     k = n_coefficients(model)
     s = np.zeros((k, k)) if s is None else s
     for i in range(0, len(mag), CHUNK):
-        d = design((mag[i:i + CHUNK] - centre) / scale, model)
+        d = design((mag[i:i + CHUNK] - centre) / scale, model) if rows is None else rows
         if v is not None:
             w = tukey_weights((d @ v) / sig)
             s += (d * w[:, None]).T @ d
@@ -130,18 +132,21 @@ def scatter(mag: np.ndarray, centre: np.ndarray, scale: float, model: str, v=Non
 def _irls(mag, centre, scale, model, iterations):
     """The reweighted passes of :func:`robust_algebraic_fit`: ``(v, sig, (b, Q) or None)`` in conditioned units."""
     step = max(1, len(mag) // 20000)
+    # Where the samples are one chunk and the scale is taken on all of them, every pass and every
+    # scale estimate uses the same design rows: they are made once.
+    rows = design((mag - centre) / scale, model) if step == 1 and len(mag) <= CHUNK else None
     v = None
     sig = None
     best = None
     for it in range(iterations + 1):
-        s = scatter(mag, centre, scale, model, v, sig)
+        s = scatter(mag, centre, scale, model, v, sig, rows=rows)
         vals, vecs = np.linalg.eigh(s)
         v = vecs[:, 0]
         out = quadric_to_calibration(v, model)
         if out is None:
             break
         best = out
-        ra = design((mag[::step] - centre) / scale, model) @ v
+        ra = (design((mag[::step] - centre) / scale, model) if rows is None else rows) @ v
         sig = mad_sigma(ra - np.median(ra))
         if sig <= 0:
             break

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometric import GeometricFit, Priors, Problem, refine, residual_parts
+from . import rows_kernel
+from .geometric import GeometricFit, Priors, Problem, refit, residual_parts
 from .uncertainty import expected_heading_error
 
 #: Largest expected heading error from parameter uncertainty (30 deg tilt) for a determined model.
@@ -83,34 +84,43 @@ def held_out(prob: Problem, fit: GeometricFit, scale1: float, scale2: float,
         Common noise scales for all models being compared (dimensionless).
     """
     n = len(prob.mag)
-    fold = block_folds(n, folds)
-    blk = block_ids(n)
-    nb = blk.max() + 1
+    layout = prob.cache.get(("folds", folds))
+    if layout is None:
+        fold = block_folds(n, folds)
+        blk = block_ids(n)
+        tests = [fold == k for k in range(folds)]
+        # The test rows of each fold, gathered once per problem (their kernel rows are kept with them).
+        layout = (blk.max() + 1, tests, [prob.subset(np.flatnonzero(t)) for t in tests], [blk[t] for t in tests])
+        prob.cache[("folds", folds)] = layout
+    nb, tests, test_probs, test_blocks = layout
     l1 = np.zeros(nb)
     l2 = np.zeros(nb)
     dip_sq = []
+    start = None
     for k in range(folds):
-        test = fold == k
+        test = tests[k]
         # The refit does not depend on the scales, so a model compared twice is refitted once.
         hit = fit.refits.get((folds, k))
         same = (hit is not None and hit[0] is prob and hit[1] is priors
                 and _same_mask(hit[2], fit.inlier1) and _same_mask(hit[3], fit.inlier2))
         p = hit[4] if same else None
         if p is None:
-            train = ~test
-            sub = Problem(prob.mag[train], prob.down[train], prob.use_dip[train] & fit.inlier2[train])
-            keep = fit.inlier1[train]
-            sub = Problem(sub.mag[keep], sub.down[keep], sub.use_dip[keep])
+            # Fitted on the other folds' inlier rows, the dip on those of them the fit keeps for it.
+            train = ~test & fit.inlier1
+            rows = np.flatnonzero(train)
+            dip_rows = np.flatnonzero(train & prob.use_dip & fit.inlier2)
+            if start is None and rows_kernel.available():
+                start = residual_parts(fit.p, fit.spec, prob)
             try:
-                p = refine(sub, fit.spec, fit.p, priors, robust=False, max_nfev=50, params_only=True)
+                p = refit(prob, rows, dip_rows, fit.spec, fit.p, priors, max_nfev=50, start=start)
             except (ValueError, np.linalg.LinAlgError):
                 p = fit.p
             fit.refits[(folds, k)] = (prob, priors, fit.inlier1, fit.inlier2, p)
-        tp = prob.subset(np.flatnonzero(test))
+        tp = test_probs[k]
         r1, r2 = residual_parts(p, fit.spec, tp)
         ok1 = fit.inlier1[test]
         ok2 = fit.inlier2[test] & tp.use_dip
-        tb = blk[test]
+        tb = test_blocks[k]
         np.add.at(l1, tb[ok1], _huber(r1[ok1] / scale1))
         np.add.at(l2, tb[ok2], _huber(r2[ok2] / scale2))
         dip_sq.append(np.degrees(r2[ok2]) ** 2)        # r2 is the dip-angle residual, radians
