@@ -2,6 +2,8 @@
 import subprocess
 import sys
 
+import numpy as np
+
 HEAVY = ("numpy", "scipy", "pyarrow", "polars", "matplotlib", "pyulog", "rosbags", "plotly", "pymavlink", "vqf")
 
 
@@ -44,8 +46,9 @@ def test_inspect_of_a_small_csv_loads_only_numpy_and_pyarrow(tmp_path):
     # The fit's package loads its parts on first use: inspect takes fit.static alone.
     assert {m for m in mods if m.startswith("ecompass.fit.")} == {"ecompass.fit.static"}
     assert "tempfile" not in mods
-    # Nor what it never uses: numpy.ma (np.median, np.unique), pyarrow's dead cloudpickle import, pathlib.
-    assert not {"cloudpickle", "pathlib"} & mods
+    # Nor what it never uses: numpy.ma (np.median, np.unique, np.percentile), pyarrow's dead cloudpickle
+    # import, pathlib.
+    assert not {"cloudpickle", "pathlib", "numpy.ma"} & mods
 
 
 def test_fit_package_names_load_on_first_use():
@@ -57,3 +60,15 @@ def test_fit_package_names_load_on_first_use():
     import ecompass.fit as f
     with pytest.raises(AttributeError):
         f.no_such_name
+
+
+def test_heading_of_a_csv_without_a_gyro_loads_no_numpy_ma(tmp_path):
+    # check_own_axes' row pick (np.unique) and inspect's percentiles loaded numpy.ma for nothing.
+    rng = np.random.default_rng(0)
+    m = rng.normal(size=(400, 3))
+    p = tmp_path / "s.csv"
+    p.write_text("t,ax,ay,az,mx,my,mz\n" + "".join(f"{i / 100},0,0,-1,{a:.4f},{b:.4f},{c:.4f}\n"
+                                                     for i, (a, b, c) in enumerate(0.3 * m + [0.1, 0, 0.3])))
+    out = tmp_path / "h.csv"
+    mods = _modules_after(f"from ecompass.cli import main\nmain(['heading', {str(p)!r}, '-o', {str(out)!r}])")
+    assert out.exists() and "numpy" in mods and "numpy.ma" not in mods

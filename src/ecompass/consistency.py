@@ -203,7 +203,8 @@ def check_own_axes(rec: Recording, norm, given: dict) -> None:
 
     if "mag_axes" in (rec.conventions or {}) or given.get("mag_axes") not in (None, "auto") or len(rec) < 20:
         return
-    rows = np.unique(np.linspace(0, len(rec) - 1, min(len(rec), OWN_AXES_ROWS)).astype(int))
+    rows = np.linspace(0, len(rec) - 1, min(len(rec), OWN_AXES_ROWS)).astype(int)
+    rows = rows[np.concatenate(([True], rows[1:] != rows[:-1]))]     # np.unique of sorted rows, no numpy.ma
     down, mag = norm.down[rows], norm.mag[rows]
     still = np.all(np.isfinite(down), axis=1) & np.all(np.isfinite(mag), axis=1) \
         & (np.abs(np.linalg.norm(down, axis=1) - 1.0) < STATIC_TOL) & (np.linalg.norm(mag, axis=1) > 0)

@@ -34,7 +34,7 @@ from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnit
 from .physical import TYPICAL_FIELD_G, accel_range_reason, field_range_reason, units_that_fit
 from .coverage import azimuth_coverage_deg, coverage_pct, region_index
 from .errors import UserError
-from .median import median
+from .median import median, percentile
 from .heading import heading_deg, horizontal_field, roll_pitch_deg
 from .recording import Recording
 
@@ -448,7 +448,7 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     du = _unit(acc[np.abs(an - 1.0) < 0.10] if np.count_nonzero(np.abs(an - 1.0) < 0.10) >= 10 else acc)
     mean_d = du.mean(axis=0)
     mean_d /= np.linalg.norm(mean_d)
-    spread = float(np.percentile(np.degrees(np.arccos(np.clip(du @ mean_d, -1, 1))), 99))
+    spread = float(percentile(np.degrees(np.arccos(np.clip(du @ mean_d, -1, 1))), 99))
     level = spread < LEVEL_TILT_DEG
 
     # Pairs {P, -P} tie; rank the 24 pairs by their best member.
@@ -683,7 +683,7 @@ def _circular_range(deg: np.ndarray) -> list:
         return [float("nan"), float("nan")]
     mean = np.angle(np.mean(np.exp(1j * a)))
     dev = np.angle(np.exp(1j * (a - mean)))
-    p1, p99 = np.degrees(np.percentile(dev, [1, 99]))
+    p1, p99 = np.degrees(percentile(dev, [1, 99]))
     if p99 - p1 >= 350.0:
         return [-180.0, 180.0]
     lo, hi = (float((v + 180.0) % 360.0 - 180.0) for v in np.degrees(mean) + np.array([p1, p99]))

@@ -1,4 +1,5 @@
-"""The median of a 1-D float array: ``np.median``'s value, without importing ``numpy.ma``.
+"""The median and percentiles of a 1-D float array: ``np.median``'s and ``np.percentile``'s values, without
+importing ``numpy.ma``.
 
 ``np.median`` imports ``numpy.ma`` on its first call (about 20 ms of a
 command's start-up: ``ecompass inspect`` on a small file) and copies its input
@@ -47,3 +48,47 @@ def median(x: np.ndarray, overwrite: bool = False) -> float:
     if n % 2:
         return float((0.0 + part[half]) / 1.0)
     return float(((0.0 + part[half - 1]) + part[half]) / 2.0)
+
+
+def percentile(x: np.ndarray, q):
+    """Percentile(s) of the values of ``x`` (any units): ``np.percentile(x, q)`` exactly (linear method).
+
+    ``np.percentile`` imports ``numpy.ma`` on its first call (through ``np.unique``); this takes the
+    same steps: indices ``(n - 1) q / 100``, their neighbours, a partition, and numpy's
+    interpolation ``a + (b - a) g`` (``b - (b - a)(1 - g)`` from ``g = 0.5`` on), NaN when ``x``
+    holds one.
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (N,)
+        Values (float64; other inputs go to ``np.percentile`` itself).
+    q : float or sequence of float
+        Percentiles, 0 to 100.
+
+    Returns
+    -------
+    numpy.float64 or numpy.ndarray
+        As ``np.percentile``: a scalar for a scalar ``q``, else an array of ``len(q)``.
+    """
+    a = np.asarray(x)
+    qs = np.true_divide(q, 100)
+    if a.ndim != 1 or a.dtype != np.float64 or a.size == 0 or qs.ndim > 1 or qs.dtype != np.float64 \
+            or not np.all((qs >= 0) & (qs <= 1)):
+        return np.percentile(a, q)
+    n = a.size
+    virtual = np.atleast_1d((n - 1) * qs)
+    prev = np.floor(virtual)
+    nxt = prev + 1
+    above, below = virtual >= n - 1, virtual < 0
+    prev[above] = nxt[above] = -1
+    prev[below] = nxt[below] = 0
+    prev, nxt = prev.astype(np.intp), nxt.astype(np.intp)
+    part = np.partition(a, np.concatenate(([0, -1], prev, nxt)))     # repeats are allowed: no np.unique
+    gamma = virtual - prev
+    lo, hi = part[prev], part[nxt]
+    diff = hi - lo
+    out = lo + diff * gamma
+    np.subtract(hi, diff * (1 - gamma), out=out, where=gamma >= 0.5)
+    if np.isnan(part[-1]):
+        out[:] = part[-1]
+    return out if qs.ndim else out[0]

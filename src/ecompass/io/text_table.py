@@ -428,18 +428,31 @@ def _iter_data(path: str, block_bytes: int, first_bytes: int | None = None):
         C.time_origin(path, np.concatenate([_flat(d["t"]) for d in held]))
 
 
-def _rechunk(pieces, rows: int):
-    """Re-cut a stream of column dicts into stacked arrays of exactly ``rows`` rows (the last one shorter)."""
+def _take(pieces: list, a: int, b: int) -> list:
+    """Rows ``a:b`` of a column's pieces, as views of them."""
+    out, start = [], 0
+    for v in pieces:
+        end = start + len(v)
+        if end > a and start < b:
+            out.append(v[max(a - start, 0):min(b, end) - start])
+        if end >= b:
+            break
+        start = end
+    return out
+
+
+def _rechunk(blocks, rows: int):
+    """Re-cut a stream of blocks' ``{key: pieces}`` into stacked arrays of exactly ``rows`` rows (the last one
+    shorter); each piece is copied once, into its chunk."""
     out, have = None, 0
-    for d in pieces:
-        d = {k: _flat(v) for k, v in d.items()}
-        n = len(d["ax"])
+    for d in blocks:
+        n = _rows(d)
         a = 0
         while a < n:
             if out is None:
                 out = _Arrays(rows, "t" in d, "gx" in d)
             take = min(rows - have, n - a)
-            out.put(have, {k: [v[a:a + take]] for k, v in d.items()})
+            out.put(have, {k: _take(v, a, a + take) for k, v in d.items()})
             have += take
             a += take
             if have == rows:
