@@ -1,6 +1,6 @@
 """Fleet throughput: logs per second serially and on a local Dask cluster of 2 workers, in one run.
 
-Usage: ``python bench/fleet.py [--logs N] [--samples N]`` (run it with ``nice -n 19`` on a
+Usage: ``python bench/fleet.py [--logs N] [--samples N] [--repeat N]`` (run it with ``nice -n 19`` on a
 shared machine). Writes a generated fleet (``tests/fleet_logs.py``: ULog and DataFlash, 20
 vehicles, the test fleet's mix of faults) into a temporary folder, then
 
@@ -9,11 +9,14 @@ vehicles, the test fleet's mix of faults) into a temporary folder, then
 2. checks them again in two plain processes at once, half the logs each (no Dask):
    the speedup this machine itself allows for two processes, and their CPU per log;
 3. checks them with ``ecompass fleet``'s engine on a LocalCluster of 2 worker processes,
-   once with the engine's worker settings (``engine.LOCAL_WORKER_CONFIG``) and once with
+   once with the engine's settings (``engine.local_cluster``: ``LOCAL_WORKER_CONFIG`` and the workers' heap frozen) and once with
    Dask's defaults (profiler on, ``MALLOC_TRIM_THRESHOLD_`` set), start-up not included;
 4. prints the speedups (target: 1.7x on 2 cores), the CPU seconds per log of every run
    (workers, split into the task thread and the rest, and this process) and the
-   projection to 10^4 and 10^6 logs in worker-hours.
+   projection to 10^4 and 10^6 logs in worker-hours;
+5. with ``--repeat N``, runs 1-3 N times in turn (serial, plain, engine, defaults, serial, ...),
+   each speedup against the serial run of its own repeat, and prints their best, median and
+   worst: one run then shows whether the target holds or was one good moment.
 
 Every run checks one log before its clock starts (in each process and on each worker), so
 none pays the first imports. The machine's load average is printed beside every run: on a
@@ -99,21 +102,12 @@ def two_processes(paths) -> dict:
     return {"wall": max(g["wall"] for g in got), "cpu": sum(g["cpu"] for g in got)}
 
 
-def on_cluster(logdir: Path, out: Path, first: str, settings: dict) -> dict:
-    """Check the fleet with the engine on a fresh LocalCluster of 2 workers started under ``settings``."""
-    import logging
-
-    import dask
-    from distributed import Client, LocalCluster
-
-    from ecompass.fleet.engine import run_fleet
+def on_cluster(logdir: Path, out: Path, first: str, tuned: bool) -> dict:
+    """Check the fleet with the engine on a fresh LocalCluster of 2 workers, with the engine's settings or not."""
+    from ecompass.fleet.engine import local_cluster, run_fleet
 
     t = time.perf_counter()
-    with dask.config.set(settings):
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                               silence_logs=logging.ERROR)
-    client = Client(cluster)
+    cluster, client = local_cluster(2, tuned=tuned)
     start_s = time.perf_counter() - t
     try:
         blas = client.run(warm, first)
@@ -136,6 +130,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--logs", type=int, default=40, help="logs in the generated fleet (default 40)")
     ap.add_argument("--samples", type=int, default=300, help="magnetometer samples per log (default 300, 30 s)")
+    ap.add_argument("--repeat", type=int, default=1, help="repeats of all four runs, alternated (default 1); with "
+                    "more than one, the best, median and worst speedups are printed")
     ap.add_argument("--_serial", help=argparse.SUPPRESS)         # a child of two_processes: JSON list of logs
     args = ap.parse_args(argv)
     if args._serial:
@@ -149,10 +145,10 @@ def main(argv=None) -> int:
 
     import numpy as np
 
-    from ecompass.fleet.engine import LOCAL_WORKER_CONFIG
     from fleet_logs import write_fleet
 
-    rows = []                      # (run, logs, wall s, CPU s per log, load before, after)
+    engine, defaults, pair_name = "engine's worker settings", "Dask's defaults", "2 plain processes"
+    reps = []                      # per repeat: serial, pair, runs and the table's rows
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         t = time.perf_counter()
@@ -162,57 +158,75 @@ def main(argv=None) -> int:
         print(f"generated {n} logs ({args.samples} samples each) in {time.perf_counter() - t:.1f} s")
         first = next(str(p) for p, s in logs if not s.broken)
         print(f"BLAS threads, this process: {warm(first)}")
-
-        l0 = load()
-        serial = check_serially(paths)
-        rows.append(("serial, this process", n, serial["wall"], serial["cpu"] / n, l0, load()))
-        l0 = load()
-        pair = two_processes(paths)
-        rows.append(("2 plain processes at once, half the logs each (no Dask)", n, pair["wall"], pair["cpu"] / n,
-                     l0, load()))
-        runs = {}
-        for name, settings in (("engine's worker settings", LOCAL_WORKER_CONFIG), ("Dask's defaults", {})):
+        for k in range(args.repeat):
+            rows = []              # (run, logs, wall s, CPU s per log, load before, after)
             l0 = load()
-            r = runs[name] = on_cluster(tmp / "logs", tmp / f"out{len(runs)}.parquet", first, settings)
-            done = r["res"].processed
-            rows.append((f"LocalCluster, 2 workers, {name} (start-up {r['start_s']:.1f} s not included)", done,
-                         r["res"].seconds, (r["worker_cpu"] + r["client_cpu"]) / done, l0, load()))
-        for w, threads in runs["engine's worker settings"]["blas"].items():
+            serial = check_serially(paths)
+            rows.append(("serial, this process", n, serial["wall"], serial["cpu"] / n, l0, load()))
+            l0 = load()
+            pair = two_processes(paths)
+            rows.append((f"{pair_name} at once, half the logs each (no Dask)", n, pair["wall"], pair["cpu"] / n,
+                         l0, load()))
+            runs = {}
+            for name, tuned in ((engine, True), (defaults, False)):
+                l0 = load()
+                r = runs[name] = on_cluster(tmp / "logs", tmp / f"out{k}-{len(runs)}.parquet", first, tuned)
+                done = r["res"].processed
+                rows.append((f"LocalCluster, 2 workers, {name} (start-up {r['start_s']:.1f} s not included)", done,
+                             r["res"].seconds, (r["worker_cpu"] + r["client_cpu"]) / done, l0, load()))
+            reps.append({"serial": serial, "pair": pair, "runs": runs, "rows": rows})
+        for w, threads in reps[0]["runs"][engine]["blas"].items():
             print(f"BLAS threads, worker {w}: {threads}")
 
     print()
     print("| run | logs | wall (s) | logs/s | speedup | CPU per log (s) | load before, after |")
     print("|---|---|---|---|---|---|---|")
-    base = n / serial["wall"]
-    for name, k, wall, cpu, la, lb in rows:
-        print(f"| {name} | {k} | {wall:.1f} | {k / wall:.3f} | {k / wall / base:.2f}x | {cpu:.3f} | {la}, {lb} |")
-    print("\nspeedup target: 1.7x on 2 cores (the LocalCluster rows against the serial row)")
-    per_serial = serial["cpu"] / n
-    print(f"the machine's own ceiling for 2 processes: {n / pair['wall'] / base:.2f}x wall clock; "
-          f"CPU per log {pair['cpu'] / n:.3f} s against {per_serial:.3f} s alone "
-          f"({100 * (pair['cpu'] / serial['cpu'] - 1):+.0f} %)")
-    for name, r in runs.items():
-        done = r["res"].processed
-        per = (r["worker_cpu"] + r["client_cpu"]) / done
-        print(f"CPU per log, {name}: {per:.3f} s = task threads {r['task_cpu'] / done:.3f} s + the workers' other "
-              f"threads {(r['worker_cpu'] - r['task_cpu']) / done:.3f} s + this process (client, scheduler) "
-              f"{r['client_cpu'] / done:.3f} s; on 2 otherwise idle cores at most {2 * per_serial / per:.2f}x")
+    for k, rep in enumerate(reps):
+        base = n / rep["serial"]["wall"]
+        tag = f"repeat {k + 1}: " if len(reps) > 1 else ""
+        for name, m, wall, cpu, la, lb in rep["rows"]:
+            print(f"| {tag}{name} | {m} | {wall:.1f} | {m / wall:.3f} | {m / wall / base:.2f}x | {cpu:.3f} | "
+                  f"{la}, {lb} |")
+    print("\nspeedup target: 1.7x on 2 cores (the LocalCluster rows against the serial row of the same repeat)")
+    for k, rep in enumerate(reps):
+        serial, pair = rep["serial"], rep["pair"]
+        tag = f"repeat {k + 1}: " if len(reps) > 1 else ""
+        per_serial = serial["cpu"] / n
+        print(f"{tag}the machine's own ceiling for 2 processes: {serial['wall'] / pair['wall']:.2f}x wall clock; "
+              f"CPU per log {pair['cpu'] / n:.3f} s against {per_serial:.3f} s alone "
+              f"({100 * (pair['cpu'] / serial['cpu'] - 1):+.0f} %)")
+        for name, r in rep["runs"].items():
+            done = r["res"].processed
+            per = (r["worker_cpu"] + r["client_cpu"]) / done
+            print(f"{tag}CPU per log, {name}: {per:.3f} s = task threads {r['task_cpu'] / done:.3f} s + the "
+                  f"workers' other threads {(r['worker_cpu'] - r['task_cpu']) / done:.3f} s + this process (client, "
+                  f"scheduler) {r['client_cpu'] / done:.3f} s; on 2 otherwise idle cores at most "
+                  f"{2 * per_serial / per:.2f}x")
+    if len(reps) > 1:
+        print(f"\nspread over {len(reps)} repeats (each against the serial run of its own repeat):")
+        for name in (pair_name, engine, defaults):
+            got = sorted(rep["serial"]["wall"] / (rep["pair"]["wall"] if name == pair_name else
+                                                  rep["runs"][name]["res"].seconds) for rep in reps)
+            print(f"  {name}: best {got[-1]:.2f}x, median {float(np.median(got)):.2f}x, worst {got[0]:.2f}x "
+                  f"({', '.join(f'{g:.2f}x' for g in got)})")
 
-    per = {k: float(np.mean(v)) for k, v in serial["parts"].items()}
+    parts = {k: [v for rep in reps for v in rep["serial"]["parts"][k]] for k in reps[0]["serial"]["parts"]}
+    per = {k: float(np.mean(v)) for k, v in parts.items()}
     total = sum(per.values())
     print("\nper-log cost (serial, mean wall time of each stage, the rows' read_s, calibrate_s, report_s):")
     for k, v in per.items():
         print(f"  {k:9s} {v:.3f} s ({100 * v / total:.0f} %)")
-    res = runs["engine's worker settings"]["res"]
-    per_worker_hour = 3600.0 * res.processed / res.seconds / 2
-    print(f"\nthroughput: {per_worker_hour:.0f} logs per worker-hour (engine's cluster rate / 2 workers)")
+    rates = [rep["runs"][engine]["res"].processed / rep["runs"][engine]["res"].seconds for rep in reps]
+    per_worker_hour = 3600.0 * float(np.median(rates)) / 2
+    print(f"\nthroughput: {per_worker_hour:.0f} logs per worker-hour (engine's cluster rate / 2 workers"
+          f"{', median of the repeats' if len(reps) > 1 else ''})")
     for k in (10 ** 4, 10 ** 6):
         print(f"  {k:>9,d} logs: {k / per_worker_hour:,.1f} worker-hours "
               f"({k / per_worker_hour / 2:,.1f} h on these 2 workers)")
-    r = runs["engine's worker settings"]
-    cpu_bound = 3600.0 * r["res"].processed / (r["worker_cpu"] + r["client_cpu"])
-    print(f"  CPU-bound (a worker with a core of its own, from the engine's CPU per log): {cpu_bound:.0f} logs per "
-          f"worker-hour; 10^6 logs: {1e6 / cpu_bound:,.1f} worker-hours")
+    cpu = float(np.median([(rep["runs"][engine]["worker_cpu"] + rep["runs"][engine]["client_cpu"])
+                           / rep["runs"][engine]["res"].processed for rep in reps]))
+    print(f"  CPU-bound (a worker with a core of its own, from the engine's CPU per log): {3600.0 / cpu:.0f} logs per "
+          f"worker-hour; 10^6 logs: {1e6 / (3600.0 / cpu):,.1f} worker-hours")
     return 0
 
 

@@ -83,6 +83,13 @@ LOCAL_WORKER_CONFIG = {
 }
 
 
+#: Results are fetched in batches: after the first task of a batch completes, the client waits this long, s,
+#: and then fetches the results of every task completed by then with one request to the scheduler and one to
+#: each worker that holds some, instead of a request of each kind per log (as ``as_completed(...,
+#: with_results=True)`` makes). Rows are still written as they arrive; this is their latency, not a buffer.
+GATHER_S = 0.2
+
+
 def task(path: str, model: str, have=None) -> tuple:
     """One log: its content hash, then its rows stamped with the time they were made (runs on a worker).
 
@@ -118,7 +125,7 @@ def task(path: str, model: str, have=None) -> tuple:
 
 def _client(scheduler: str | None, workers: int | None):
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError:
         raise UserError("ecompass fleet needs dask.distributed; pip install 'ecompass[fleet]'") from None
     if scheduler:
@@ -132,20 +139,62 @@ def _client(scheduler: str | None, workers: int | None):
     n = workers or os.cpu_count() or 1
     if n < 1:
         raise UserError(f"--workers {workers}: give at least 1")
-    # One single-threaded process per core: the fits are numpy/scipy code that holds the GIL in places,
-    # and one BLAS thread per process avoids oversubscribing the cores (the nanny sets OMP_NUM_THREADS=1).
+    cluster, client = local_cluster(n)
+    return client, cluster, f"a local cluster of {n} worker processes"
+
+
+def freeze_heap() -> None:
+    """Freeze the worker's heap as it starts out of the garbage collector (run on the local cluster's workers).
+
+    A worker process holds Dask's, numpy's and ecompass's module objects (about 60 000 after importing the
+    check); each full collection walked them all, and Dask's per-task state makes full collections come
+    about twice as often as in a plain process (one per 30 logs here): measured with ``gc.callbacks`` on
+    60 logs (``/tmp`` probe, load 9), the collector took 2.0 ms of a worker's CPU per log, 0.6 ms frozen
+    (0.96 ms in one plain process). Only objects alive now are frozen (``gc.collect`` first): the modules
+    and the worker itself, nothing that is garbage later.
+    """
+    import gc
+
+    from . import health  # noqa: F401  (the check's modules, imported before they are frozen)
+
+    gc.collect()
+    gc.freeze()
+
+
+def local_cluster(n: int, tuned: bool = True):
+    """The local cluster: ``n`` single-threaded worker processes on 127.0.0.1, and a client of it.
+
+    Parameters
+    ----------
+    n : int
+        Worker processes.
+    tuned : bool
+        The engine's settings (:data:`LOCAL_WORKER_CONFIG`, :func:`freeze_heap`); ``False``: Dask's defaults
+        (for ``bench/fleet.py``'s comparison).
+
+    Returns
+    -------
+    tuple
+        ``(cluster, client)``.
+    """
     import logging
 
     import dask
+    from distributed import Client, LocalCluster
 
+    # One single-threaded process per core: the fits are numpy/scipy code that holds the GIL in places,
+    # and one BLAS thread per process avoids oversubscribing the cores (the nanny sets OMP_NUM_THREADS=1).
     # silence_logs: the workers' shutdown notices are not the user's business; errors still show.
     # The scheduler's HTTP server (health and metrics routes; no dashboard here) would try port 8787 and warn
     # when it is taken: a free port on 127.0.0.1 instead.
-    with dask.config.set(LOCAL_WORKER_CONFIG):
+    with dask.config.set(LOCAL_WORKER_CONFIG if tuned else {}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR)
-    return Client(cluster), cluster, f"a local cluster of {n} worker processes"
+    client = Client(cluster)
+    if tuned:
+        client.run(freeze_heap)
+    return cluster, client
 
 
 def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None = None, force: bool = False,
@@ -205,18 +254,16 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
         skip = client.scatter([have], broadcast=True, hash=False)[0] if have and not force else None
         futures = client.map(task, logs, model=model, have=skip, pure=False)
         path_of = {f.key: p for f, p in zip(futures, logs)}
-        # The results come with the futures (fetched as each completes: a quarter less CPU per task than
-        # asking for each result in turn); a future is let go once its rows are written, not kept to the end.
-        pending = as_completed(futures, with_results=True, raise_errors=False)
+        # A future is let go once its rows are written, not kept to the end.
+        pending = as_completed(futures)
         del futures
         failed = 0
-        for fut, got in pending:
+        for fut, got in _results(client, pending, GATHER_S):
             p = path_of.pop(fut.key)
-            if fut.status == "error" or isinstance(got, BaseException):
-                # The task raised (got: type, exception, traceback) or was cancelled (its worker died).
-                e = got[1] if isinstance(got, tuple) else got
+            if isinstance(got, BaseException):
+                # The task raised, or it was lost with its worker.
                 digest = _hash_here(p)
-                rows = [_failed_row(p, digest, e)]
+                rows = [_failed_row(p, digest, got)]
             else:
                 digest, rows = got
             del fut, got
@@ -247,6 +294,45 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
     run.files = writer.files
     run.seconds = time.monotonic() - t0
     return run
+
+
+def _results(client, pending, gather_s: float):
+    """Each task's future and its result (or its exception) as it completes, the results fetched in batches.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    pending : distributed.as_completed
+        The tasks.
+    gather_s : float
+        After the first task of a batch completes, the results of all the tasks completed within this many
+        seconds are fetched at once, s.
+
+    Yields
+    ------
+    tuple
+        ``(future, result)``; ``result`` is the exception of a task that raised or was lost with its worker.
+    """
+    while not pending.is_empty():
+        batch = pending.next_batch(block=True)
+        if gather_s and not pending.is_empty():
+            time.sleep(gather_s)
+            batch += pending.next_batch(block=False)
+        done = [f for f in batch if f.status == "finished"]
+        try:
+            got = dict(zip([f.key for f in done], client.gather(done)))
+        except Exception:      # a result lost with its worker since it completed: each task on its own below
+            got = {}
+        for f in batch:
+            yield f, got.pop(f.key) if f.key in got else _outcome(f)
+
+
+def _outcome(fut):
+    """The result of one task, or its exception."""
+    try:
+        return fut.result()
+    except Exception as e:      # the task's own error, KilledWorker, or cancelled (FutureCancelledError)
+        return e
 
 
 def _tick(bar, failed, run) -> None:
