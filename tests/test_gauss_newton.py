@@ -204,3 +204,22 @@ def test_residual_parts_on_a_problem_reused_are_those_of_a_fresh_one():
         a = geometric.residual_parts(p, spec, prob)                    # the second time from its kept rows
         b = geometric.residual_parts(p, spec, Problem(raw, prob.down, prob.use_dip))
         assert all(x.tobytes() == y.tobytes() for x, y in zip(a, b))
+
+
+def test_kept_heading_sensitivities_give_the_same_uncertainty():
+    # heading_uncertainty keeps a fit's sensitivities (both tilts from one set of perturbed
+    # calibrations): the same numbers as each tilt's own expected_heading_error.
+    from ecompass.fit.uncertainty import expected_heading_error, heading_sensitivities, heading_sensitivity
+    rng = np.random.default_rng(11)
+    truth = Truth(np.array([0.08, -0.05, 0.12]), soft_iron(0.05, 11), np.eye(3), 0.5, 60.0)
+    down, raw, _ = samples(attitudes_sphere(800, rng), truth, rng, 0.002, 0.003)
+    prob = Problem(raw, unit_down(down), static_mask(down, None))
+    for align in ("off", "on"):
+        fit, _, _ = _fit_3d(raw, prob, ("full",), align, Priors(), [])
+        both = heading_sensitivities(fit.p, fit.spec, (0.0, 30.0))
+        for t, s in zip((0.0, 30.0), both):
+            assert s.tobytes() == heading_sensitivity(fit.p, fit.spec, t).tobytes()
+        for infl in (1.0, 1.0, 2.5):            # the second call from the kept sensitivities
+            want = tuple(expected_heading_error(fit.p, fit.spec, fit.cov * infl, t) for t in (0.0, 30.0))
+            assert select.heading_uncertainty(fit, infl) == want
+        assert len(fit.sensitivity) == 1

@@ -3,7 +3,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
-from ecompass.fit.robust import _median_finite, mad_sigma
+from ecompass.fit.robust import _median_finite, mad_sigma, median
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
@@ -38,3 +38,14 @@ def test_scatter_of_design_rows_given_is_the_same():
             a = scatter(mag, centre, scale, model, *args)
             b = scatter(mag, centre, scale, model, *args, rows=rows)
             assert a.tobytes() == b.tobytes()
+
+
+@settings(max_examples=200, deadline=None)
+@given(arrays(np.float64, st.integers(0, 3000), elements=finite | st.sampled_from([0.0, -0.0, 1.0, np.nan])))
+def test_median_is_np_median(a):
+    # Even sizes take the largest below the upper middle element (one partition): ties, zeros of
+    # either sign and NaN (np.median's own answer) included, at sizes numpy's selection vectorises.
+    with np.errstate(over="ignore", invalid="ignore"):
+        want = np.median(a) if a.size else np.nan
+        got = median(a) if a.size else np.nan
+    assert np.array_equal(got, want, equal_nan=True) and np.signbit(got) == np.signbit(want)

@@ -42,17 +42,25 @@ def apply_calibration(mag: np.ndarray, offset: np.ndarray, matrix: np.ndarray,
         return out
     if out is None:
         out = np.empty(mag.shape)
-    # Block by block (one block up to ONE_BLOCK rows): the subtracted block stays in cache for the product, and
-    # no full-size temporary is made for ``m - b``. No block of one row unless the
-    # input is one row: numpy takes a vector product there, rounded unlike the
-    # rows of a matrix product, and the result would differ from (m - b) @ M.T.
     n = len(mag)
-    step = max(1, n) if n <= ONE_BLOCK else CHUNK
-    bounds = list(range(0, n, step)) + [n]
-    if len(bounds) > 2 and bounds[-1] - bounds[-2] == 1:
-        del bounds[-2]
-    tmp = np.empty((min(n, step + 1), 3))
     b = np.ascontiguousarray(b)
+    if n <= ONE_BLOCK:
+        # One block: one subtraction and one product (the whole product's rounding, by definition).
+        tmp = np.empty((n, 3))
+        sub = _subtract_rows(mag, b, tmp)
+        if sub is None:
+            np.subtract(mag, b, out=tmp)
+        else:
+            sub(0, n)
+        return np.matmul(tmp, mt, out=out)
+    # Block by block: the subtracted block stays in cache for the product, and
+    # no full-size temporary is made for ``m - b``. No block of one row: numpy
+    # takes a vector product there, rounded unlike the rows of a matrix product,
+    # and the result would differ from (m - b) @ M.T.
+    bounds = list(range(0, n, CHUNK)) + [n]
+    if bounds[-1] - bounds[-2] == 1:
+        del bounds[-2]
+    tmp = np.empty((CHUNK + 1, 3))
     sub = _subtract_rows(mag, b, tmp)
     for i, j in zip(bounds[:-1], bounds[1:]):
         t = tmp[:j - i]

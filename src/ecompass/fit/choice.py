@@ -33,6 +33,7 @@ import numpy as np
 from ..rows import take_rows
 from . import select
 from .geometric import GeometricFit, Priors, Problem, Spec, pack, refine, unpack
+from .robust import median
 
 #: Block-bootstrap resamples per decision.
 RESAMPLES = 400
@@ -120,10 +121,16 @@ def chain(losses: dict, log: list) -> tuple[str, float, str | None]:
     """
     names = list(losses)
     idx = resample_blocks(len(losses[names[0]]))
+    won = {}            # passes() of each pair, simpler first: the chain and the resamples ask for the same ones
+
+    def wins(a, b):
+        if (a, b) not in won:
+            won[(a, b)] = passes(losses[a], losses[b], idx)
+        return won[(a, b)]
     chosen = names[0]
     for name in names[1:]:
         ok, t, gain = select.better(losses[chosen], losses[name])
-        share = float(np.mean(passes(losses[chosen], losses[name], idx)))
+        share = float(np.mean(wins(chosen, name)))
         kept = share >= KEEP_SHARE
         log.append(f"{name} against {chosen}: held-out loss {100 * gain:+.1f} % (t = {t:.1f}), better in "
                    f"{100 * share:.0f} % of {len(idx)} block-bootstrap resamples: "
@@ -134,7 +141,7 @@ def chain(losses: dict, log: list) -> tuple[str, float, str | None]:
     at = np.zeros(len(idx), int)
     for j in range(1, len(names)):
         for i in range(j):
-            win = passes(losses[names[i]], losses[names[j]], idx)
+            win = wins(names[i], names[j])
             at = np.where((at == i) & win, j, at)
     counts = np.bincount(at, minlength=len(names))
     k = names.index(chosen)
@@ -169,9 +176,9 @@ def fit_none(prob: Problem, priors: Priors | None = None) -> GeometricFit | None
     """The ``none`` model (raw readings, one gain) on ``prob``, or None where it cannot be fitted."""
     spec = Spec("none")
     n = np.linalg.norm(prob.mag, axis=1)
-    k = 1.0 / float(np.median(n))
+    k = 1.0 / float(median(n))
     c = prob.mag * k
-    mu = float(np.median(np.einsum("ij,ij->i", prob.down, c)[prob.use_dip] / n[prob.use_dip] / k)) \
+    mu = float(median(np.einsum("ij,ij->i", prob.down, c)[prob.use_dip] / n[prob.use_dip] / k)) \
         if prob.use_dip.any() else 0.5
     try:
         return refine(prob, spec, pack(np.zeros(3), np.eye(3) * k, mu, spec), priors)

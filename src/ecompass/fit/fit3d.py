@@ -7,7 +7,7 @@ import numpy as np
 from . import choice, select
 from .geometric import GeometricFit, Priors, Problem, Spec, pack, refine, residual_parts, unpack
 from .residual import _inflation
-from .robust import robust_algebraic_fit
+from .robust import median, robust_algebraic_fit
 
 #: Least quasi-static samples for the dip residual and the alignment.
 MIN_STATIC = 30
@@ -23,7 +23,7 @@ def _mu_start(prob: Problem, b, m) -> float:
     n = np.linalg.norm(c, axis=1)
     if not prob.use_dip.any():
         return 0.5
-    return float(np.median(np.einsum("ij,ij->i", prob.down, c)[prob.use_dip] / n[prob.use_dip]))
+    return float(median(np.einsum("ij,ij->i", prob.down, c)[prob.use_dip] / n[prob.use_dip]))
 
 
 def _with_align(p: np.ndarray, spec: Spec) -> tuple[Spec, np.ndarray]:

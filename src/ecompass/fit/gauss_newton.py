@@ -93,7 +93,7 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
     n = x.size
     max_nfev = 100 * n if max_nfev is None else max_nfev
     f = np.asarray(fun(x), float)
-    if not np.all(np.isfinite(f)):
+    if not np.isfinite(f).all():
         return None
     j = np.asarray(jac(x), float)
     m = f.size
@@ -113,7 +113,7 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
     g = js.T.dot(fs)
     jtj = js.T @ js
     # The column norms of the Jacobian (scipy's x_scale="jac") are the root of J^T J's diagonal.
-    scale_inv = np.sqrt(np.diag(jtj)).copy()
+    scale_inv = np.sqrt(jtj.diagonal())
     scale_inv[scale_inv == 0] = 1
     delta = _norm(x * scale_inv)
     if delta == 0:
@@ -124,7 +124,7 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
         if nfev >= max_nfev:
             return None
         d = 1.0 / scale_inv
-        a = jtj * np.outer(d, d)               # (J D)^T (J D)
+        a = jtj * (d[:, None] * d)             # (J D)^T (J D)
         g_h = d * g
         w = np.linalg.eigvalsh(a)
         if not (w[0] > MIN_EIG_RATIO * w[-1] > 0):
@@ -139,7 +139,7 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
         x_new = x + step
         f_new = np.asarray(fun(x_new), float)
         nfev += 1
-        if not np.all(np.isfinite(f_new)):
+        if not np.isfinite(f_new).all():
             return None
         cost_new = cost_of(f_new)
         actual = cost - cost_new
@@ -165,4 +165,4 @@ def solve(fun, jac, x0, loss: str = "linear", f_scale: float = 1.0, max_nfev: in
         js, fs = scaled(j, f)
         g = js.T.dot(fs)
         jtj = js.T @ js
-        scale_inv = np.maximum(np.sqrt(np.diag(jtj)), scale_inv)
+        scale_inv = np.maximum(np.sqrt(jtj.diagonal()), scale_inv)

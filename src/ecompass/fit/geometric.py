@@ -43,7 +43,7 @@ import numpy as np
 
 from ..rows import take_rows
 from . import gauss_newton, rows_kernel
-from .robust import REJECT_SIGMA, mad_sigma
+from .robust import REJECT_SIGMA, mad_sigma, median
 
 _IU = np.triu_indices(3)
 #: Smallest noise scales used to normalise residuals (dimensionless), so a
@@ -423,6 +423,9 @@ class GeometricFit:
         Parameters of the held-out refits, by fold (see
         :func:`ecompass.fit.select.held_out`), kept so that a model compared
         twice is refitted once.
+    sensitivity : dict
+        Heading sensitivities to the parameters, by parameters and tilt, kept for
+        :func:`ecompass.fit.select.heading_uncertainty`.
     """
 
     p: np.ndarray
@@ -441,6 +444,7 @@ class GeometricFit:
     # (each entry names the problem, priors and inlier rows it was solved for, and is used
     # only for the same ones).
     refits: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    sensitivity: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def calibration(self):
         """``(offset, M, mu)`` with ``|M (m - b)| ~ 1``."""
@@ -653,13 +657,21 @@ def _solve(p0, spec, prob, s1, sa, w1, w2, priors, loss, f_scale, max_nfev, sub=
         rows2 = np.flatnonzero(w2 & prob.use_dip)
         sub = _Rows(prob, rows1, rows2)
 
-    def fun(p):
-        return np.concatenate([_scaled_rows(p, spec, sub, s1, sa), _prior_rows(p, spec, priors)])
+    if not _prior_rows(p0, spec, priors).size:
+        # No prior rows (whether there are any depends on the priors and the model, not on p).
+        def fun(p):
+            return _scaled_rows(p, spec, sub, s1, sa)
 
-    def jac(p):
-        _, j = _scaled_rows(p, spec, sub, s1, sa, want_jac=True)
-        jp = _prior_jac(p, spec, priors)
-        return j if jp is None else np.vstack([j, jp])
+        def jac(p):
+            return _scaled_rows(p, spec, sub, s1, sa, want_jac=True)[1]
+    else:
+        def fun(p):
+            return np.concatenate([_scaled_rows(p, spec, sub, s1, sa), _prior_rows(p, spec, priors)])
+
+        def jac(p):
+            _, j = _scaled_rows(p, spec, sub, s1, sa, want_jac=True)
+            jp = _prior_jac(p, spec, priors)
+            return j if jp is None else np.vstack([j, jp])
 
     fast = gauss_newton.solve(fun, jac, p0, loss=loss, f_scale=f_scale, max_nfev=max_nfev)
     if fast is not None:
@@ -740,7 +752,7 @@ def refine(prob: Problem, spec: Spec, p0: np.ndarray, priors: Priors | None = No
         p, _ = _solve(p, spec, prob, s1, sa, all1, use_dip, priors, "huber", 2.0, max_nfev)
         r1, r2 = residual_parts(p, spec, prob)
         s1, sa, s2 = noise_scales(p, spec, prob)
-        in1 = np.abs(r1 - np.median(r1)) < REJECT_SIGMA * s1
+        in1 = np.abs(r1 - median(r1)) < REJECT_SIGMA * s1
         # A sample disturbed in magnitude is not trusted for the dip either.
         in2 = use_dip & in1 & (np.abs(np.nan_to_num(r2, nan=np.inf)) < REJECT_SIGMA * s2)
     else:

@@ -30,8 +30,10 @@ def mad_sigma(r: np.ndarray) -> float:
     float
         Standard deviation in the units of ``r`` (0 for fewer than 2 values).
     """
-    r = np.asarray(r, float)
-    r = r[np.isfinite(r)]
+    r = np.asarray(r, float).ravel()
+    finite = np.isfinite(r)
+    if not finite.all():            # (the partitions below copy: r itself is not changed)
+        r = r[finite]
     if r.size < 2:
         return 0.0
     d = r - _median_finite(r)
@@ -46,10 +48,21 @@ def _median_finite(a: np.ndarray) -> float:
     ``np.median`` sums onto 0.0 (so a middle -0.0 gives +0.0, as there).
     """
     k = a.size // 2
+    part = np.partition(a, k)
     if a.size % 2:
-        return 0.0 + np.partition(a, k)[k]
-    part = np.partition(a, (k - 1, k))
-    return (0.0 + part[k - 1] + part[k]) / 2
+        return 0.0 + part[k]
+    # The other middle element is the largest of those below: one partition, not two (numpy's
+    # selection of two elements at once takes 3 to 7 times as long as its vectorised one of one).
+    # Its sign of zero cannot show: 0.0 + -0.0 is +0.0.
+    return (0.0 + part[:k].max() + part[k]) / 2
+
+
+def median(a: np.ndarray) -> float:
+    """``np.median`` of a 1-D array, bit for bit (:func:`_median_finite` when every value is finite)."""
+    a = np.asarray(a, float)
+    if a.ndim == 1 and a.size and np.isfinite(a).all():
+        return _median_finite(a)
+    return float(np.median(a))
 
 
 def tukey_weights(u: np.ndarray, c: float = 4.685) -> np.ndarray:
@@ -95,7 +108,7 @@ def conditioning(mag: np.ndarray) -> tuple[np.ndarray, float]:
     """Rough centre (Gauss) and radius (Gauss) that keep the scatter matrix well conditioned."""
     step = max(1, len(mag) // 20000)
     centre = np.median(mag[::step], axis=0)
-    scale = float(np.median(np.linalg.norm(mag[::step] - centre, axis=1))) or 1.0
+    scale = float(median(np.linalg.norm(mag[::step] - centre, axis=1))) or 1.0
     return centre, scale
 
 
@@ -147,7 +160,7 @@ def _irls(mag, centre, scale, model, iterations):
             break
         best = out
         ra = (design((mag[::step] - centre) / scale, model) if rows is None else rows) @ v
-        sig = mad_sigma(ra - np.median(ra))
+        sig = mad_sigma(ra - median(ra))
         if sig <= 0:
             break
     return v, sig, best

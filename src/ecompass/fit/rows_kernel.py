@@ -45,6 +45,11 @@ class Rows:
         self.mag1, self.mag2, self.down2 = _rows3(mag1), _rows3(mag2), _rows3(down2)
         self._a = (compiled.address(self.mag1), len(self.mag2), compiled.address(self.mag2),
                    compiled.address(self.down2))
+        # Looked up once: a fit calls these some hundred times on the same rows.
+        self._residuals = compiled.kernel("ecompass_fit_residuals")
+        self._jacobian = compiled.kernel("ecompass_fit_jacobian")
+        self._coef = np.empty(16)
+        self._coef_at = compiled.address(self._coef)
 
     def residuals(self, b, m, delta: float, g: float, s1: float = 1.0) -> np.ndarray:
         """``r1 / s1`` (N1 rows) then the unscaled ``r2`` (N2 rows, radians).
@@ -52,11 +57,11 @@ class Rows:
         ``b`` offset (Gauss), ``m`` matrix (1/Gauss), ``delta`` dip (radians), ``g`` the gain
         ``|det M|^(1/3)`` (1/Gauss), ``s1`` the divisor of ``r1`` (Gauss; 1: unscaled).
         """
-        coef = _coef(b, m, delta, g, s1, 1.0)
+        _coef(b, m, delta, g, s1, 1.0, self._coef)
         n1 = len(self.mag1)
         r = np.empty(n1 + len(self.mag2))
-        compiled.kernel("ecompass_fit_residuals")(n1, *self._a, compiled.address(coef), compiled.address(r),
-                                                  compiled.address(r[n1:]))
+        at = compiled.address(r)
+        self._residuals(n1, *self._a, self._coef_at, at, at + 8 * n1)
         tail = r[n1:]
         np.arcsin(tail, out=tail)
         tail -= delta
@@ -68,22 +73,21 @@ class Rows:
         ``w`` the divisor of ``r2`` (radians); ``r2`` the unscaled dip residuals (radians, N2); ``jb`` = db/dp (3, P), ``jm`` = dM/dp
         (9, P, row-major entries of ``M``), ``dg`` = dg/dp and ``dw`` = dw/dp (P,).
         """
-        coef = _coef(b, m, delta, g, s1, w)
+        _coef(b, m, delta, g, s1, w, self._coef)
         npar = len(dg)
         d = np.concatenate([np.ravel(jm), np.ravel(jb), dg, dw]).astype(np.float64, copy=False)
         r2 = np.ascontiguousarray(r2, dtype=np.float64)
         n1 = len(self.mag1)
         cols = np.empty((npar, n1 + len(self.mag2)))       # the kernel writes column by column
-        status = compiled.kernel("ecompass_fit_jacobian")(n1, *self._a, compiled.address(coef), npar,
-                                                          compiled.address(d), compiled.address(r2),
-                                                          compiled.address(cols))
+        status = self._jacobian(n1, *self._a, self._coef_at, npar, compiled.address(d), compiled.address(r2),
+                                compiled.address(cols))
         if status != 0:
             raise ValueError(f"ecompass_fit_jacobian: {npar} parameters, at most {MAX_PARAMS}")
         return cols.T
 
 
-def _coef(b, m, delta, g, s1, w) -> np.ndarray:
-    coef = np.empty(16)
+def _coef(b, m, delta, g, s1, w, coef) -> np.ndarray:
+    """The kernels' 16 coefficients into ``coef``: ``b``, ``M`` row by row, ``delta``, ``g``, ``s1``, ``w``."""
     coef[:3] = b
     coef[3:12] = np.ravel(m)
     coef[12:] = (delta, g, s1, w)

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import rows_kernel
 from .geometric import GeometricFit, Priors, Problem, refit, residual_parts
-from .uncertainty import expected_heading_error
+from .uncertainty import expected_heading_error, heading_sensitivities
 
 #: Largest expected heading error from parameter uncertainty (30 deg tilt) for a determined model.
 DETERMINED_DEG = 1.0
@@ -143,5 +143,11 @@ def better(simple: np.ndarray, complex_: np.ndarray) -> tuple[bool, float, float
 def heading_uncertainty(fit: GeometricFit, inflation: float = 1.0) -> tuple[float, float]:
     """Expected heading error (degrees) from parameter uncertainty, level and at 30 deg tilt."""
     cov = fit.cov * inflation
-    return (expected_heading_error(fit.p, fit.spec, cov, 0.0),
-            expected_heading_error(fit.p, fit.spec, cov, 30.0))
+    # The sensitivities are kept with the fit: its uncertainty is asked for more than once (the
+    # candidates' table, then inflated for the report).
+    key = np.asarray(fit.p, float).tobytes()
+    sens = fit.sensitivity.get(key)
+    if sens is None:
+        sens = fit.sensitivity[key] = heading_sensitivities(fit.p, fit.spec, (0.0, 30.0))
+    return (expected_heading_error(fit.p, fit.spec, cov, 0.0, sens[0]),
+            expected_heading_error(fit.p, fit.spec, cov, 30.0, sens[1]))

@@ -70,29 +70,40 @@ def heading_sensitivity(p: np.ndarray, spec: Spec, tilt_deg: float) -> np.ndarra
     -------
     numpy.ndarray, shape (n_attitudes, n_params)
     """
-    _, _, down, raw = _test_readings(p, spec, tilt_deg)
+    return heading_sensitivities(p, spec, (tilt_deg,))[0]
+
+
+def heading_sensitivities(p: np.ndarray, spec: Spec, tilts_deg) -> list:
+    """:func:`heading_sensitivity` at each of the tilts ``tilts_deg`` (degrees); the perturbed
+    calibrations are unpacked once for all of them."""
     p = np.asarray(p, float)
     # Central differences as :func:`central_difference` (steps 1e-6 max(1, |p_j|), the last
     # parameter's column 0), with every perturbed calibration's headings in one kernel call.
     k = len(p) - 1
     steps = [1e-6 * max(1.0, abs(p[j])) for j in range(k)]
-    cal = []
+    perturbed = []
     for j, h in enumerate(steps):
         for sign in (1.0, -1.0):
             q = p.copy()
             q[j] += sign * h
             b, m, _ = unpack(q, spec)
-            cal.append((raw - b) @ m.T)
-    out = np.zeros((len(down), len(p)))
-    if not k:
-        return out
-    hd = heading_deg(np.tile(down, (2 * k, 1)), np.concatenate(cal)).reshape(2 * k, len(down))
-    for j, h in enumerate(steps):
-        out[:, j] = _wrap(hd[2 * j] - hd[2 * j + 1]) / (2 * h)
-    return out
+            perturbed.append((b, m.T))
+    outs = []
+    for tilt_deg in tilts_deg:
+        _, _, down, raw = _test_readings(p, spec, tilt_deg)
+        out = np.zeros((len(down), len(p)))
+        outs.append(out)
+        if not k:
+            continue
+        cal = [(raw - b) @ mt for b, mt in perturbed]
+        hd = heading_deg(np.tile(down, (2 * k, 1)), np.concatenate(cal)).reshape(2 * k, len(down))
+        for j, h in enumerate(steps):
+            out[:, j] = _wrap(hd[2 * j] - hd[2 * j + 1]) / (2 * h)
+    return outs
 
 
-def expected_heading_error(p: np.ndarray, spec: Spec, cov: np.ndarray, tilt_deg: float) -> float:
+def expected_heading_error(p: np.ndarray, spec: Spec, cov: np.ndarray, tilt_deg: float,
+                           sensitivity: np.ndarray | None = None) -> float:
     """RMS heading error (degrees) that the parameter uncertainty alone causes.
 
     Parameters
@@ -104,8 +115,11 @@ def expected_heading_error(p: np.ndarray, spec: Spec, cov: np.ndarray, tilt_deg:
         Their covariance.
     tilt_deg : float
         Tilt of the test attitudes, degrees (0 = level).
+    sensitivity : numpy.ndarray, optional
+        ``heading_sensitivity(p, spec, tilt_deg)`` where it was computed already (degrees per unit of
+        each parameter).
     """
-    j = heading_sensitivity(p, spec, tilt_deg)
+    j = heading_sensitivity(p, spec, tilt_deg) if sensitivity is None else sensitivity
     var = np.einsum("ij,jk,ik->i", j, cov, j)
     return float(np.sqrt(max(np.mean(var), 0.0)))
 
