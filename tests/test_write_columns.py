@@ -114,3 +114,30 @@ def test_compiled_and_numpy_writers_agree(x, p, e):
     prec = {"v": p, "w": min(p + 1, 17)}
     assert _block_text(cols, prec, True) == _block_text(cols, prec, False) == \
         savetxt_text(cols, prec).split("\n", 1)[1]
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_blocks_formatted_on_threads_come_in_order(monkeypatch, threads):
+    # A table of several blocks is formatted FORMAT_THREADS blocks ahead of the writer, in order.
+    monkeypatch.setattr(wc, "BLOCK_ROWS", 1000)
+    monkeypatch.setattr(wc, "FORMAT_THREADS", threads)
+    rng = np.random.default_rng(7)
+    n = 5 * 1000 + 7
+    cols = {"t": np.arange(n) * 0.01, "heading_deg": rng.uniform(0, 360, n), "x": rng.normal(size=n) * 1e3}
+    cols["heading_deg"][::89] = np.nan
+    cols["x"][::131] = -np.inf
+    blocks = list(wc.csv_blocks(cols))
+    assert len(blocks) == 1 + 6 and b"".join(blocks).decode() == savetxt_text(cols)
+
+
+def test_a_writer_stopped_early_leaves_no_formatting_thread(monkeypatch):
+    import threading
+
+    monkeypatch.setattr(wc, "BLOCK_ROWS", 1000)
+    monkeypatch.setattr(wc, "FORMAT_THREADS", 2)
+    before = threading.active_count()
+    blocks = wc.csv_blocks({"t": np.arange(10_000.0)})
+    next(blocks), next(blocks)                      # the header and the first block, then the write fails
+    assert threading.active_count() > before
+    blocks.close()
+    assert threading.active_count() == before

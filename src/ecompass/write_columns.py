@@ -18,11 +18,14 @@ one pass instead of one numpy pass per digit; the text is the same.
 from __future__ import annotations
 
 import ctypes
+import os
 
 import numpy as np
 
 #: Rows formatted at a time (about 3 MB of text for the heading table).
 BLOCK_ROWS = 65536
+#: Threads formatting the blocks of a table longer than one block (1: in the caller's thread).
+FORMAT_THREADS = min(2, os.cpu_count() or 1)
 #: Default decimals: seconds to the microsecond, angles to 1e-4 deg.
 DEFAULT_DECIMALS = 4
 TIME_DECIMALS = 6
@@ -174,8 +177,24 @@ def csv_blocks(columns: dict, precision: dict | None = None, header: bool = True
     if header:
         yield (",".join(names) + "\n").encode()
     n = len(arrs[0]) if arrs else 0
-    for i in range(0, n, BLOCK_ROWS):
-        yield format_csv_block([a[i:i + BLOCK_ROWS] for a in arrs], dec)
+    starts = range(0, n, BLOCK_ROWS)
+    if len(starts) < 2 or FORMAT_THREADS < 2:
+        for i in starts:
+            yield format_csv_block([a[i:i + BLOCK_ROWS] for a in arrs], dec)
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    # The compiled kernel runs without the GIL: blocks are formatted on FORMAT_THREADS threads while the
+    # caller writes the ones before, in order; at most FORMAT_THREADS + 1 blocks are held.
+    with ThreadPoolExecutor(FORMAT_THREADS) as pool:
+        ahead = deque()
+        for i in starts:
+            ahead.append(pool.submit(format_csv_block, [a[i:i + BLOCK_ROWS] for a in arrs], dec))
+            if len(ahead) > FORMAT_THREADS:
+                yield ahead.popleft().result()
+        while ahead:
+            yield ahead.popleft().result()
 
 
 def format_csv(columns: dict, precision: dict | None = None) -> str:
