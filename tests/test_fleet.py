@@ -545,3 +545,25 @@ def test_a_ros_bag_s_gps_and_battery_current_feed_its_row(tmp_path):
     (r,) = log_health(write_log(spec, tmp_path), None)
     assert r["lat"] is None and r.get("motor_kind") is None
     assert any("no GPS" in n for n in r["notes"]) and any("no battery current" in n for n in r["notes"])
+
+
+def test_local_cluster_workers_freeze_their_heap():
+    """The engine's local cluster: its workers' module objects are out of the garbage collector's full walks."""
+    import gc
+
+    from ecompass.fleet.engine import local_cluster
+
+    cluster, client = local_cluster(1)
+    try:
+        frozen = client.run(gc.get_freeze_count)
+        assert len(frozen) == 1 and all(n > 20000 for n in frozen.values()), frozen
+    finally:
+        client.close()
+        cluster.close()
+    # Dask's defaults (the bench's comparison) leave the heap alone.
+    cluster, client = local_cluster(1, tuned=False)
+    try:
+        assert all(n == 0 for n in client.run(gc.get_freeze_count).values())
+    finally:
+        client.close()
+        cluster.close()
