@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ecompass import gyro_conventions as gc
-from ecompass.calibration_gyro_check import _block_mean, _identity, azimuth_residual_deg, horizontal_rows
+from ecompass.calibration_gyro_check import _block_mean, _identity, _rms, azimuth_residual_deg, horizontal_rows
 from ecompass.rows import row_finite
 
 from conftest import shared
@@ -39,10 +39,64 @@ def test_block_mean_has_the_bits_of_the_reshaped_mean(k, m, seed):
 
 def test_identity_test_is_allclose():
     rng = np.random.default_rng(3)
-    raw = rng.standard_normal((500, 3))
-    for cal in (raw.copy(), raw + 1e-13, raw * 1.01, np.where(np.arange(500)[:, None] == 400, raw + 1e-6, raw)):
-        assert _identity(cal, raw) == np.allclose(cal, raw, rtol=0, atol=1e-12)
-    assert _identity(raw[:0], raw[:0])
+    raw = rng.standard_normal((5000, 3))
+    rows = np.arange(5000)[:, None]
+    insides = (np.ones(5000, bool), rows[:, 0] > 4500, rows[:, 0] % 7 == 0, np.zeros(5000, bool))
+    for cal in (raw.copy(), raw + 1e-13, raw * 1.01, np.where(rows == 4600, raw + 1e-6, raw),
+                np.where(rows == 30, raw + 1e-6, raw)):
+        for inside in insides:
+            assert _identity(cal, raw, inside) == np.allclose(cal[inside], raw[inside], rtol=0, atol=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(arrays(np.float64, st.integers(0, 60), elements=ANY), st.integers(0, 2 ** 32 - 1))
+def test_rms_of_the_rows_inside_is_the_two_step_selection(x, seed):
+    inside = np.random.default_rng(seed).random(len(x)) > 0.3
+    sel = x[inside]
+    sel = sel[np.isfinite(sel)]
+    want = float(np.sqrt(np.mean(sel ** 2))) if sel.size else float("nan")
+    got = _rms(x, inside)
+    assert got == want or (np.isnan(got) and np.isnan(want))
+
+
+@settings(max_examples=100, deadline=None)
+@given(arrays(np.float64, st.integers(0, 50), elements=ANY))
+def test_median_step_and_finite_or_zero_are_the_numpy_forms(t):
+    with np.errstate(all="ignore"):
+        want = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        got = gc.median_step(t)
+    assert np.array_equal(np.array(got), np.array(want), equal_nan=True)
+    g = np.stack([t, t[::-1], np.zeros_like(t)], axis=1)
+    assert np.array_equal(gc._finite_or_zero(g), np.nan_to_num(g))
+
+
+QUATS = arrays(np.float64, st.tuples(st.integers(0, 40), st.just(4)),
+               elements=st.one_of(st.floats(-2, 2, width=64), ANY, st.sampled_from([0.0, -0.0, 1e-300, 1e300])))
+
+
+@settings(max_examples=150, deadline=None)
+@given(QUATS)
+def test_quaternion_kernels_give_the_numpy_bits(q):
+    """normalise, to_earth and the rotation matrices through the C kernels are the numpy code's bits."""
+    from ecompass import compiled
+    from ecompass import quaternion as quat
+
+    if compiled.kernel("ecompass_quat_normalise") is None:
+        pytest.skip("the compiled kernels are not built")
+    with np.errstate(all="ignore"):
+        got = (quat.normalise(q), quat.to_earth(q, "ned"), quat.to_earth(q, "enu"), quat.matrices(q))
+        saved = compiled._lib
+        compiled._lib = None
+        try:
+            want = (quat.normalise(q), quat.to_earth(q, "ned"), quat.to_earth(q, "enu"), quat.matrices(q))
+        finally:
+            compiled._lib = saved
+    for a, b in zip(got, want):
+        assert a.shape == b.shape
+        # NaN's sign and payload aside (numpy's own steps do not fix them either), every bit is equal.
+        assert np.array_equal(np.isnan(a), np.isnan(b))
+        ok = ~np.isnan(a)
+        assert np.array_equal(a[ok].view(np.int64), b[ok].view(np.int64))
 
 
 def test_azimuth_residual_with_shared_rows_is_the_same():

@@ -260,3 +260,57 @@ void ecompass_triad_quaternion(size_t n, const double *down, ptrdiff_t down_stri
         q[0] = w; q[1] = x; q[2] = y; q[3] = z;
     }
 }
+
+/* ecompass.quaternion.normalise of one row (w, x, y, z) into o: q / |q| with
+ * |q| = sqrt(((w^2 + x^2) + y^2) + z^2) (np.linalg.norm's order over a row of 4),
+ * then the sign flipped where w < 0 (false for NaN, as np.where). */
+static inline void normalise_row(double w, double x, double y, double z, double *restrict o)
+{
+    const double s = sqrt(((w * w + x * x) + y * y) + z * z);
+    w = w / s; x = x / s; y = y / s; z = z / s;
+    const int flip = w < 0.0;
+    o[0] = flip ? -w : w; o[1] = flip ? -x : x; o[2] = flip ? -y : y; o[3] = flip ? -z : z;
+}
+
+ECOMPASS_CLONES
+void ecompass_quat_normalise(size_t n, const double *q, double *out)
+{
+    for (size_t i = 0; i < n; i++)
+        normalise_row(q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3], out + 4 * i);
+}
+
+/* ecompass.quaternion.to_earth(q, "ned"): multiply(a, q) with a = ENU_TO_NED (passed in,
+ * so no product of a constant zero is folded away), each component's terms in the
+ * order of ecompass.quaternion.multiply, then normalise_row. */
+ECOMPASS_CLONES
+void ecompass_quat_enu_to_ned(size_t n, const double *q, const double *a, double *out)
+{
+    const double w1 = a[0], x1 = a[1], y1 = a[2], z1 = a[3];
+    for (size_t i = 0; i < n; i++) {
+        const double w2 = q[4 * i], x2 = q[4 * i + 1], y2 = q[4 * i + 2], z2 = q[4 * i + 3];
+        normalise_row(((w1 * w2 - x1 * x2) - y1 * y2) - z1 * z2,
+                      ((w1 * x2 + x1 * w2) + y1 * z2) - z1 * y2,
+                      ((w1 * y2 - x1 * z2) + y1 * w2) + z1 * x2,
+                      ((w1 * z2 + x1 * y2) - y1 * x2) + z1 * w2, out + 4 * i);
+    }
+}
+
+/* ecompass.quaternion.rotate(q, e_j) for the three unit vectors e_j, as the columns of
+ * r (9 doubles per row, r[3 i + j] = component i of rotate(q, e_j)): t = 2 (u x v),
+ * then (v + w t) + u x t, each cross product in np.cross's order. */
+ECOMPASS_CLONES
+void ecompass_quat_matrices(size_t n, const double *q, const double *eye, double *r)
+{
+    for (size_t i = 0; i < n; i++) {
+        const double w = q[4 * i], u0 = q[4 * i + 1], u1 = q[4 * i + 2], u2 = q[4 * i + 3];
+        for (int j = 0; j < 3; j++) {
+            const double v0 = eye[3 * j], v1 = eye[3 * j + 1], v2 = eye[3 * j + 2];
+            const double t0 = 2.0 * (u1 * v2 - u2 * v1);
+            const double t1 = 2.0 * (u2 * v0 - u0 * v2);
+            const double t2 = 2.0 * (u0 * v1 - u1 * v0);
+            r[9 * i + j] = (v0 + w * t0) + (u1 * t2 - u2 * t1);
+            r[9 * i + 3 + j] = (v1 + w * t1) + (u2 * t0 - u0 * t2);
+            r[9 * i + 6 + j] = (v2 + w * t2) + (u0 * t1 - u1 * t0);
+        }
+    }
+}

@@ -62,6 +62,17 @@ void ecompass_row_norms(size_t n, const double *v, ptrdiff_t stride, double *out
  * value of np.nanmax(np.abs(v), axis=1, initial=0.0). */
 void ecompass_row_max_abs(size_t n, const double *v, ptrdiff_t stride, double *out);
 
+/* Unit quaternions (w, x, y, z; w >= 0) of n contiguous rows of 4: the bits of
+ * ecompass.quaternion.normalise. */
+void ecompass_quat_normalise(size_t n, const double *q, double *out);
+
+/* ecompass.quaternion.to_earth(q, "ned") of n contiguous rows of 4 (a: ENU_TO_NED). */
+void ecompass_quat_enu_to_ned(size_t n, const double *q, const double *a, double *out);
+
+/* Rotation matrices (9 doubles per row, row-major) of n unit quaternions, column j being
+ * ecompass.quaternion.rotate(q, eye[j]) with eye the 3x3 identity (passed in). */
+void ecompass_quat_matrices(size_t n, const double *q, const double *eye, double *r);
+
 #ifdef __cplusplus
 }
 #endif

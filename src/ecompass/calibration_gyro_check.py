@@ -28,6 +28,7 @@ import numpy as np
 
 from . import quaternion as quat
 from .conventions import STANDARD_GRAVITY
+from .median import median
 from .rows import row_finite
 
 #: Window of the azimuth mean, seconds: many orientations inside, little 6-D heading drift.
@@ -188,17 +189,19 @@ def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, win
     return r
 
 
-def _identity(cal: np.ndarray, raw: np.ndarray) -> bool:
-    """``np.allclose(cal, raw, rtol=0, atol=1e-12)``, first on a few rows: a calibration that changes the
-    field shows it there at once, and the whole comparison is left for one that may not."""
-    k = min(len(cal), 64)
-    if not np.allclose(cal[:k], raw[:k], rtol=0, atol=1e-12):
+def _identity(cal: np.ndarray, raw: np.ndarray, inside: np.ndarray) -> bool:
+    """``np.allclose(cal[inside], raw[inside], rtol=0, atol=1e-12)``, first on a few of those rows: a
+    calibration that changes the field shows it there at once, and the whole comparison (and its copies
+    of the rows) is left for one that may not."""
+    first = np.flatnonzero(inside[:4096])[:64]
+    if not np.allclose(cal[first], raw[first], rtol=0, atol=1e-12):
         return False
-    return bool(np.allclose(cal, raw, rtol=0, atol=1e-12))
+    return bool(np.allclose(cal[inside], raw[inside], rtol=0, atol=1e-12))
 
 
-def _rms(x):
-    x = x[np.isfinite(x)]
+def _rms(x, inside):
+    """RMS of the finite values of ``x`` at the rows ``inside`` (one selection, in row order)."""
+    x = x[inside & np.isfinite(x)]
     return float(np.sqrt(np.mean(x ** 2))) if x.size else float("nan")
 
 
@@ -231,7 +234,7 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
     """
     t = np.asarray(t, float)
     n = len(t)
-    ts = float(np.median(np.diff(t))) if n > 1 else 1.0
+    ts = median(np.diff(t), overwrite=True) if n > 1 else 1.0
     window = max(3, int(round(window_s / ts)))
     finite = row_finite(raw)
     rows = horizontal_rows(q6)
@@ -244,9 +247,9 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
     for a, b, label in spans:
         inside = (t >= a) & (t <= b) & usable
         k = int(inside.sum())
-        if k and _identity(cal_mag[inside], raw[inside]):
+        if k and _identity(cal_mag, raw, inside):
             continue            # an identity calibration (model none): nothing to decide
-        sc, sr = _rms(r_cal[inside]), _rms(r_raw[inside])
+        sc, sr = _rms(r_cal, inside), _rms(r_raw, inside)
         judged = k >= MIN_ROWS and np.isfinite(sc) and np.isfinite(sr)
         keep = mode == "always" or not judged or sc < MIN_IMPROVEMENT * sr
         out.spans.append(SpanVerdict(a, b, k, sc, sr, keep, label))

@@ -33,6 +33,9 @@ _SIGNATURES = {
 _OPTIONAL = {
     "ecompass_fit_residuals": ([_N, _P, _N, _P, _P, _P, _P, _P], None),
     "ecompass_fit_jacobian": ([_N, _P, _N, _P, _P, _P, _N, _P, _P, _P], ctypes.c_int),
+    "ecompass_quat_normalise": ([_N, _P, _P], None),
+    "ecompass_quat_enu_to_ned": ([_N, _P, _P, _P], None),
+    "ecompass_quat_matrices": ([_N, _P, _P, _P], None),
 }
 
 _lib: ctypes.CDLL | None | bool = False

@@ -26,6 +26,7 @@ from .conventions import STANDARD_GRAVITY
 from .errors import UserError
 from .heading import heading_deg as static_heading_deg
 from .heading import roll_pitch_deg
+from .median import median
 from .rows import row_finite
 
 #: A magnetometer sample is disturbed when ``|m|`` is this fraction away from the
@@ -158,18 +159,20 @@ def sample_time(t: np.ndarray, what: str = "the data") -> float:
     """The sampling interval of ``t`` (median step, seconds); refuses non-increasing time."""
     dt = np.diff(np.asarray(t, float))
     dt = dt[np.isfinite(dt)]
-    if dt.size == 0 or not np.median(dt) > 0:
+    step = median(dt, overwrite=True) if dt.size else float("nan")     # dt is this function's own copy
+    if not step > 0:
         raise UserError(f"{what}: the time column does not increase; fusion needs time stamps "
                         "(seconds) on every row")
-    return float(np.median(dt))
+    return step
 
 
-def _clean(x: np.ndarray) -> np.ndarray:
+def _clean(x: np.ndarray, finite: np.ndarray | None = None) -> np.ndarray:
     """``x`` as contiguous float rows with every row holding a NaN or inf set to zero; ``x`` itself (not a
-    copy) when it is already that: VQF only reads its inputs."""
+    copy) when it is already that: VQF only reads its inputs. ``finite``: ``row_finite(x)``, when the
+    caller has it."""
     # VQF skips an all-zero accelerometer or magnetometer sample; NaN would poison its state.
     x = np.asarray(x, float)
-    bad = ~row_finite(x)
+    bad = ~(row_finite(x) if finite is None else finite)
     if bad.any():
         x = x.copy()
         x[bad] = 0.0
@@ -281,7 +284,8 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     usable = np.ones(n, bool) if mag_usable is None else np.asarray(mag_usable, bool).copy()
     finite = row_finite(mag)
     with np.errstate(invalid="ignore"):
-        usable &= finite & np.any(mag != 0, axis=1)
+        # Column by column: np.any over a short last axis costs several times more.
+        usable &= finite & ((mag[:, 0] != 0) | (mag[:, 1] != 0) | (mag[:, 2] != 0))
     params = dict(params or {})
     messages = []
 
@@ -297,6 +301,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
             raise UserError("fusion needs a gyro; give --gyro FILE or use --fusion off")
         t_f, down_f, gyro_f = t, down, np.asarray(gyro, float)
         ts = ts_mag = sample_time(t)
+    mag_finite = None
     if mode == "online":
         # The online filter skips an all-zero sample: each magnetometer sample goes in once, at the
         # first IMU sample at or after it; withheld samples are not given at all.
@@ -313,12 +318,13 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
             mag_f = np.zeros((len(t_f), 3))
         elif imu is None and src.size == n:
             mag_f = mag                     # one rate, every sample finite: nothing to hold
+            mag_finite = finite
         else:
             j = np.clip(np.searchsorted(t[src], t_f, side="right") - 1, 0, src.size - 1)
             mag_f = mag[src[j]]
     acc_f = _clean(-down_f * STANDARD_GRAVITY)   # VQF wants specific force, m/s^2
     gyr_f = _clean(gyro_f)
-    mag_f = _clean(mag_f)
+    mag_f = _clean(mag_f, mag_finite)
 
     if mode == "offline":
         out = vqf.offlineVQF(gyr_f, acc_f, mag_f, ts, params)
@@ -340,11 +346,11 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     if field_strength is not None and np.isfinite(field_strength) and field_strength > 0:
         f_ref, refs["field"] = float(field_strength), "calibration"
     else:
-        f_ref, refs["field"] = float(np.median(norm_m[usable])) if usable.any() else float("nan"), "median |m|"
+        f_ref, refs["field"] = median(norm_m[usable], overwrite=True) if usable.any() else float("nan"), "median |m|"
     if inclination_deg is not None and np.isfinite(inclination_deg):
         i_ref, refs["inclination"] = float(inclination_deg), inclination_source
     else:
-        i_ref = float(np.median(dips[usable])) if usable.any() else float("nan")
+        i_ref = median(dips[usable], overwrite=True) if usable.any() else float("nan")
         refs["inclination"] = "median dip of the fused data"
     with np.errstate(invalid="ignore"):
         own = (np.abs(norm_m / f_ref - 1.0) > NORM_TOLERANCE) | (np.abs(dips - i_ref) > DIP_TOLERANCE_DEG)

@@ -20,6 +20,7 @@ from itertools import permutations, product
 
 import numpy as np
 
+from .median import median
 from .quaternion import from_triad
 from .rows import row_norm
 
@@ -87,12 +88,10 @@ def _rotvec(r: np.ndarray) -> np.ndarray:
 
 
 def _matrices(down, mag):
-    from .quaternion import rotate
+    from .quaternion import matrices
 
-    q = from_triad(down, mag, "ned")
     # earth-from-body matrix: columns are the body axes in earth coordinates.
-    eye = np.eye(3)
-    return np.stack([rotate(q, eye[j]) for j in range(3)], axis=2)
+    return matrices(from_triad(down, mag, "ned"))
 
 
 class _StaticOrientation:
@@ -102,7 +101,7 @@ class _StaticOrientation:
         self.down, self.mag = np.asarray(down, float), np.asarray(mag, float)
         norm_m = row_norm(self.mag)
         fin = np.isfinite(norm_m)
-        self.med = float(np.median(norm_m[fin])) if fin.any() else np.nan
+        self.med = median(norm_m[fin], overwrite=True) if fin.any() else np.nan
 
     def at(self, idx):
         """``(R, steady)`` at rows ``idx``: earth-from-body matrices, and whether each can be trusted
@@ -115,7 +114,7 @@ class _StaticOrientation:
         return r, ok
 
 
-def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None):
+def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None, ts: float | None = None):
     """Pairs (static rotation vector, integrated gyro) over windows, body axes.
 
     Parameters
@@ -132,6 +131,8 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
         Seconds between the two orientations compared.
     static : _StaticOrientation, optional
         The static orientation of ``down`` and ``mag``, when the caller has it already.
+    ts : float, optional
+        The median time step of ``t`` (seconds), when the caller has it already.
 
     Returns
     -------
@@ -143,7 +144,8 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
     """
     t = np.asarray(t, float)
     n = len(t)
-    ts = float(np.median(np.diff(t))) if n > 1 else 0.0
+    if ts is None:
+        ts = median_step(t)
     if n < 3 or not ts > 0:
         return np.zeros((0, 3)), np.zeros((0, 3)), 0
     lag = max(1, int(round(window_s / ts)))
@@ -157,7 +159,7 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
     a, b, ra, rb = a[keep], b[keep], ra[keep], rb[keep]
     rel = np.einsum("mji,mjk->mik", ra, rb)      # R_a^T R_b: body_a from body_b
     theta = _rotvec(rel)
-    g = np.nan_to_num(np.asarray(gyro, float))
+    g = _finite_or_zero(np.asarray(gyro, float))
     # Trapezoidal integral of the rate over each window.
     cum = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(t)[:, None], axis=0)])
     gint = cum[b] - cum[a]
@@ -165,6 +167,18 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
     turning = (turn > MIN_TURN_DEG) & (turn < MAX_TURN_DEG)
     keep = turning & (np.linalg.norm(gint, axis=1) > 0)
     return theta[keep], gint[keep], int(np.count_nonzero(turning))
+
+
+def median_step(t) -> float:
+    """The median time step of ``t`` (seconds): ``float(np.median(np.diff(t)))``, 0 for fewer than 2 rows."""
+    t = np.asarray(t, float)
+    return median(np.diff(t), overwrite=True) if len(t) > 1 else 0.0
+
+
+def _finite_or_zero(g: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(g)`` (NaN to 0, inf to the largest float); ``g`` itself, not a copy, when every
+    value is finite (the callers only read it)."""
+    return g if np.isfinite(g).all() else np.nan_to_num(g)
 
 
 def _signed_perms():
@@ -233,12 +247,13 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
 
     gyro = np.asarray(gyro, float)
     static = _StaticOrientation(down, mag)        # |m| and its median once, for both searches
-    theta, gint, turning = static_rotations(t, down, mag, gyro, static=static)
+    ts = median_step(t)                           # and the time step
+    theta, gint, turning = static_rotations(t, down, mag, gyro, static=static, ts=ts)
     m = len(theta)
     info = GyroConventions(units="rad/s", windows=m)
     enough = m >= MIN_WINDOWS
     if enough:
-        s = float(np.median(np.linalg.norm(theta, axis=1) / np.linalg.norm(gint, axis=1)))
+        s = median(np.linalg.norm(theta, axis=1) / np.linalg.norm(gint, axis=1), overwrite=True)
         info.scale_observed = s
     elif turning >= MIN_WINDOWS:
         # The accelerometer and magnetometer turn, the gyro reads nothing: it is not this motion's gyro.
@@ -305,9 +320,8 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
     if offset not in (None, "off"):
         if offset == "auto":
             if enough:
-                tau = estimate_offset(t, down, mag, g, static=static)
+                tau = estimate_offset(t, down, mag, g, static=static, ts=ts)
                 info.offset_s = tau
-                ts = float(np.median(np.diff(t)))
                 info.offset_applied = tau is not None and abs(tau) >= max(SIGNIFICANT_OFFSET_S, 2 * ts)
                 if tau is not None:
                     info.messages.append(f"gyro time offset: {tau * 1000:+.1f} ms estimated from the rate series "
@@ -327,7 +341,8 @@ def shift(t, x, tau):
     return np.stack([np.interp(np.asarray(t) + tau, t, x[:, j]) for j in range(x.shape[1])], axis=1)
 
 
-def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S, static=None) -> float | None:
+def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S, static=None,
+                    ts: float | None = None) -> float | None:
     """Gyro time offset (seconds, positive: the gyro lags) that best aligns it with the static rotation rate.
 
     Parameters
@@ -342,6 +357,8 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
         Largest offset searched, seconds.
     static : _StaticOrientation, optional
         The static orientation of ``down`` and ``mag``, when the caller has it already.
+    ts : float, optional
+        The median time step of ``t`` (seconds), when the caller has it already.
 
     Returns
     -------
@@ -349,7 +366,7 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
         None when the data do not turn enough to tell.
     """
     t = np.asarray(t, float)
-    ts = float(np.median(np.diff(t)))
+    ts = median_step(t) if ts is None else ts
     h = max(1, int(round(0.5 * OFFSET_WINDOW_S / ts)))
     n = len(t)
     c = np.arange(h, n - h)
@@ -368,7 +385,7 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
         return None
     c, w_obs = c[sel], w_obs[sel]
     # The static rate at c is a mean over [c-h, c+h]: compare with the same mean of the gyro.
-    g = np.nan_to_num(gyro_rad_s)
+    g = _finite_or_zero(np.asarray(gyro_rad_s))
     cum = np.concatenate([np.zeros((1, 3)), np.cumsum(g, axis=0)])
     # The gyro's mean over every window of 2h+1 rows, once (window j is rows j..j+2h); each lag then
     # only picks rows of it.

@@ -17,7 +17,7 @@ from .errors import UserError
 from .median import median
 from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, fuse, spans
 from .normalise import Normalised
-from .rows import row_norm
+from .rows import row_finite, row_norm
 from .segment_calibration import calibrated_field
 
 from .names import FUSION_CHOICES  # noqa: E402 (the command line reads it without loading numpy)
@@ -239,7 +239,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
             field_what = "calibrated magnetometer"
         msgs.append(f"heading: fused with VQF ({res.method}, gyro + accelerometer + {field_what}, "
                     f"{res.rate_hz:.0f} Hz); --fusion off gives the per-sample heading")
-        msgs.append(_describe_disturbance(res.t, res.mag_disturbed, no_sample=~np.all(np.isfinite(norm.mag), axis=1),
+        msgs.append(_describe_disturbance(res.t, res.mag_disturbed, no_sample=~row_finite(norm.mag),
                                           held=": the filter carries the heading on the gyro between readings")
                     + f" (|m| more than {100 * NORM_TOLERANCE:.0f} % from {res.field_ref_g:.3f} G "
                       f"({res.references['field']}), dip more than {DIP_TOLERANCE_DEG:.0f} deg from "
@@ -276,7 +276,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                 f"{QUASI_STATIC_TOL_G} g from 1 g), so their tilt and heading are wrong"
                 + ("; record the gyro and fuse it (--gyro FILE) for a heading that holds while moving"
                    if fusion != "off" and not no_vqf else ""))
-    msgs.append(_describe_disturbance(norm.t, dist, no_sample=~np.all(np.isfinite(norm.mag), axis=1),
+    msgs.append(_describe_disturbance(norm.t, dist, no_sample=~row_finite(norm.mag),
                                       held=": those rows have no per-sample heading"))
     return HeadingRun(norm.t, roll, pitch, h, q, dist, h, earth, "per-sample", None, None, qs_frac, msgs, f0, i0)
 

@@ -43,9 +43,27 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
+def _rows4(q: np.ndarray, name: str):
+    """The compiled kernel ``name`` and ``q`` when ``q`` is contiguous float64 rows of 4, else None."""
+    if q.ndim != 2 or q.shape[1] != 4 or q.dtype != np.float64 or not q.flags.c_contiguous:
+        return None
+    from . import compiled
+
+    return compiled.kernel(name)
+
+
 def normalise(q: np.ndarray) -> np.ndarray:
     """Unit quaternions with ``w >= 0`` (the same rotation), shape (..., 4)."""
     q = np.asarray(q, float)
+    k = _rows4(q, "ecompass_quat_normalise")
+    if k is not None:
+        # The same operations in the same order, in one C pass (ecompass.compiled): the same bits.
+        from .compiled import address
+
+        out = np.empty(q.shape)
+        if len(q):
+            k(len(q), address(q), address(out))
+        return out
     with np.errstate(invalid="ignore", divide="ignore"):
         q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., :1] < 0, -q, q)
@@ -73,7 +91,39 @@ def to_earth(q_enu: np.ndarray, earth: str) -> np.ndarray:
     """Body-to-ENU quaternions expressed in ``earth`` (``"ned"`` or ``"enu"``), ``w >= 0``."""
     if earth not in EARTH_FRAMES:
         raise ValueError(f"earth frame {earth!r}: use ned or enu")
+    q_enu = np.asarray(q_enu, float)
+    k = _rows4(q_enu, "ecompass_quat_enu_to_ned") if earth == "ned" else None
+    if k is not None:
+        # multiply then normalise, the same operations in one C pass: the same bits.
+        from .compiled import address
+
+        out = np.empty(q_enu.shape)
+        if len(out):
+            k(len(out), address(q_enu), address(ENU_TO_NED), address(out))
+        return out
     return normalise(enu_to_ned(q_enu) if earth == "ned" else q_enu)
+
+
+def matrices(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) of unit quaternions (N, 4): column j is ``rotate(q, e_j)``.
+
+    Parameters
+    ----------
+    q : numpy.ndarray, shape (N, 4)
+        Unit quaternions, scalar first.
+    """
+    q = np.asarray(q, float)
+    eye = np.eye(3)
+    k = _rows4(q, "ecompass_quat_matrices")
+    if k is None:
+        return np.stack([rotate(q, eye[j]) for j in range(3)], axis=2)
+    from .compiled import address
+
+    # rotate's operations on each unit vector in one C pass: the same bits.
+    r = np.empty((len(q), 3, 3))
+    if len(q):
+        k(len(q), address(q), address(eye), address(r))
+    return r
 
 
 def down_in_earth(earth: str) -> np.ndarray:
