@@ -217,3 +217,33 @@ def test_clean_zeroes_bad_rows_and_leaves_the_input_alone():
     assert np.array_equal(y, before, equal_nan=True)
     assert np.array_equal(got, np.where(np.all(np.isfinite(y), axis=1)[:, None], y, 0.0))
     assert got.flags.c_contiguous and _clean(x[:, ::-1]).flags.c_contiguous
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 3000), st.integers(1, 400), st.integers(0, 2 ** 32 - 1))
+def test_compiled_azimuth_residual_is_the_numpy_steps(n, window, seed):
+    """The azimuth residual through its two C passes gives the numpy blocks' numbers, NaN at the same rows."""
+    from ecompass import compiled
+
+    if compiled.kernel("ecompass_azimuth_directions") is None:
+        pytest.skip("the compiled kernels are not built")
+    rng = np.random.default_rng(seed)
+    q = rng.standard_normal((n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[rng.random(n) < 0.03] = np.nan
+    m = rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-3, 3)
+    m[rng.random(n) < 0.05] = np.nan
+    m[rng.random(n) < 0.05] = 0.0
+    m[rng.random(n) < 0.02, 1] = np.inf
+    valid = rng.random(n) > 0.1
+    with np.errstate(all="ignore"):
+        got = azimuth_residual_deg(q, m, valid, window)
+        saved = compiled._lib
+        compiled._lib = None
+        try:
+            want = azimuth_residual_deg(q, m, valid, window)
+        finally:
+            compiled._lib = saved
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+    ok = ~np.isnan(got)
+    assert np.array_equal(got[ok].view(np.int64), want[ok].view(np.int64))

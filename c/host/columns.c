@@ -303,7 +303,7 @@ void ecompass_quat_matrices(size_t n, const double *q, const double *eye, double
 {
     for (size_t i = 0; i < n; i++) {
         const double w = q[4 * i], u0 = q[4 * i + 1], u1 = q[4 * i + 2], u2 = q[4 * i + 3];
-        for (int j = 0; j < 3; j++) {
+        for (size_t j = 0; j < 3; j++) {
             const double v0 = eye[3 * j], v1 = eye[3 * j + 1], v2 = eye[3 * j + 2];
             const double t0 = 2.0 * (u1 * v2 - u2 * v1);
             const double t1 = 2.0 * (u2 * v0 - u0 * v2);
@@ -312,5 +312,44 @@ void ecompass_quat_matrices(size_t n, const double *q, const double *eye, double
             r[9 * i + 3 + j] = (v1 + w * t1) + (u2 * t0 - u0 * t2);
             r[9 * i + 6 + j] = (v2 + w * t2) + (u0 * t1 - u1 * t0);
         }
+    }
+}
+
+/* ecompass.calibration_gyro_check.azimuth_residual_deg's first row steps: the field (zero where
+ * not valid) turned into the earth frame by q (the closed-form horizontal_rows, same order), its
+ * horizontal direction (cx, cy) = (ex, ey) / hypot(ex, ey), and ok = valid, hypot > 0 and finite;
+ * (0, 0) where not ok. m: contiguous rows of 3; q: of 4; valid, ok: one byte per row. */
+ECOMPASS_CLONES
+void ecompass_azimuth_directions(size_t n, const double *q, const double *m, const unsigned char *valid,
+                                 double *cx, double *cy, unsigned char *ok)
+{
+    for (size_t i = 0; i < n; i++) {
+        const double w = q[4 * i], a = q[4 * i + 1], b = q[4 * i + 2], c = q[4 * i + 3];
+        const double r00 = 1.0 - 2.0 * (b * b + c * c), r01 = 2.0 * (a * b - w * c), r02 = 2.0 * (a * c + w * b);
+        const double r10 = 2.0 * (a * b + w * c), r11 = 1.0 - 2.0 * (a * a + c * c), r12 = 2.0 * (b * c - w * a);
+        const int v = valid[i] != 0;
+        const double m0 = v ? m[3 * i] : 0.0, m1 = v ? m[3 * i + 1] : 0.0, m2 = v ? m[3 * i + 2] : 0.0;
+        const double ex = (r00 * m0 + r01 * m1) + r02 * m2;
+        const double ey = (r10 * m0 + r11 * m1) + r12 * m2;
+        const double h = hypot(ex, ey);
+        const int k = v & (h > 0.0) & (isfinite(h) != 0);
+        ok[i] = (unsigned char)k;
+        cx[i] = k ? ex / h : 0.0;
+        cy[i] = k ? ey / h : 0.0;
+    }
+}
+
+/* Its last row steps: the arguments of the angle of (cx, cy) against its moving mean (mx, my),
+ * y = cy mx - cx my, x = cx mx + cy my (atan2(y, x) is the residual), NaN where not ok or
+ * where the mean is (0, 0). */
+ECOMPASS_CLONES
+void ecompass_azimuth_arguments(size_t n, const double *cx, const double *cy, const double *mx, const double *my,
+                                const unsigned char *ok, double *y, double *x)
+{
+    for (size_t i = 0; i < n; i++) {
+        const double a = cx[i], b = cy[i], u = mx[i], v = my[i];
+        const int k = (ok[i] != 0) & ((u != 0.0) | (v != 0.0));
+        y[i] = k ? b * u - a * v : NAN_D;
+        x[i] = k ? a * u + b * v : NAN_D;
     }
 }

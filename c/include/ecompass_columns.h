@@ -73,6 +73,13 @@ void ecompass_quat_enu_to_ned(size_t n, const double *q, const double *a, double
  * ecompass.quaternion.rotate(q, eye[j]) with eye the 3x3 identity (passed in). */
 void ecompass_quat_matrices(size_t n, const double *q, const double *eye, double *r);
 
+/* The azimuth residual's row steps (ecompass.calibration_gyro_check.azimuth_residual_deg): the
+ * field's earth-frame horizontal direction under q, and the angle arguments against its moving mean. */
+void ecompass_azimuth_directions(size_t n, const double *q, const double *m, const unsigned char *valid,
+                                 double *cx, double *cy, unsigned char *ok);
+void ecompass_azimuth_arguments(size_t n, const double *cx, const double *cy, const double *mx, const double *my,
+                                const unsigned char *ok, double *y, double *x);
+
 #ifdef __cplusplus
 }
 #endif

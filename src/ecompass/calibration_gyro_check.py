@@ -162,8 +162,25 @@ def azimuth_residual_deg(q6: np.ndarray, mag: np.ndarray, valid: np.ndarray, win
     """
     from scipy.ndimage import uniform_filter1d
 
-    r00, r01, r02, r10, r11, r12 = horizontal_rows(q6) if rows is None else rows
+    from . import compiled
+
     mag, valid = np.asarray(mag, float), np.asarray(valid, bool)
+    k_dir, k_arg = compiled.kernel("ecompass_azimuth_directions"), compiled.kernel("ecompass_azimuth_arguments")
+    if k_dir is not None and k_arg is not None and mag.ndim == 2 and mag.shape[1] == 3:
+        # The same row steps in the same order in two C passes (horizontal_rows from q6 inside):
+        # the same numbers, NaN where the numpy steps give NaN.
+        q, m, v = (np.ascontiguousarray(x) for x in (np.asarray(q6, float), mag, valid))
+        n = len(m)
+        cx, cy, y, x = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        ok = np.empty(n, bool)
+        a = compiled.address
+        if n:
+            k_dir(n, a(q), a(m), a(v), a(cx), a(cy), a(ok))
+        mx, my = uniform_filter1d(cx, window, mode="nearest"), uniform_filter1d(cy, window, mode="nearest")
+        if n:
+            k_arg(n, a(cx), a(cy), a(mx), a(my), a(ok), a(y), a(x))
+        return np.degrees(np.arctan2(y, x, out=y), out=y)
+    r00, r01, r02, r10, r11, r12 = horizontal_rows(q6) if rows is None else rows
     n = len(mag)
     cx, cy, r = np.empty(n), np.empty(n), np.empty(n)
     ok = np.empty(n, bool)
@@ -237,7 +254,10 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
     ts = median(np.diff(t), overwrite=True) if n > 1 else 1.0
     window = max(3, int(round(window_s / ts)))
     finite = row_finite(raw)
-    rows = horizontal_rows(q6)
+    from . import compiled
+
+    # The compiled residual takes q6 itself; the numpy one shares the rotation rows of both fields.
+    rows = None if compiled.kernel("ecompass_azimuth_directions") is not None else horizontal_rows(q6)
     r_cal = azimuth_residual_deg(q6, cal_mag, usable, window, rows)
     r_raw = azimuth_residual_deg(q6, raw, finite, window, rows)
     if not spans:

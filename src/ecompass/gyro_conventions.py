@@ -22,7 +22,7 @@ import numpy as np
 
 from .median import median
 from .quaternion import from_triad
-from .rows import row_norm
+from .rows import row_finite, row_norm
 
 UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0}
 #: Window between the two static orientations compared, seconds.
@@ -109,7 +109,7 @@ class _StaticOrientation:
         d, m = self.down[idx], self.mag[idx]
         r = _matrices(d, m)
         with np.errstate(invalid="ignore"):
-            ok = (np.all(np.isfinite(r), axis=(1, 2)) & (np.abs(row_norm(d) - 1.0) < ACCEL_TOL_G)
+            ok = (row_finite(r.reshape(len(r), 9)) & (np.abs(row_norm(d) - 1.0) < ACCEL_TOL_G)
                   & (np.abs(row_norm(m) / self.med - 1.0) < MAG_TOL))
         return r, ok
 
