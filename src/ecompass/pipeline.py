@@ -20,7 +20,7 @@ from .normalise import Normalised, normalise
 
 CONVENTION_KEYS = ("accel_convention", "mag_units", "accel_units", "accel_axes", "mag_axes", "frame",
                    "mag_scale", "accel_scale", "forward")
-READER_KEYS = ("instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables")
+READER_KEYS = ("instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables", "time_units")
 
 
 def split_options(options: dict):

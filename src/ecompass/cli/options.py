@@ -33,6 +33,9 @@ def add_input_options(p) -> None:
                         "instead of using the corrected field ArduPilot stored")
     r.add_argument("--rate", type=float, metavar="HZ",
                    help="sample rate of a table or MATLAB file without a time column (else t is the sample number)")
+    r.add_argument("--time-units", choices=["s", "ms", "us", "ns", "auto"],
+                   help="units of a time column whose name states none (t, time, timestamp); default: decided "
+                        "from the step between rows (a median step of 2 or more is not seconds) and said")
     r.add_argument("--mat-vars", dest="variables", metavar="KEY=VAR,...",
                    help="MATLAB files: the variables to use, keys acc, mag, gyr, t, rate (Hz) or data "
                         "(one N x 6/7/9/10 matrix), e.g. acc=imu_acc,mag=imu_mag,gyr=imu_gyr,rate=sampling_rate")
@@ -41,7 +44,7 @@ def add_input_options(p) -> None:
 def input_options(args) -> dict:
     keys = ["accel_convention", "accel_axes", "mag_axes", "mag_units", "accel_units", "frame",
             "mag_scale", "accel_scale", "forward",
-            "instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables"]
+            "instance", "imu_topic", "mag_topic", "raw_mag", "rate", "variables", "time_units"]
     return {k: getattr(args, k, None) for k in keys}
 
 

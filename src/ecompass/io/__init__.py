@@ -147,9 +147,12 @@ def read(path: str, **options) -> Recording:
     """
     import importlib
 
+    from .time_units import resolve
+
+    given = options.pop("time_units", None)
     mod_name, fn_name = choose(path)
     mod = importlib.import_module(f"{__name__}.{mod_name}")
-    return getattr(mod, fn_name)(path, **options)
+    return resolve(getattr(mod, fn_name)(path, **options), given)
 
 
 def iter_chunks(path: str, rows: int = 1_000_000, **options):

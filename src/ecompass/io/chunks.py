@@ -42,11 +42,13 @@ def iter_chunks(path: str, rows: int = DEFAULT_ROWS, **options):
         chunk's first row in the file and ``info['chunk']`` its number.
     """
     from . import choose
+    from .time_units import resolve_chunks
 
     rows = int(rows)
     if rows < 1:
         raise UserError(f"{path}: rows per chunk must be at least 1 (got {rows})")
     mod_name, fn_name = choose(path)
+    given = options.pop("time_units", None)
     if mod_name == "text_table":
         from .text_table import iter_text_table
         gen = iter_text_table(path, rows=rows, **options)
@@ -58,7 +60,10 @@ def iter_chunks(path: str, rows: int = DEFAULT_ROWS, **options):
         gen = iter_parquet(path, rows=rows, **options)
     else:
         from . import read
-        gen = _cut(read(path, **options), rows)
+        gen = _cut(read(path, time_units=given, **options), rows)
+        given = "decided"
+    # The first chunk decides the units of a bare time column for the whole file.
+    gen = gen if given == "decided" else resolve_chunks(gen, given)
     offset = 0
     for k, rec in enumerate(gen):
         rec.info["row_offset"] = offset

@@ -216,6 +216,8 @@ def build(path: str, fmt: str, cols: Columns, data: dict, t0: float | None, rate
     info["columns"] = dict(cols.names)
     has_time = "t" in cols.index
     if has_time:
+        # For ecompass.io.time_units: a bare name (scale 1) may hold ms or us, which the step between rows tells.
+        info["time_column"], info["time_scale"] = cols.names["t"], cols.t_scale
         if rate_hz is not None:
             raise UserError(f"{path}: --rate {rate_hz:g}: the file has a time column "
                             f"({cols.names['t']!r}); drop --rate")

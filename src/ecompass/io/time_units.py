@@ -1,0 +1,115 @@
+"""The units of a table's time column when its name states none (``t``, ``time``, ``timestamp``).
+
+A table's time column is read as seconds unless its name says otherwise
+(``t_ms``, ``time_us``, ``timestamp_ns``: :data:`ecompass.io.columns.TIME_UNITS`).
+Many logs store milliseconds (an Arduino's ``millis()``) or microseconds (PX4's
+``ulog2csv`` ``timestamp``) under a bare name; read as seconds, every time the
+tool writes (the ``t`` column, the disturbance spans) is 1000 times too long and
+the gyro integrates 1000 times too far. So the step between rows decides:
+
+* a median step below :data:`SECONDS_MAX_STEP` (2) is seconds (an IMU log
+  samples at 0.5 Hz or faster);
+* up to :data:`MS_MAX_STEP` (500) milliseconds (2-500 Hz);
+* up to :data:`US_MAX_STEP` (2e6) microseconds (0.5 Hz-2 kHz);
+* beyond, nanoseconds.
+
+The decision is said with the rate it gives, and ``--time-units s|ms|us|ns``
+overrides it. Formats that define their time (ULog, DataFlash, bags) and
+names that state a unit are never changed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import UserError
+
+#: Seconds per unit.
+SECONDS_PER = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+CHOICES = tuple(SECONDS_PER)
+#: Median step (in the column's own numbers) from which a bare time column is not seconds.
+SECONDS_MAX_STEP = 2.0
+#: ... up to which it is milliseconds (2 Hz at most), then microseconds up to US_MAX_STEP (0.5 Hz).
+MS_MAX_STEP = 500.0
+US_MAX_STEP = 2e6
+
+
+def median_step(t: np.ndarray) -> float | None:
+    """Median of the positive steps between consecutive finite times (None when there are none)."""
+    t = np.asarray(t, float)
+    d = np.diff(t[np.isfinite(t)])
+    d = d[d > 0]
+    return float(np.median(d)) if d.size else None
+
+
+def detect(step: float) -> str:
+    """The unit of a bare time column from its median step (see the module notes)."""
+    if step < SECONDS_MAX_STEP:
+        return "s"
+    if step < MS_MAX_STEP:
+        return "ms"
+    return "us" if step < US_MAX_STEP else "ns"
+
+
+def decide(rec, given: str | None) -> tuple[float, str | None]:
+    """Factor to seconds for ``rec.t``, and the note that says so (None when nothing changes).
+
+    Parameters
+    ----------
+    rec : ecompass.recording.Recording
+        As read; a table's ``info`` names its time column (``time_column``) and the scale its
+        name stated (``time_scale``, 1 when none).
+    given : {"s", "ms", "us", "ns", "auto"} or None
+        ``--time-units``.
+    """
+    col = rec.info.get("time_column")
+    stated = rec.info.get("time_scale", 1.0) != 1.0
+    if given not in (None, "auto"):
+        if given not in SECONDS_PER:
+            raise UserError(f"--time-units {given!r}: use one of {'|'.join(CHOICES)}")
+        if col is None:
+            why = (f"the {rec.format} format defines its own times" if rec.format not in ("csv", "npy", "parquet")
+                   else "the file has no time column (give --rate HZ)")
+            raise UserError(f"{rec.source}: --time-units {given}: {why}; drop --time-units")
+        if stated:
+            raise UserError(f"{rec.source}: --time-units {given}: the column name {col!r} states its unit; drop "
+                            "--time-units, or rename the column to t")
+        return SECONDS_PER[given], (f"time: column {col!r} read as {given} (--time-units {given})"
+                                    if given != "s" else None)
+    if col is None or stated:
+        return 1.0, None
+    step = median_step(rec.t)
+    if step is None:
+        return 1.0, None
+    unit = detect(step)
+    if unit == "s":
+        return 1.0, None
+    f = SECONDS_PER[unit]
+    return f, (f"time: column {col!r} steps by {step:.4g} (median); read as seconds that is {1 / step:.3g} Hz, so "
+               f"it is read as {unit} ({1 / (step * f):.4g} Hz); override with --time-units "
+               f"{'|'.join(CHOICES)}")
+
+
+def apply(rec, factor: float, note: str | None):
+    """``rec`` with its times in seconds (in place) and the note among its reader warnings."""
+    if factor != 1.0:
+        rec.t = rec.t * factor
+    if note:
+        rec.info["warnings"] = [note] + list(rec.info.get("warnings", []))
+    return rec
+
+
+def resolve(rec, given: str | None):
+    """:func:`decide` and :func:`apply` on a whole recording."""
+    return apply(rec, *decide(rec, given))
+
+
+def resolve_chunks(chunks, given: str | None):
+    """The first chunk decides for the whole file; every chunk gets the same factor."""
+    factor = None
+    for rec in chunks:
+        if factor is None:
+            factor, note = decide(rec, given)
+            apply(rec, factor, note)
+        else:
+            apply(rec, factor, None)
+        yield rec
