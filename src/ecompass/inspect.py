@@ -653,7 +653,8 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     duration = info.get("duration_s")
     if duration is None and rec.has_time and len(rec.t) > 1:
         duration = float(rec.t[-1] - rec.t[0])
-    notes = list(info.get("notes", [])) + notes
+    # The reader's warnings (a log cut short, a time column read as ms) first, as the other commands print them.
+    notes = list(info.get("warnings", [])) + list(info.get("notes", [])) + notes
     return Inspection(
         path=rec.source, format=rec.format, format_detail=info.get("format_detail", ""),
         topics=dict(info.get("topics", {})), rows=len(rec), has_time=rec.has_time, duration_s=duration,

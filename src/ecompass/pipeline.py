@@ -81,7 +81,10 @@ def load_for_calibration(path: str, inclination_deg: float | None = None, **opti
     """
     conv, rd = split_options(options)
     rec = io.read(path, **rd)
-    return normalise_for_calibration(rec, inclination_deg, conv, rd), rec
+    norm = normalise_for_calibration(rec, inclination_deg, conv, rd)
+    # The reader's warnings come first among the notes, as for a file read in chunks.
+    norm.messages[:0] = [f"{path}: {w}" for w in rec.info.get("warnings", [])]
+    return norm, rec
 
 
 def normalise_for_calibration(rec, inclination_deg: float | None, conv: dict, rd: dict) -> Normalised:
