@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import UserError
+from ..median import median
 
 #: Seconds per unit.
 SECONDS_PER = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -38,7 +39,7 @@ def median_step(t: np.ndarray) -> float | None:
     t = np.asarray(t, float)
     d = np.diff(t[np.isfinite(t)])
     d = d[d > 0]
-    return float(np.median(d)) if d.size else None
+    return float(median(d, overwrite=True)) if d.size else None
 
 
 def detect(step: float) -> str:
