@@ -215,7 +215,7 @@ def _refusal(source: str | None, text: str):
 
 
 def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str = "x,y,z",
-                 offset: str | float | None = "auto", source: str | None = None
+                 offset: str | float | None = "auto", source: str | None = None, units_from: str | None = None
                  ) -> tuple[np.ndarray, GyroConventions]:
     """Units, axes check and time offset of a body-axis gyro; returns it in rad/s.
 
@@ -238,6 +238,8 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
         estimate and apply when significant, ``off`` to leave the gyro as it is.
     source : str, optional
         The data file, named first in a refusal.
+    units_from : str, optional
+        Who stated ``units`` when the user did not (``the header ('gx [rad/s]')``), for the refusal.
 
     Returns
     -------
@@ -292,9 +294,12 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
             other = _nearest_unit(info.scale_observed)
             # A factor of 3 or more is never noise over MIN_WINDOWS windows; fusing it would turn the
             # heading with a wrong rate, so the disagreement is refused, not flagged.
-            raise _refusal(source, f"--gyro-units {units} disagrees with the data: the integrated rate has to be scaled "
+            said = f"{units_from} states {units}, which" if units_from else f"--gyro-units {units}"
+            fix = "fix the header's unit, or give" if units_from else "give"
+            raise _refusal(source, f"{said} disagrees with the data: the integrated rate has to be scaled "
                             f"by {info.scale_observed:.4g} to match the accelerometer/magnetometer rotation over "
-                            f"{m} windows, which fits {other}; give --gyro-units {other} (or leave it out to detect)")
+                            f"{m} windows, which fits {other}; {fix} --gyro-units {other}"
+                            + ("" if units_from else " (or leave it out to detect)"))
     k = UNITS[info.units]
     g = gyro * k
 

@@ -199,12 +199,14 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                             f"{norm.t[back]:.4f} s): the gyro fusion needs the rows in time order; sort the file by "
                             "time, split it where two recordings were joined, or give --fusion off for the "
                             "per-sample heading")
+        msgs += _repeated_times(norm.t, getattr(rec, "source", "the data"))
         amap = gyro_axes or norm.conventions.accel_axes
         pg = parse_axes(amap, "--gyro-axes")
         units = gyro_units or rec.conventions.get("gyro_units") or "auto"
+        units_from = None if gyro_units else rec.conventions.get("gyro_units_from")
         g_body, ginfo = resolve_gyro(norm.t, norm.down, mag, np.asarray(raw_gyro, float) @ pg.T,
                                      units=units, axes_map=amap, offset=gyro_offset,
-                                     source=getattr(rec, "source", None))
+                                     source=getattr(rec, "source", None), units_from=units_from)
         msgs += ginfo.messages
         imu = imu_body(rec, norm)
         if imu is not None:
@@ -279,6 +281,33 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     msgs.append(_describe_disturbance(norm.t, dist, no_sample=~row_finite(norm.mag),
                                       held=": those rows have no per-sample heading"))
     return HeadingRun(norm.t, roll, pitch, h, q, dist, h, earth, "per-sample", None, None, qs_frac, msgs, f0, i0)
+
+
+#: Share of rows repeating the time of the row before from which the fused heading is refused: the demo with
+#: 5 % of its rows repeated is 8.9 deg RMS and 105 deg at worst off its own fused heading.
+REPEATED_TIME_REFUSE = 0.01
+
+
+def _repeated_times(t: np.ndarray, source: str) -> list:
+    """Refuse times that repeat on more than a few rows; a note where a few do.
+
+    The filter steps by the median interval on every row, so a row that repeats the time of the one
+    before (a log written twice, a time column in coarse units) turns the gyro once more than the sensor
+    turned.
+    """
+    from .recording import time_repeats
+
+    n, first = time_repeats(t)
+    if first is None:
+        return []
+    where = (f"{n} of {len(t)} rows repeat the time of the row before (the first: data row {first + 1}, "
+             f"{t[first]:.4f} s)")
+    why = "the filter steps by the median interval on every row, so each turns the gyro once more than the sensor did"
+    if n > REPEATED_TIME_REFUSE * len(t):
+        raise UserError(f"{source}: {where}: {why}; remove the repeated rows (a log written twice?), give the time "
+                        "in finer units, or --fusion off for the per-sample heading")
+    return [f"time: {where}; {why} (under {100 * REPEATED_TIME_REFUSE:.0f} % of the rows: the magnetometer "
+            "corrects it)"]
 
 
 def _gyro_checked_field(norm, cal, mag, usable, gyro, imu):

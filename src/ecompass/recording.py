@@ -135,3 +135,19 @@ def time_step_back(t: np.ndarray) -> int | None:
         return None
     back = np.flatnonzero(np.diff(t[idx]) < 0)
     return int(idx[back[0] + 1]) if back.size else None
+
+
+def time_repeats(t: np.ndarray) -> tuple[int, int | None]:
+    """Rows whose time equals the row before (NaN times skipped): their count, and the first one's index.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample times, seconds.
+    """
+    t = np.asarray(t, float)
+    idx = np.flatnonzero(np.isfinite(t))
+    if idx.size < 2:
+        return 0, None
+    same = np.flatnonzero(np.diff(t[idx]) == 0)
+    return int(same.size), (int(idx[same[0] + 1]) if same.size else None)

@@ -242,6 +242,7 @@ def build(path: str, fmt: str, cols: Columns, data: dict, t0: float | None, rate
     conventions = {}
     if gyro is not None and cols.gyro_units:
         conventions["gyro_units"] = cols.gyro_units
+        conventions["gyro_units_from"] = f"the header ({cols.names['gx']!r})"
     # Units the header states are the user's: normalise uses them, and says so where the data disagree.
     for key, first in (("mag_units", "mx"), ("accel_units", "ax")):
         if getattr(cols, key, None):
