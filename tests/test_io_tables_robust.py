@@ -148,7 +148,8 @@ def test_gyro_units_from_the_header(tmp_path):
     p = tmp_path / "d.csv"
     p.write_text("t,ax,ay,az,mx,my,mz,gx [deg/s],gy [deg/s],gz [deg/s]\n" + ROWS.replace("\n", ",1,2,3\n"))
     rec = io.read(str(p))
-    assert rec.conventions == {"gyro_units": "deg/s"} and rec.gyro[0].tolist() == [1, 2, 3]
+    assert rec.conventions == {"gyro_units": "deg/s", "gyro_units_from": "the header ('gx [deg/s]')"}
+    assert rec.gyro[0].tolist() == [1, 2, 3]
     p.write_text("t,ax,ay,az,mx,my,mz,gx,gy,gz\n" + ROWS.replace("\n", ",1,2,3\n"))
     assert io.read(str(p)).conventions == {}
 
