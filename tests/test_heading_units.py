@@ -83,3 +83,15 @@ def test_units_check_known_answers():
         physical.recorded_units_check(unit * 4096.0, mag, "g", 1.0, "gauss", "f.csv", True)
     # Too few rows to judge: nothing is said.
     assert physical.recorded_units_check(unit[:5] * 9.81, mag[:5] * 100, "g", 1.0, "gauss", "f.csv", False) == []
+
+
+def test_swapped_sensor_columns_are_named(tmp_path, capsys):
+    d = np.genfromtxt(DEMO, delimiter=",", names=True)
+    a = np.array(d.tolist())
+    a[:, 1:4], a[:, 4:7] = a[:, 4:7].copy(), a[:, 1:4].copy()
+    path = tmp_path / "swapped.csv"
+    np.savetxt(path, a, delimiter=",", header=",".join(d.dtype.names), comments="", fmt="%.6f")
+    assert main(["heading", str(path), "-o", str(tmp_path / "h.csv")]) == 2
+    err = [ln for ln in _lines(capsys) if "error:" in ln]
+    assert len(err) == 1 and "the accelerometer reads 0.4327 g" in err[0]
+    assert "the magnetometer columns read 1.008 (median magnitude)" in err[0] and "swapped?" in err[0]

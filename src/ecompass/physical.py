@@ -324,6 +324,14 @@ def recorded_units_check(down: np.ndarray, mag: np.ndarray, accel_units: str, ac
     if a.size >= 10:
         why = accel_range_reason(float(median(a, overwrite=True)), accel_units, accel_scale)
         if why:
+            m = row_norm(mag)
+            m = m[np.isfinite(m)]
+            # The numbers of the magnetometer columns, as in the file: 1 g or 9.81 m/s^2 there means swapped columns.
+            raw = float(median(m, overwrite=True)) / TO_GAUSS[MagUnits(mag_units)] if m.size else np.nan
+            lo, hi = ACCEL_RANGE_G
+            if lo <= raw <= hi or lo * STANDARD_GRAVITY <= raw <= hi * STANDARD_GRAVITY:
+                why += (f"; the magnetometer columns read {raw:.4g} (median magnitude), as an accelerometer does: "
+                        "are the accelerometer and magnetometer columns swapped?")
             raise UserError(f"{source}: {why}")
     if calibrated:
         return []
