@@ -7,14 +7,20 @@ import pytest
 from ecompass import io
 from ecompass.errors import UserError
 
-@pytest.fixture(autouse=True, params=["polars", "pyarrow"])
+@pytest.fixture(autouse=True, params=["polars", "pyarrow", "numpy"])
 def csv_engine(request, monkeypatch):
-    """Every text-table case runs on both parsers (polars when installed, pyarrow otherwise)."""
+    """Every text-table case runs on each parser (polars when installed, pyarrow otherwise, and numpy's
+    reader for a small file in a process that has loaded neither, which hands pyarrow what it does not take)."""
     if request.param == "polars":
         pytest.importorskip("polars")
     from ecompass.io import text_table
 
-    monkeypatch.setattr(text_table, "_ENGINE", request.param)
+    if request.param == "numpy":
+        monkeypatch.setattr(text_table, "_ENGINE", None)
+        monkeypatch.setattr(text_table, "engine", lambda file_bytes=None: "numpy")
+    else:
+        monkeypatch.setattr(text_table, "_ENGINE", request.param)
+        monkeypatch.setattr(text_table, "NUMPY_MAX_BYTES", 0)
     monkeypatch.setattr(text_table, "POLARS_MIN_BYTES", 0)     # small test files too
     return request.param
 
@@ -220,7 +226,7 @@ def test_cli_reader_errors_are_one_short_line(tmp_path, make, match, csv_engine)
     import subprocess
     import sys
 
-    if csv_engine == "pyarrow":
+    if csv_engine != "polars":
         pytest.skip("the command line uses the default parser; both parsers are covered in-process above")
     path = make(tmp_path)
     r = subprocess.run([sys.executable, "-m", "ecompass", "heading", str(path)], capture_output=True, text=True,
@@ -244,7 +250,7 @@ def test_heading_of_a_file_without_times_names_its_first_column_sample(tmp_path,
     import subprocess
     import sys
 
-    if csv_engine == "pyarrow":
+    if csv_engine != "polars":
         pytest.skip("the command line uses the default parser")
     p = tmp_path / "d.csv"
     p.write_text("ax,ay,az,mx,my,mz\n" + "".join(f"0,0,1,{0.2 + k * 1e-3},0.05,0.4\n" for k in range(20)))

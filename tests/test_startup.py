@@ -38,11 +38,17 @@ def test_lazy_names_are_the_library_names():
     assert export.TARGETS == names.EXPORT_TARGETS
 
 
-def test_inspect_of_a_small_csv_loads_only_numpy_and_pyarrow(tmp_path):
+def test_inspect_of_a_small_csv_loads_only_numpy(tmp_path):
     p = tmp_path / "s.csv"
     p.write_text("t,ax,ay,az,mx,my,mz\n" + "".join(f"{i},0,0,-1,0.2,0.{i % 7},0.4\n" for i in range(200)))
     mods = _modules_after(f"from ecompass.cli import main\nmain(['inspect', {str(p)!r}])")
-    assert {m.split(".")[0] for m in mods} & set(HEAVY) == {"numpy", "pyarrow"}
+    # numpy's own reader parses a small table: pyarrow's import alone would cost more.
+    assert {m.split(".")[0] for m in mods} & set(HEAVY) == {"numpy"}
+    # A row numpy does not take (an empty field) goes to pyarrow, with its missing values.
+    q = tmp_path / "m.csv"
+    q.write_text(p.read_text().replace("\n5,0,0,-1,", "\n5,0,,-1,", 1))
+    other = _modules_after(f"from ecompass.cli import main\nmain(['inspect', {str(q)!r}])")
+    assert {m.split(".")[0] for m in other} & set(HEAVY) == {"numpy", "pyarrow"}
     # The fit's package loads its parts on first use: inspect takes fit.static alone.
     assert {m for m in mods if m.startswith("ecompass.fit.")} == {"ecompass.fit.static"}
     assert "tempfile" not in mods

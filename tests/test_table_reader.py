@@ -6,14 +6,20 @@ from ecompass import io
 from ecompass.errors import UserError
 
 
-@pytest.fixture(autouse=True, params=["polars", "pyarrow"])
+@pytest.fixture(autouse=True, params=["polars", "pyarrow", "numpy"])
 def csv_engine(request, monkeypatch):
-    """Every text-table case runs on both parsers (polars when installed, pyarrow otherwise)."""
+    """Every text-table case runs on each parser (polars when installed, pyarrow otherwise, and numpy's
+    reader for a small file in a process that has loaded neither, which hands pyarrow what it does not take)."""
     if request.param == "polars":
         pytest.importorskip("polars")
     from ecompass.io import text_table
 
-    monkeypatch.setattr(text_table, "_ENGINE", request.param)
+    if request.param == "numpy":
+        monkeypatch.setattr(text_table, "_ENGINE", None)
+        monkeypatch.setattr(text_table, "engine", lambda file_bytes=None: "numpy")
+    else:
+        monkeypatch.setattr(text_table, "_ENGINE", request.param)
+        monkeypatch.setattr(text_table, "NUMPY_MAX_BYTES", 0)
     monkeypatch.setattr(text_table, "POLARS_MIN_BYTES", 0)     # small test files too
     return request.param
 
@@ -120,7 +126,7 @@ def test_a_small_file_does_not_load_polars(tmp_path, csv_engine):
     import subprocess
     import sys
 
-    if csv_engine == "pyarrow":
+    if csv_engine != "polars":
         pytest.skip("one run is enough: it checks the default choice in a fresh process")
     p = tmp_path / "s.csv"
     p.write_text("t,ax,ay,az,mx,my,mz\n" + "".join(f"{i},0,0,1,0.2,0.1,0.4\n" for i in range(50)))
@@ -225,3 +231,28 @@ def test_a_comment_line_whose_first_column_is_not_read_is_skipped_in_any_block(t
 
     want, got = read_text_table(clean, block_bytes=block), read_text_table(noted, block_bytes=block)
     assert len(got) == 20 and got.accel.tobytes() == want.accel.tobytes() and got.mag.tobytes() == want.mag.tobytes()
+
+
+def test_a_small_file_is_parsed_by_numpy_alone_with_pyarrows_numbers(tmp_path, csv_engine):
+    # Importing pyarrow costs a small file's start-up more than parsing it: numpy's reader takes it.
+    import subprocess
+    import sys
+
+    if csv_engine != "polars":
+        pytest.skip("one run is enough: it checks the default choice in a fresh process")
+    p = tmp_path / "s.csv"
+    rng = np.random.default_rng(5)
+    rows = rng.normal(size=(300, 7)) * [1, 1, 1, 1, 0.3, 0.3, 0.3]
+    p.write_text("t,ax,ay,az,mx,my,mz\n" + "".join(",".join(repr(float(v)) for v in r) + "\n" for r in rows))
+    code = ("import sys; from ecompass import io; r = io.read(sys.argv[1]); "
+            "print('pyarrow' in sys.modules, 'polars' in sys.modules); sys.stdout.flush(); "
+            "import numpy as np; np.save(sys.argv[2], np.column_stack([r.t, r.accel, r.mag]))")
+    out = tmp_path / "a.npy"
+    r = subprocess.run([sys.executable, "-c", code, str(p), str(out)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "False"]
+    from ecompass.io import text_table
+
+    text_table.NUMPY_MAX_BYTES = 0
+    ref = io.read(str(p))
+    assert np.load(out).tobytes() == np.column_stack([ref.t, ref.accel, ref.mag]).tobytes()

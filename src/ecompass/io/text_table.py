@@ -233,16 +233,26 @@ class _Refused(Exception):
 POLARS_MIN_BYTES = 1 << 26
 
 
+#: Below this size (bytes) a file that neither pyarrow nor polars has been loaded for is parsed by numpy's
+#: C reader (``np.loadtxt``): importing pyarrow alone costs about 0.09 s, more than parsing such a file.
+NUMPY_MAX_BYTES = 1 << 21
+
+
 def engine(file_bytes: int | None = None) -> str:
     """The CSV parser used for a file of ``file_bytes``: polars when installed, else pyarrow.
 
     Parameters
     ----------
     file_bytes : int, optional
-        Size of the file, bytes; below :data:`POLARS_MIN_BYTES` pyarrow is
-        used unless polars is already loaded (the two give the same numbers).
+        Size of the file, bytes; below :data:`NUMPY_MAX_BYTES` numpy's reader is tried first
+        (:func:`_parse_numpy`: any block it does not take as it is goes to pyarrow); below
+        :data:`POLARS_MIN_BYTES` pyarrow is used unless polars is already loaded (all three give the
+        same numbers).
     """
     global _ENGINE
+    if file_bytes is not None and file_bytes < NUMPY_MAX_BYTES and "polars" not in sys.modules \
+            and "pyarrow" not in sys.modules:
+        return "numpy"
     if file_bytes is not None and file_bytes < POLARS_MIN_BYTES and "polars" not in sys.modules:
         return "pyarrow"           # before the look-up: importlib.util alone costs a small file's start-up 8 ms
     if _ENGINE is None:
@@ -292,6 +302,12 @@ def _parse_block(path: str, block: bytes, lay: _Layout) -> dict:
     keys = list(lay.cols.index)
     needed = [lay.cols.index[k] for k in keys]
     text = block if lay.delim is not None else _WS_RUN.sub(b",", _WS_EDGES.sub(b"", block))
+    if lay.engine == "numpy":
+        out = _parse_numpy(text, lay, keys, needed)
+        if out is not None:
+            return out
+        # Missing values, comment lines, a bad row: pyarrow's path, with its line-number errors, from here on.
+        lay.engine = "pyarrow"
     parse = _parse_polars if lay.engine == "polars" else _parse_pyarrow
     # pyarrow has no comment lines: one in a column that is not read would be taken as a row.
     if lay.engine == "polars" or b"#" not in text:
@@ -310,6 +326,23 @@ def _parse_block(path: str, block: bytes, lay: _Layout) -> dict:
                                       (lay.delim or ",").encode(), lay.ncol):
         raise _Refused(needed, "a row with too few fields")
     return out
+
+
+def _parse_numpy(text: bytes, lay: _Layout, keys, needed) -> dict | None:
+    """A block of plain rows parsed by ``np.loadtxt`` (its C reader, correctly rounded as pyarrow's and
+    polars' are), or None for anything else: a ``#``, a row with another number of fields (loadtxt would
+    ignore the extra ones), an empty or non-numeric field."""
+    if not text.strip():
+        return None
+    body = text if text.endswith(b"\n") else text + b"\n"
+    if b"#" in body or b"\r" in body or not _field_counts_ok(body, (lay.delim or ",").encode(), lay.ncol):
+        return None
+    try:
+        a = np.loadtxt(_io.BytesIO(body), delimiter=lay.delim or ",", dtype=np.float64, ndmin=2, usecols=needed,
+                       quotechar='"', comments=None, encoding="latin-1")
+    except ValueError:
+        return None
+    return {k: [np.ascontiguousarray(a[:, i])] for i, k in enumerate(keys)}
 
 
 def _parse_polars(text: bytes, lay: _Layout, keys, needed):
