@@ -21,3 +21,24 @@ def shared(rel: str) -> str:
 @pytest.fixture
 def shared_data():
     return shared
+
+
+#: The text-table parsers the reader tests run on (numpy's reader, for small files, hands pyarrow what it
+#: does not take).
+CSV_ENGINES = ["polars", "pyarrow", "numpy"]
+
+
+def use_csv_engine(monkeypatch, name: str) -> str:
+    """Make ``ecompass.io.text_table`` parse every table with ``name``, small test files included."""
+    if name == "polars":
+        pytest.importorskip("polars")
+    from ecompass.io import text_table
+
+    if name == "numpy":
+        monkeypatch.setattr(text_table, "_ENGINE", None)
+        monkeypatch.setattr(text_table, "engine", lambda file_bytes=None: "numpy")
+    else:
+        monkeypatch.setattr(text_table, "_ENGINE", name)
+        monkeypatch.setattr(text_table, "NUMPY_MAX_BYTES", 0)
+    monkeypatch.setattr(text_table, "POLARS_MIN_BYTES", 0)
+    return name

@@ -4,25 +4,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import CSV_ENGINES, use_csv_engine
 from ecompass import io
 from ecompass.errors import UserError
 
-@pytest.fixture(autouse=True, params=["polars", "pyarrow", "numpy"])
+@pytest.fixture(autouse=True, params=CSV_ENGINES)
 def csv_engine(request, monkeypatch):
-    """Every text-table case runs on each parser (polars when installed, pyarrow otherwise, and numpy's
-    reader for a small file in a process that has loaded neither, which hands pyarrow what it does not take)."""
-    if request.param == "polars":
-        pytest.importorskip("polars")
-    from ecompass.io import text_table
-
-    if request.param == "numpy":
-        monkeypatch.setattr(text_table, "_ENGINE", None)
-        monkeypatch.setattr(text_table, "engine", lambda file_bytes=None: "numpy")
-    else:
-        monkeypatch.setattr(text_table, "_ENGINE", request.param)
-        monkeypatch.setattr(text_table, "NUMPY_MAX_BYTES", 0)
-    monkeypatch.setattr(text_table, "POLARS_MIN_BYTES", 0)     # small test files too
-    return request.param
+    """Every text-table case runs on each parser (conftest.use_csv_engine)."""
+    return use_csv_engine(monkeypatch, request.param)
 
 
 ROWS = "\n".join(f"{k * 0.01},0,0,1,{0.2 + k * 1e-3},0,0.4" for k in range(20)) + "\n"

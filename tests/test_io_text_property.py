@@ -10,6 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from conftest import CSV_ENGINES, use_csv_engine
 from ecompass import io
 from ecompass.io import text_table
 from ecompass.io.chunks import concat
@@ -19,15 +20,11 @@ floats = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=arrays(np.float64, st.tuples(st.integers(1, 60), st.just(7)), elements=floats),
-       sep=st.sampled_from([",", ";", "\t", " "]), engine=st.sampled_from(["polars", "pyarrow", "numpy"]),
+       sep=st.sampled_from([",", ";", "\t", " "]), engine=st.sampled_from(CSV_ENGINES),
        rows=st.integers(1, 25), block=st.sampled_from([64, 257, 4096, 1 << 24]))
 def test_repr_round_trip(data, sep, engine, rows, block):
-    if engine == "polars":
-        pytest.importorskip("polars")
-    old = text_table._ENGINE, text_table.POLARS_MIN_BYTES, text_table.engine
-    text_table._ENGINE, text_table.POLARS_MIN_BYTES = (None if engine == "numpy" else engine), 0
-    if engine == "numpy":
-        text_table.engine = lambda file_bytes=None: "numpy"
+    mp = pytest.MonkeyPatch()
+    use_csv_engine(mp, engine)
     fd, path = tempfile.mkstemp(suffix=".csv")
     try:
         with os.fdopen(fd, "w") as f:
@@ -42,7 +39,7 @@ def test_repr_round_trip(data, sep, engine, rows, block):
         assert chunked.t.tobytes() == rec.t.tobytes() and chunked.mag.tobytes() == rec.mag.tobytes()
         assert chunked.accel.tobytes() == rec.accel.tobytes()
     finally:
-        text_table._ENGINE, text_table.POLARS_MIN_BYTES, text_table.engine = old
+        mp.undo()
         os.unlink(path)
 
 
