@@ -121,6 +121,13 @@ class Recording:
                          self.has_time, self.imu)
 
 
+def _finite_steps(t: np.ndarray):
+    """Indices of the finite times and the steps between them, or None for fewer than two."""
+    t = np.asarray(t, float)
+    idx = np.flatnonzero(np.isfinite(t))
+    return None if idx.size < 2 else (idx, np.diff(t[idx]))
+
+
 def time_step_back(t: np.ndarray) -> int | None:
     """Index of the first sample whose time is earlier than the one before it (NaN times skipped), or None.
 
@@ -129,11 +136,11 @@ def time_step_back(t: np.ndarray) -> int | None:
     t : numpy.ndarray, shape (N,)
         Sample times, seconds.
     """
-    t = np.asarray(t, float)
-    idx = np.flatnonzero(np.isfinite(t))
-    if idx.size < 2:
+    steps = _finite_steps(t)
+    if steps is None:
         return None
-    back = np.flatnonzero(np.diff(t[idx]) < 0)
+    idx, d = steps
+    back = np.flatnonzero(d < 0)
     return int(idx[back[0] + 1]) if back.size else None
 
 
@@ -145,9 +152,9 @@ def time_repeats(t: np.ndarray) -> tuple[int, int | None]:
     t : numpy.ndarray, shape (N,)
         Sample times, seconds.
     """
-    t = np.asarray(t, float)
-    idx = np.flatnonzero(np.isfinite(t))
-    if idx.size < 2:
+    steps = _finite_steps(t)
+    if steps is None:
         return 0, None
-    same = np.flatnonzero(np.diff(t[idx]) == 0)
+    idx, d = steps
+    same = np.flatnonzero(d == 0)
     return int(same.size), (int(idx[same[0] + 1]) if same.size else None)
