@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import UserError
 from .median import median
-from .rows import row_finite, row_norm
+from .rows import finite_norms, row_finite, row_norm
 
 
 class AccelConvention(str, Enum):
@@ -218,8 +218,7 @@ def detect_mag_units(mag: np.ndarray) -> Detection:
     mag : numpy.ndarray, shape (N, 3)
         Raw magnetometer readings in unknown units.
     """
-    norm = row_norm(mag)
-    norm = norm[np.isfinite(norm) & (norm > 0)]
+    norm = finite_norms(mag, nonzero=True)
     if norm.size == 0:
         raise UserError("magnetometer: no finite, non-zero samples to decide the units from; pass --mag-units")
     med = median(norm, overwrite=True)
@@ -236,8 +235,7 @@ def detect_mag_units(mag: np.ndarray) -> Detection:
 
 def detect_accel_units(accel: np.ndarray) -> Detection:
     """Decide between g and m/s^2 from the median magnitude (1 against 9.81)."""
-    norm = row_norm(accel)
-    norm = norm[np.isfinite(norm)]
+    norm = finite_norms(accel)
     if norm.size == 0:
         raise UserError("accelerometer: no finite samples")
     med = median(norm, overwrite=True)

@@ -21,7 +21,7 @@ import numpy as np
 
 from .conventions import STANDARD_GRAVITY, TO_GAUSS, MagUnits
 from .median import median
-from .rows import row_norm
+from .rows import finite_norms, row_norm
 
 #: |dip| (degrees) from which its sign is trusted; nearer the magnetic equator either sign is real.
 DIP_SIGN_MIN_DEG = 10.0
@@ -225,8 +225,7 @@ def mixed_units_reason(v: np.ndarray, what: str, option: str) -> str | None:
     option : str
         The units option to name.
     """
-    n = row_norm(v)
-    n = n[np.isfinite(n) & (n > 0)]
+    n = finite_norms(v, nonzero=True)
     if n.size < 20:
         return None
     med = median(n, overwrite=True)
@@ -319,13 +318,11 @@ def recorded_units_check(down: np.ndarray, mag: np.ndarray, accel_units: str, ac
     """
     from .errors import UserError
 
-    a = row_norm(down)
-    a = a[np.isfinite(a)]
+    a = finite_norms(down)
     if a.size >= 10:
         why = accel_range_reason(float(median(a, overwrite=True)), accel_units, accel_scale)
         if why:
-            m = row_norm(mag)
-            m = m[np.isfinite(m)]
+            m = finite_norms(mag)
             # The numbers of the magnetometer columns, as in the file: 1 g or 9.81 m/s^2 there means swapped columns.
             raw = float(median(m, overwrite=True)) / TO_GAUSS[MagUnits(mag_units)] if m.size else np.nan
             lo, hi = ACCEL_RANGE_G
@@ -335,8 +332,7 @@ def recorded_units_check(down: np.ndarray, mag: np.ndarray, accel_units: str, ac
             raise UserError(f"{source}: {why}")
     if calibrated:
         return []
-    m = row_norm(mag)
-    m = m[np.isfinite(m) & (m > 0)]
+    m = finite_norms(mag, nonzero=True)
     if m.size < 10:
         return []
     field_g = float(median(m, overwrite=True))

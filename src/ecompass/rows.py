@@ -50,6 +50,20 @@ def row_norm(v) -> np.ndarray:
     return np.linalg.norm(np.asarray(v, float), axis=1) if out is None else out
 
 
+def finite_norms(v, nonzero: bool = False) -> np.ndarray:
+    """The finite row norms of ``v`` (:func:`row_norm`), and only the positive ones when ``nonzero``.
+
+    Parameters
+    ----------
+    v : array_like, shape (N, 3)
+        Vectors, any unit.
+    nonzero : bool
+        Drop all-zero rows too (a magnetometer's missing reading).
+    """
+    n = row_norm(v)
+    return n[(np.isfinite(n) & (n > 0)) if nonzero else np.isfinite(n)]
+
+
 def row_max_abs(v) -> np.ndarray:
     """Largest absolute component of each row, NaN skipped, 0 for a row of NaN.
 
