@@ -15,6 +15,9 @@ from .conventions import (STANDARD_GRAVITY, TO_GAUSS, AccelConvention, AccelUnit
                           format_axes, forward_map, parse_axes, parse_scale)
 from .errors import UserError
 from .median import median
+# A magnitude this far from the Earth's in the units a header states is in other units (Gauss, g).
+from .physical import RAW_FIELD_G as STATED_FIELD_G
+from .physical import STATED_ACCEL_G, hemisphere_warning, mixed_units_reason
 from .plausible import screen
 from .recording import Recording
 from .rows import row_finite
@@ -72,10 +75,6 @@ def normalise(rec: Recording, *args, **kwargs) -> Normalised:
             raise UserError(f"{rec.source}: {msg}") from None
         raise
 
-
-#: A magnitude this far from the Earth's in the units a header states (hard iron and a magnet beside the
-#: sensor reach about 3x) is in other units: Gauss after conversion, and g.
-from .physical import RAW_FIELD_G as STATED_FIELD_G, STATED_ACCEL_G  # noqa: E402
 
 
 def _stated_units_agree(rec: Recording, key: str, stated: str, v: np.ndarray) -> None:
@@ -205,8 +204,6 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
         ac = det.value
         conv.detected["accel_convention"] = det.reason
         msgs.append(det.message("accel-convention"))
-        from .physical import hemisphere_warning
-
         south = hemisphere_warning(ac, inclination_deg)
         warns += [south] if south else []
     conv.accel_convention = _choice("accel_convention", ac, AccelConvention)
@@ -223,8 +220,6 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
                     "override with --frame z-down|z-up")
     conv.frame = _choice("frame", fr, Frame)
     down, mag, gyro, screened = screen(down, mag, gyro)
-    from .physical import mixed_units_reason
-
     for v, what, opt in ((mag, "magnetometer", "--mag-units"), (down, "accelerometer", "--accel-units")):
         why = mixed_units_reason(v, what, opt)
         if why:
