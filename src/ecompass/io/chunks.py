@@ -49,27 +49,30 @@ def iter_chunks(path: str, rows: int = DEFAULT_ROWS, **options):
         raise UserError(f"{path}: rows per chunk must be at least 1 (got {rows})")
     mod_name, fn_name = choose(path)
     given = options.pop("time_units", None)
-    if mod_name == "text_table":
-        from .text_table import iter_text_table
-        gen = iter_text_table(path, rows=rows, **options)
-    elif mod_name == "npy":
-        from .npy import iter_npy
-        gen = iter_npy(path, rows=rows, **options)
-    elif mod_name == "parquet":
-        from .parquet import iter_parquet
-        gen = iter_parquet(path, rows=rows, **options)
+    if mod_name in ("text_table", "npy", "parquet"):
+        # Streamed: the first chunk decides the units of a bare time column for the whole file.
+        gen = resolve_chunks(_streamed(path, mod_name, rows, options), given)
     else:
         from . import read
         gen = _cut(read(path, time_units=given, **options), rows)
-        given = "decided"
-    # The first chunk decides the units of a bare time column for the whole file.
-    gen = gen if given == "decided" else resolve_chunks(gen, given)
     offset = 0
     for k, rec in enumerate(gen):
         rec.info["row_offset"] = offset
         rec.info["chunk"] = k
         offset += len(rec)
         yield rec
+
+
+def _streamed(path: str, mod_name: str, rows: int, options: dict):
+    """The chunks of a text table, ``.npy`` or Parquet file, read block by block."""
+    if mod_name == "text_table":
+        from .text_table import iter_text_table
+        return iter_text_table(path, rows=rows, **options)
+    if mod_name == "npy":
+        from .npy import iter_npy
+        return iter_npy(path, rows=rows, **options)
+    from .parquet import iter_parquet
+    return iter_parquet(path, rows=rows, **options)
 
 
 def _cut(rec: Recording, rows: int):

@@ -68,8 +68,9 @@ def decide(rec, given: str | None) -> tuple[float, str | None]:
         if given not in SECONDS_PER:
             raise UserError(f"--time-units {given!r}: use one of {'|'.join(CHOICES)}")
         if col is None:
-            why = (f"the {rec.format} format defines its own times" if rec.format not in ("csv", "npy", "parquet")
-                   else "the file has no time column (give --rate HZ)")
+            # A table (its columns are named in info) without one, or a format whose times are its own.
+            why = ("the file has no time column (give --rate HZ)" if "columns" in rec.info
+                   else f"the {rec.format} format defines its own times")
             raise UserError(f"{rec.source}: --time-units {given}: {why}; drop --time-units")
         if stated:
             raise UserError(f"{rec.source}: --time-units {given}: the column name {col!r} states its unit; drop "
