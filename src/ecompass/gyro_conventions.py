@@ -169,6 +169,113 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
     return theta[keep], gint[keep], int(np.count_nonzero(turning))
 
 
+#: Rows the time-free check (:func:`rotation_scale_by_rows`) evaluates the static orientation at, at most.
+ROW_CHECK_ROWS = 8000
+#: Factors (true seconds per second as read) a time column can be off by: one of s, ms, us, ns for another.
+TIME_FACTORS = (1e-9, 1e-6, 1e-3, 1e3, 1e6, 1e9)
+#: Sampling rates (Hz) an IMU log has; a time factor that gives a rate outside them is not the explanation.
+PLAUSIBLE_RATE_HZ = (0.5, 20000.0)
+
+
+def rotation_scale_by_rows(t, gyro, static) -> tuple[float | None, int]:
+    """Radians the accelerometer and magnetometer turn per unit of integrated gyro, over windows picked by rows.
+
+    :func:`static_rotations` takes windows of :data:`WINDOW_S` seconds, so a time column in the wrong unit
+    leaves it no window (a 200 s log read as 0.2 s) or windows of one row. This check does not trust the
+    times for the window: over evenly thinned rows it tries lags of 1, 2, 4, ... rows and keeps the lag with
+    the most windows turning :data:`MIN_TURN_DEG`-:data:`MAX_TURN_DEG`. The times enter only the integral.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Times as read, seconds.
+    gyro : numpy.ndarray, shape (N, 3)
+        Body rates in the file's units.
+    static : _StaticOrientation
+
+    Returns
+    -------
+    scale : float or None
+        Median ratio of the static rotation (radians) to the integrated gyro (file units times seconds);
+        None with fewer than :data:`MIN_WINDOWS` windows at every lag.
+    windows : int
+        Windows compared at the lag kept.
+    """
+    t = np.asarray(t, float)
+    n = len(t)
+    if n < 3:
+        return None, 0
+    rows = np.arange(0, n, max(1, n // ROW_CHECK_ROWS))
+    r, ok = static.at(rows)
+    g = _finite_or_zero(np.asarray(gyro, float))
+    with np.errstate(invalid="ignore"):
+        dt = np.diff(t)
+    cum = np.concatenate([np.zeros((1, 3)), np.nancumsum(0.5 * (g[1:] + g[:-1]) * dt[:, None], axis=0)])
+    cum = cum[rows]
+    best = (None, 0)
+    k = 1
+    while k < len(rows) // 4:
+        a = np.flatnonzero(ok[:-k] & ok[k:])
+        theta = np.linalg.norm(_rotvec(np.einsum("mji,mjk->mik", r[a], r[a + k])), axis=1)
+        gint = np.linalg.norm(cum[a + k] - cum[a], axis=1)
+        turn = np.degrees(theta)
+        use = (turn > MIN_TURN_DEG) & (turn < MAX_TURN_DEG) & (gint > 0)
+        m = int(np.count_nonzero(use))
+        if m > best[1]:
+            best = (median(theta[use] / gint[use], overwrite=True), m)
+        k *= 2
+    return (best[0], best[1]) if best[1] >= MIN_WINDOWS else (None, best[1])
+
+
+def time_factor(scale: float, ts: float) -> tuple[float, float, str]:
+    """The time factor and gyro unit that best explain ``scale``, and how far from it they leave it.
+
+    Parameters
+    ----------
+    scale : float
+        From :func:`rotation_scale_by_rows`, radians per file unit times second as read.
+    ts : float
+        Median time step as read, seconds.
+
+    Returns
+    -------
+    (off, factor, unit)
+        ``|log|`` of what is left over, true seconds per second as read (1, or one of :data:`TIME_FACTORS`
+        that gives a rate within :data:`PLAUSIBLE_RATE_HZ`), and the gyro unit.
+    """
+    lo, hi = PLAUSIBLE_RATE_HZ
+    factors = [1.0] + [f for f in TIME_FACTORS if ts > 0 and lo <= 1.0 / (ts * f) <= hi]
+    return min((abs(np.log(scale / (UNITS[u] * f))), f, u) for f in factors for u in UNITS)
+
+
+def _check_by_rows(scale, m, ts, units, units_from, time_units, source):
+    """Refuse what :func:`rotation_scale_by_rows` shows wrong: the times' unit, or the gyro's (given or none)."""
+    if (units is not None and _units_off(scale, units) <= np.log(3.0)) or \
+            (units is None and min(_units_off(scale, u) for u in UNITS) <= np.log(3.0)):
+        return
+    off, f, unit = time_factor(scale, ts)
+    where = f"over the same rows (median of {m} windows of {MIN_TURN_DEG:.0f}-{MAX_TURN_DEG:.0f} deg, picked by rows)"
+    if off <= np.log(3.0) and f != 1.0:
+        from .io.time_units import wrong_time_text
+
+        ratio = scale / UNITS[unit]
+        evidence = (f"the gyro ({unit}) integrates {max(ratio, 1 / ratio):.4g} times {'less' if f > 1 else 'more'} "
+                    f"rotation than the accelerometer and magnetometer turn {where}")
+        also = ("" if units in (None, unit) else
+                f"; and {units_from + ' states ' + units if units_from else '--gyro-units ' + units} does not fit "
+                f"either: the gyro is then in {unit}")
+        raise _refusal(source, wrong_time_text(time_units, f, ts, evidence) + also)
+    if off <= np.log(3.0):
+        said = f"{units_from} states {units}, which" if units_from else f"--gyro-units {units}"
+        raise _refusal(source, f"{said} disagrees with the data: the integrated rate has to be scaled by {scale:.4g} "
+                        f"to match the accelerometer/magnetometer rotation {where}, which fits {unit}; give "
+                        f"--gyro-units {unit}")
+    raise _refusal(source, f"the gyro fits neither rad/s nor deg/s: its integrated rate has to be scaled by "
+                    f"{scale:.4g} to match the accelerometer/magnetometer rotation {where} (rad/s needs 1, deg/s "
+                    f"{UNITS['deg/s']:.4g}, and no factor of 1000 in the times explains it): the gyro columns, "
+                    "their scale or the times are wrong; check them, or give --fusion off for the per-sample heading")
+
+
 def median_step(t) -> float:
     """The median time step of ``t`` (seconds): ``float(np.median(np.diff(t)))``, 0 for fewer than 2 rows."""
     t = np.asarray(t, float)
@@ -215,8 +322,8 @@ def _refusal(source: str | None, text: str):
 
 
 def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str = "x,y,z",
-                 offset: str | float | None = "auto", source: str | None = None, units_from: str | None = None
-                 ) -> tuple[np.ndarray, GyroConventions]:
+                 offset: str | float | None = "auto", source: str | None = None, units_from: str | None = None,
+                 time_units: dict | None = None) -> tuple[np.ndarray, GyroConventions]:
     """Units, axes check and time offset of a body-axis gyro; returns it in rad/s.
 
     Parameters
@@ -240,6 +347,9 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
         The data file, named first in a refusal.
     units_from : str, optional
         Who stated ``units`` when the user did not (``the header ('gx [rad/s]')``), for the refusal.
+    time_units : dict, optional
+        How the time column's unit was decided (``Recording.info['time_units']``, from
+        :func:`ecompass.io.time_units.decide`), named when the rotation shows the times are off.
 
     Returns
     -------
@@ -263,6 +373,12 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
                         f"{MIN_TURN_DEG:.0f}-{MAX_TURN_DEG:.0f} deg in {turning} windows of {WINDOW_S} s: the gyro "
                         "columns do not measure this motion (a logger writing zeros, another sensor's); check "
                         "them, or give --fusion off for the per-sample heading")
+    else:
+        # No window of WINDOW_S seconds turns enough: a short or slow recording, or times in the wrong unit
+        # (200 s read as 0.2 s). Windows picked by rows tell them apart by the rotation, not the duration.
+        s_rows, m_rows = rotation_scale_by_rows(t, gyro, static)
+        if s_rows is not None:
+            _check_by_rows(s_rows, m_rows, ts, units if units in UNITS else None, units_from, time_units, source)
     if units in (None, "auto"):
         if enough:
             best = _nearest_unit(info.scale_observed)

@@ -206,7 +206,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
         units_from = None if gyro_units else rec.conventions.get("gyro_units_from")
         g_body, ginfo = resolve_gyro(norm.t, norm.down, mag, np.asarray(raw_gyro, float) @ pg.T,
                                      units=units, axes_map=amap, offset=gyro_offset,
-                                     source=getattr(rec, "source", None), units_from=units_from)
+                                     source=getattr(rec, "source", None), units_from=units_from,
+                                     time_units=rec.info.get("time_units"))
         msgs += ginfo.messages
         imu = imu_body(rec, norm)
         if imu is not None:

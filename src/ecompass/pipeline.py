@@ -567,7 +567,11 @@ def sidecar_gyro(rec, path: str | None, fusion: str = "auto", say=None):
     if path:
         if rec.gyro is not None and say is not None:
             say(f"note: --gyro {path} replaces the gyro inside {rec.source}")
-        return read_gyro_sidecar(path, rec.t, rec.has_time)
+        tu = rec.info.get("time_units")
+        from .io.time_units import SECONDS_PER
+
+        return read_gyro_sidecar(path, rec.t, rec.has_time,
+                                 None if tu is None else (tu["unit"], SECONDS_PER[tu["unit"]]))
     if rec.gyro is None and say is not None and fusion != "off" and rec.source:
         side = find_sidecar(rec.source)
         if side:

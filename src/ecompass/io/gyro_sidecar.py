@@ -10,7 +10,7 @@ import os
 import numpy as np
 
 from ..errors import UserError
-from .columns import _LOOKUP, canonical
+from .columns import _LOOKUP, TIME_UNITS, canonical
 
 SIDECAR_SUFFIXES = ("_gyr", "_gyro")
 
@@ -25,7 +25,8 @@ def find_sidecar(path: str) -> str | None:
     return None
 
 
-def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: bool = True):
+def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: bool = True,
+                      time_unit: tuple[str, float] | None = None):
     """Read a gyro sidecar table and check it lines up with the data rows.
 
     Parameters
@@ -36,6 +37,10 @@ def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: boo
         Times of the data rows, seconds from the first row.
     has_time : bool
         Whether ``t_data`` came from the data file.
+    time_unit : (str, float), optional
+        The unit the data's bare time column was read in and its seconds per unit (``("ms", 1e-3)``):
+        a bare ``t`` in the sidecar is read in the same unit (one logger wrote both). A sidecar column
+        whose name states a unit (``t_ms``) is read in that one.
 
     Returns
     -------
@@ -59,11 +64,14 @@ def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: boo
     except Exception as e:  # pyarrow raises ArrowInvalid with the row in the text
         raise UserError(f"--gyro {path}: not a readable table ({str(e).splitlines()[0]}); "
                         "give a CSV with a header such as t,gx,gy,gz") from None
-    cols = {}
+    cols, t_scale = {}, None
     for name in table.column_names:
-        key = _LOOKUP.get(canonical(name))
+        c = canonical(name)
+        key = "t" if c in TIME_UNITS else _LOOKUP.get(c)
         if key in ("t", "gx", "gy", "gz") and key not in cols:
             cols[key] = name
+            if key == "t":
+                t_scale = TIME_UNITS.get(c)
     missing = [k for k in ("gx", "gy", "gz") if k not in cols]
     if missing:
         raise UserError(f"--gyro {path}: header has no column for {', '.join(missing)} "
@@ -79,12 +87,30 @@ def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: boo
             raise UserError(f"--gyro {path}: {len(gyro)} rows, but the data file has {n}; "
                             "a gyro table must hold the same rows as the data")
         if "t" in cols and has_time:
-            tg = table.column(cols["t"]).to_numpy(zero_copy_only=False).astype(float)
+            unit, per = time_unit or ("s", 1.0)
+            if t_scale is not None:
+                unit, per = f"its name's unit ({cols['t']!r})", t_scale
+            tg = table.column(cols["t"]).to_numpy(zero_copy_only=False).astype(float) * per
             tg = tg - tg[np.isfinite(tg)][0]
             step = np.median(np.diff(t_data)) if n > 1 else 0.0
             worst = np.nanmax(np.abs(tg - t_data)) if n else 0.0
             if worst > max(0.5 * step, 1e-6):
                 k = int(np.nanargmax(np.abs(tg - t_data)))
-                raise UserError(f"--gyro {path}: row {k + 2}: t = {tg[k]:.6f} s, but the data row has "
-                                f"{t_data[k]:.6f} s; the two files disagree on time, give the matching gyro table")
+                raise UserError(f"--gyro {path}: row {k + 2}: t = {tg[k]:.6f} s (read as {unit}), but the data "
+                                f"row has {t_data[k]:.6f} s; the two files disagree on time"
+                                + _unit_hint(tg, t_data) + ", give the matching gyro table")
     return gyro
+
+
+def _unit_hint(tg: np.ndarray, t_data: np.ndarray) -> str:
+    """When the sidecar's times are the data's times a power of 1000 apart: the two were read in different units."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = tg / t_data
+    r = r[np.isfinite(r) & (t_data > 0)]
+    if not r.size or not np.all(r > 0):
+        return ""
+    k = np.log(np.median(r)) / np.log(1000.0)
+    if abs(k - round(k)) > 0.01 or round(k) == 0 or np.ptp(np.log(r)) > 0.01:
+        return ""
+    return (f" by a factor of {np.median(r):.4g} throughout (one is in s, ms, us or ns and the other in another): "
+            "give the unit in both headers (t_ms, t_us), or the --time-units that fits the data file")

@@ -64,6 +64,12 @@ def decide(rec, given: str | None) -> tuple[float, str | None]:
     """
     col = rec.info.get("time_column")
     stated = rec.info.get("time_scale", 1.0) != 1.0
+    step = median_step(rec.t) if col is not None and not stated else None
+    if step is not None:
+        # For the gyro check, which can tell from the rotation that the unit is wrong (wrong_time_text).
+        rec.info["time_units"] = {"column": col, "step": step, "detected": detect(step),
+                                  "unit": given if given in SECONDS_PER else detect(step),
+                                  "given": given in SECONDS_PER}
     if given not in (None, "auto"):
         if given not in SECONDS_PER:
             raise UserError(f"--time-units {given!r}: use one of {'|'.join(CHOICES)}")
@@ -77,9 +83,6 @@ def decide(rec, given: str | None) -> tuple[float, str | None]:
                             "--time-units, or rename the column to t")
         return SECONDS_PER[given], (f"time: column {col!r} read as {given} (--time-units {given})"
                                     if given != "s" else None)
-    if col is None or stated:
-        return 1.0, None
-    step = median_step(rec.t)
     if step is None:
         return 1.0, None
     unit = detect(step)
@@ -89,6 +92,38 @@ def decide(rec, given: str | None) -> tuple[float, str | None]:
     return f, (f"time: column {col!r} steps by {step:.4g} (median); read as seconds that is {1 / step:.3g} Hz, so "
                f"it is read as {unit} ({1 / (step * f):.4g} Hz); override with --time-units "
                f"{'|'.join(CHOICES)}")
+
+
+def wrong_time_text(info: dict | None, factor: float, ts: float, evidence: str) -> str:
+    """The refusal when the sensors show the times are ``factor`` off: what was read, what fits, what to give.
+
+    Parameters
+    ----------
+    info : dict or None
+        ``Recording.info['time_units']`` (None: the format's own times, or a column whose name states its unit).
+    factor : float
+        True seconds per second as read.
+    ts : float
+        Median time step as read, seconds.
+    evidence : str
+        What shows it (the gyro's rotation against the accelerometer and magnetometer's).
+    """
+    rate_read, rate = 1.0 / ts, 1.0 / (ts * factor)
+    fit = None
+    if info is not None:
+        want = SECONDS_PER[info["unit"]] * factor
+        fit = next((u for u, sp in SECONDS_PER.items() if abs(np.log(sp / want)) < 0.1), None)
+    if fit is None:
+        return (f"the times disagree with the sensors: {evidence}, so the times as read ({rate_read:.4g} Hz) are "
+                f"{max(factor, 1 / factor):.4g} times too {'short' if factor > 1 else 'long'} ({rate:.4g} Hz by the "
+                "rotation); check the file's time stamps, or give --fusion off for the per-sample heading")
+    col, unit = info["column"], info["unit"]
+    said = (f"--time-units {unit} disagrees with the data" if info["given"] else
+            f"time: column {col!r} was read as {unit} (median step {info['step']:.4g}, {rate_read:.4g} Hz)")
+    fix = f"give --time-units {fit}" + (" (or leave it out to detect)" if info["given"] and fit == info["detected"]
+                                        else "")
+    return (f"{said}: {evidence}: the column {col!r} fits {fit} (median step {info['step']:.4g}, "
+            f"{rate:.4g} Hz); {fix}")
 
 
 def apply(rec, factor: float, note: str | None):
