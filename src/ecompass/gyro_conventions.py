@@ -173,6 +173,9 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
 ROW_CHECK_ROWS = 8000
 #: Factors (true seconds per second as read) a time column can be off by: one of s, ms, us, ns for another.
 TIME_FACTORS = (1e-9, 1e-6, 1e-3, 1e3, 1e6, 1e9)
+#: How close (a ratio) the rotation must come to a factor of 1000 to refuse the times' unit: BROAD 01 read in
+#: ms gives 1067, a 1 kHz copy in ms read as seconds 1/931.
+TIME_FIT = 1.5
 #: Sampling rates (Hz) an IMU log has; a time factor that gives a rate outside them is not the explanation.
 PLAUSIBLE_RATE_HZ = (0.5, 20000.0)
 
@@ -249,13 +252,13 @@ def time_factor(scale: float, ts: float) -> tuple[float, float, str]:
 
 
 def _check_by_rows(scale, m, ts, units, units_from, time_units, source):
-    """Refuse what :func:`rotation_scale_by_rows` shows wrong: the times' unit, or the gyro's (given or none)."""
+    """Refuse a time column :func:`rotation_scale_by_rows` shows to be in the wrong unit."""
     if (units is not None and _units_off(scale, units) <= np.log(3.0)) or \
             (units is None and min(_units_off(scale, u) for u in UNITS) <= np.log(3.0)):
         return
     off, f, unit = time_factor(scale, ts)
     where = f"over the same rows (median of {m} windows of {MIN_TURN_DEG:.0f}-{MAX_TURN_DEG:.0f} deg, picked by rows)"
-    if off <= np.log(3.0) and f != 1.0:
+    if off <= np.log(TIME_FIT) and f != 1.0:
         from .io.time_units import wrong_time_text
 
         ratio = scale / UNITS[unit]
@@ -265,15 +268,9 @@ def _check_by_rows(scale, m, ts, units, units_from, time_units, source):
                 f"; and {units_from + ' states ' + units if units_from else '--gyro-units ' + units} does not fit "
                 f"either: the gyro is then in {unit}")
         raise _refusal(source, wrong_time_text(time_units, f, ts, evidence) + also)
-    if off <= np.log(3.0):
-        said = f"{units_from} states {units}, which" if units_from else f"--gyro-units {units}"
-        raise _refusal(source, f"{said} disagrees with the data: the integrated rate has to be scaled by {scale:.4g} "
-                        f"to match the accelerometer/magnetometer rotation {where}, which fits {unit}; give "
-                        f"--gyro-units {unit}")
-    raise _refusal(source, f"the gyro fits neither rad/s nor deg/s: its integrated rate has to be scaled by "
-                    f"{scale:.4g} to match the accelerometer/magnetometer rotation {where} (rad/s needs 1, deg/s "
-                    f"{UNITS['deg/s']:.4g}, and no factor of 1000 in the times explains it): the gyro columns, "
-                    "their scale or the times are wrong; check them, or give --fusion off for the per-sample heading")
+    # Anything else is left to the note (units assumed from the magnitude): windows this long can hold a
+    # field the calibration does not fit (BROAD 32's magnet without its segment), and their ratio then means
+    # nothing; only a factor of 1000 within TIME_FIT is taken as the times' unit.
 
 
 def median_step(t) -> float:
