@@ -247,3 +247,63 @@ def test_compiled_azimuth_residual_is_the_numpy_steps(n, window, seed):
     assert np.array_equal(np.isnan(got), np.isnan(want))
     ok = ~np.isnan(got)
     assert np.array_equal(got[ok].view(np.int64), want[ok].view(np.int64))
+
+
+def _numpy_too(f):
+    """``f()`` through the compiled kernels, then with them switched off (the numpy code)."""
+    from ecompass import compiled
+
+    with np.errstate(all="ignore"):
+        got = f()
+        saved = compiled._lib
+        compiled._lib = None
+        try:
+            want = f()
+        finally:
+            compiled._lib = saved
+    return got, want
+
+
+def _same_bits(a, b):
+    """Equal shape, NaN at the same places and every other bit equal (signs of zero included)."""
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape and a.dtype == b.dtype
+    if a.dtype.kind != "f":
+        assert np.array_equal(a, b)
+        return
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    ok = ~np.isnan(a)
+    assert np.array_equal(a[ok].view(np.int64), b[ok].view(np.int64))
+
+
+FIELDS = arrays(np.float64, st.tuples(st.integers(0, 40), st.just(3)),
+                elements=st.one_of(st.floats(-2, 2, width=64), ANY, st.sampled_from([0.0, -0.0, 1e-300, 1e300])))
+
+
+@settings(max_examples=150, deadline=None)
+@given(QUATS, st.data(), st.sampled_from(["ned", "enu"]), st.sampled_from(["z-down", "z-up"]))
+def test_compiled_attitude_is_the_numpy_blocks(q, data, earth, frame):
+    """fusion._attitude through its two C passes gives the numpy blocks' bits, for any quaternion and field."""
+    from ecompass import compiled
+    from ecompass.fusion import _attitude
+
+    if compiled.kernel("ecompass_fused_attitude_args") is None:
+        pytest.skip("the compiled kernels are not built")
+    m = data.draw(arrays(np.float64, (len(q), 3), elements=st.one_of(st.floats(-2, 2, width=64), ANY)))
+    got, want = _numpy_too(lambda: _attitude(q, m, earth, frame))
+    for a, b in zip(got, want):
+        _same_bits(a, b)
+
+
+def test_compiled_attitude_over_several_blocks():
+    from ecompass.fusion import BLOCK_ROWS, _attitude
+
+    rng = np.random.default_rng(11)
+    n = 2 * BLOCK_ROWS + 5
+    q = rng.standard_normal((n, 4))
+    q[::50] = 0.0
+    m = rng.standard_normal((n, 3))
+    for earth in ("ned", "enu"):
+        got, want = _numpy_too(lambda: _attitude(q, m, earth, "z-down"))
+        for a, b in zip(got, want):
+            _same_bits(a, b)

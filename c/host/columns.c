@@ -353,3 +353,108 @@ void ecompass_azimuth_arguments(size_t n, const double *cx, const double *cy, co
         x[i] = k ? a * u + b * v : NAN_D;
     }
 }
+
+/* hypot(x, y) > h, with s = x^2 + y^2 from the caller: the sum's rounding (a few ulp) cannot move it
+ * across h^2 outside the band (h^2 (1 -+ 1e-12)); inside it, or when s is not finite, hypot decides. */
+static int hypot_above(double x, double y, double s, double h)
+{
+    const double h2 = h * h;
+    if (s > h2 * (1.0 + 1e-12) && s < HUGE_VAL) return 1;
+    if (s < h2 * (1.0 - 1e-12)) return 0;
+    return hypot(x, y) > h;
+}
+
+/* ecompass.fusion._attitude's row steps before its atan2/asin (numpy's, so the same bits as numpy's own):
+ * q = to_earth(q_enu) (ned: multiply by a = ENU_TO_NED, then normalise_row; enu: normalise_row),
+ * down in body axes d (quaternion.down_in_body, in q's frame), the pitch argument pa = clip(-d0 / r)
+ * and the roll arguments ry = z_sign d1 / r, rx = z_sign d2 / r with r = |d| (heading.roll_pitch_deg),
+ * and the heading's atan2 arguments hy (east), hx (north) of body +x with hok = hypot(north, east) >
+ * min_h (quaternion.heading_deg). q: 4 doubles per row; d: 3 per row. */
+static inline void attitude_row(double w, double qa, double qb, double qc, double sign, int ned, double z_sign,
+                                double *restrict d0_, double *restrict d1_, double *restrict d2_,
+                                double *restrict hy, double *restrict hx, double *restrict hs, double *restrict pa,
+                                double *restrict ry, double *restrict rx)
+{
+    /* sign = 1 (ned) or -1 (enu): down_in_body's z or -z. */
+    const double d0 = sign * (2.0 * (qa * qc - w * qb)), d1 = sign * (2.0 * (qb * qc + w * qa));
+    const double d2 = sign * (1.0 - 2.0 * (qa * qa + qb * qb));
+    *d0_ = d0; *d1_ = d1; *d2_ = d2;
+    const double r = sqrt((d0 * d0 + d1 * d1) + d2 * d2);
+    /* Clipped like np.clip: NaN stays NaN. */
+    const double t = -(d0 / r);
+    *pa = t < -1.0 ? -1.0 : (t > 1.0 ? 1.0 : t);
+    *ry = z_sign * (d1 / r);
+    *rx = z_sign * (d2 / r);
+    const double h0 = 1.0 - 2.0 * (qb * qb + qc * qc), h1 = 2.0 * (qa * qb + w * qc);
+    const double north = ned ? h0 : h1, east = ned ? h1 : h0;
+    *hy = east;
+    *hx = north;
+    *hs = north * north + east * east;
+}
+
+/* The block's rows; down in body axes goes to three columns (dc, ECOMPASS_BLOCK apart) and is
+ * interleaved into d afterwards: stored as rows of 3 from the arithmetic, GCC 12 pairs its components
+ * into vfmaddsub instructions, a fused multiply-add that -ffp-contract=off does not stop. */
+ECOMPASS_CLONES
+static void attitude_block(size_t k, const double *restrict q_enu, double w1, double x1, double y1, double z1,
+                           int ned, double z_sign, double *restrict q, double *restrict dc, double *restrict d,
+                           double *restrict hy, double *restrict hx, double *restrict hs, double *restrict pa,
+                           double *restrict ry, double *restrict rx)
+{
+    double *restrict dc1 = dc + ECOMPASS_BLOCK, *restrict dc2 = dc + 2 * ECOMPASS_BLOCK;
+    if (ned) {
+        for (size_t i = 0; i < k; i++) {
+            const double w2 = q_enu[4 * i], x2 = q_enu[4 * i + 1], y2 = q_enu[4 * i + 2], z2 = q_enu[4 * i + 3];
+            double *o = q + 4 * i;
+            normalise_row(((w1 * w2 - x1 * x2) - y1 * y2) - z1 * z2, ((w1 * x2 + x1 * w2) + y1 * z2) - z1 * y2,
+                          ((w1 * y2 - x1 * z2) + y1 * w2) + z1 * x2, ((w1 * z2 + x1 * y2) - y1 * x2) + z1 * w2, o);
+            attitude_row(o[0], o[1], o[2], o[3], 1.0, 1, z_sign, dc + i, dc1 + i, dc2 + i, hy + i, hx + i, hs + i,
+                         pa + i, ry + i, rx + i);
+        }
+    } else {
+        for (size_t i = 0; i < k; i++) {
+            double *o = q + 4 * i;
+            normalise_row(q_enu[4 * i], q_enu[4 * i + 1], q_enu[4 * i + 2], q_enu[4 * i + 3], o);
+            attitude_row(o[0], o[1], o[2], o[3], -1.0, 0, z_sign, dc + i, dc1 + i, dc2 + i, hy + i, hx + i, hs + i,
+                         pa + i, ry + i, rx + i);
+        }
+    }
+    for (size_t i = 0; i < k; i++) {
+        d[3 * i] = dc[i];
+        d[3 * i + 1] = dc1[i];
+        d[3 * i + 2] = dc2[i];
+    }
+}
+
+void ecompass_fused_attitude_args(size_t n, const double *q_enu, const double *a, int ned, double z_sign,
+                                  double min_h, double *q, double *d, double *hy, double *hx,
+                                  unsigned char *hok, double *pa, double *ry, double *rx)
+{
+    /* Block by block: the row steps first (a loop the compiler vectorises), then hok in a scalar pass
+     * over the block's squares hs (hypot is a call, made only in the band around min_h). */
+    double hs[ECOMPASS_BLOCK], dc[3 * ECOMPASS_BLOCK];
+    for (size_t i = 0; i < n; i += ECOMPASS_BLOCK) {
+        const size_t k = n - i < ECOMPASS_BLOCK ? n - i : ECOMPASS_BLOCK;
+        attitude_block(k, q_enu + 4 * i, a[0], a[1], a[2], a[3], ned, z_sign, q + 4 * i, dc, d + 3 * i, hy + i,
+                       hx + i, hs, pa + i, ry + i, rx + i);
+        for (size_t j = 0; j < k; j++)
+            hok[i + j] = (unsigned char)hypot_above(hx[i + j], hy[i + j], hs[j], min_h);
+    }
+}
+
+/* Its last steps, in place, after h = atan2(hy, hx), roll = atan2(ry, rx), pitch = asin(pa), dip = asin(...):
+ * each times deg (np.degrees), the heading NaN where not hok and wrapped into [0, 360) as
+ * quaternion.heading_deg does (+360 below 0, then -360 from 360). */
+ECOMPASS_CLONES
+void ecompass_fused_attitude_finish(size_t n, double deg, const unsigned char *hok, double *h, double *roll,
+                                    double *pitch, double *dip)
+{
+    for (size_t i = 0; i < n; i++) {
+        double v = hok[i] ? h[i] * deg : NAN_D;
+        v = v < 0.0 ? v + 360.0 : v;
+        h[i] = v >= 360.0 ? v - 360.0 : v;
+        roll[i] *= deg;
+        pitch[i] *= deg;
+        dip[i] *= deg;
+    }
+}

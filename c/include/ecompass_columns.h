@@ -80,6 +80,15 @@ void ecompass_azimuth_directions(size_t n, const double *q, const double *m, con
 void ecompass_azimuth_arguments(size_t n, const double *cx, const double *cy, const double *mx, const double *my,
                                 const unsigned char *ok, double *y, double *x);
 
+/* ecompass.fusion._attitude's row steps: to_earth, down in body axes, and the atan2/asin arguments of
+ * roll, pitch and heading (hok: the heading's horizontal test); then, after numpy's atan2/asin, the
+ * degrees, the heading's NaN and its wrap into [0, 360). */
+void ecompass_fused_attitude_args(size_t n, const double *q_enu, const double *a, int ned, double z_sign,
+                                  double min_h, double *q, double *d, double *hy, double *hx,
+                                  unsigned char *hok, double *pa, double *ry, double *rx);
+void ecompass_fused_attitude_finish(size_t n, double deg, const unsigned char *hok, double *h, double *roll,
+                                    double *pitch, double *dip);
+
 #ifdef __cplusplus
 }
 #endif

@@ -38,6 +38,8 @@ _OPTIONAL = {
     "ecompass_quat_matrices": ([_N, _P, _P, _P], None),
     "ecompass_azimuth_directions": ([_N, _P, _P, _P, _P, _P, _P], None),
     "ecompass_azimuth_arguments": ([_N, _P, _P, _P, _P, _P, _P, _P], None),
+    "ecompass_fused_attitude_args": ([_N, _P, _P, ctypes.c_int, _D, _D, _P, _P, _P, _P, _P, _P, _P, _P], None),
+    "ecompass_fused_attitude_finish": ([_N, _D, _P, _P, _P, _P, _P], None),
 }
 
 _lib: ctypes.CDLL | None | bool = False

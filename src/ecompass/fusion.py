@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import quaternion as quat
-from .conventions import STANDARD_GRAVITY
+from .conventions import STANDARD_GRAVITY, Frame
 from .errors import UserError
 from .heading import heading_deg as static_heading_deg
 from .heading import roll_pitch_deg
@@ -179,6 +179,7 @@ def _clean(x: np.ndarray, finite: np.ndarray | None = None) -> np.ndarray:
     return np.ascontiguousarray(x)
 
 
+_DEG = 180.0 / np.pi
 #: Rows per block of the per-row outputs: each temporary stays in cache (and below the allocator's
 #: mmap threshold) instead of being a fresh array of the whole recording.
 BLOCK_ROWS = 8192
@@ -208,10 +209,17 @@ def _attitude(q_enu: np.ndarray, mag: np.ndarray, earth: str, frame: str):
     dips : numpy.ndarray, shape (N,)
         Dip of the field below the filter's horizontal, degrees.
     """
+    from . import compiled
+
     q_enu = np.asarray(q_enu, float)
     n = len(q_enu)
     q = np.empty((n, 4))
     roll, pitch, head, norm_m, dips = (np.empty(n) for _ in range(5))
+    k_args, k_finish = compiled.kernel("ecompass_fused_attitude_args"), compiled.kernel("ecompass_fused_attitude_finish")
+    if k_args is not None and k_finish is not None and q_enu.ndim == 2 and q_enu.shape[1] == 4 and n:
+        _attitude_compiled(k_args, k_finish, np.ascontiguousarray(q_enu), np.asarray(mag, float), earth, frame,
+                           q, roll, pitch, head, norm_m, dips)
+        return q, roll, pitch, head, norm_m, dips
     for i in range(0, n, BLOCK_ROWS):
         s = slice(i, i + BLOCK_ROWS)
         qb = quat.to_earth(q_enu[s], earth)
@@ -223,6 +231,35 @@ def _attitude(q_enu: np.ndarray, mag: np.ndarray, earth: str, frame: str):
         norm_m[s] = np.sqrt(np.einsum("ij,ij->i", m, m))
         dips[s] = dip_deg(d_body, m)
     return q, roll, pitch, head, norm_m, dips
+
+
+def _attitude_compiled(k_args, k_finish, q_enu, mag, earth, frame, q, roll, pitch, head, norm_m, dips):
+    """:func:`_attitude`'s blocks with their row algebra in two C passes around numpy's arctan2/arcsin
+    (numpy's are SVML's on x86-64, so they stay numpy's) and the dip's einsums: the same bits."""
+    from .compiled import address as a
+    from .heading import MIN_HORIZONTAL
+
+    n = len(q_enu)
+    k0 = min(n, BLOCK_ROWS)
+    d_body = np.empty((k0, 3))
+    hy, hx, pa, ry, rx = np.empty((5, k0))
+    hok = np.empty(k0, bool)
+    ned, z_sign = int(earth == "ned"), 1.0 if Frame(frame) == Frame.Z_DOWN else -1.0
+    for i in range(0, n, BLOCK_ROWS):
+        k = min(BLOCK_ROWS, n - i)
+        s = slice(i, i + k)
+        k_args(k, a(q_enu) + 32 * i, a(quat.ENU_TO_NED), ned, z_sign, MIN_HORIZONTAL, a(q) + 32 * i, a(d_body),
+               a(hy), a(hx), a(hok), a(pa), a(ry), a(rx))
+        np.arctan2(hy[:k], hx[:k], out=head[s])
+        np.arcsin(pa[:k], out=pitch[s])
+        np.arctan2(ry[:k], rx[:k], out=roll[s])
+        m = mag[s]
+        nm = norm_m[s]
+        np.sqrt(np.einsum("ij,ij->i", m, m), out=nm)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dp = np.divide(np.einsum("ij,ij->i", d_body[:k], m), nm, out=dips[s])
+        np.arcsin(np.clip(dp, -1.0, 1.0, out=dp), out=dp)
+        k_finish(k, _DEG, a(hok), a(head) + 8 * i, a(roll) + 8 * i, a(pitch) + 8 * i, a(dips) + 8 * i)
 
 
 def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame: str = "z-down",
