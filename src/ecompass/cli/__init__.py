@@ -18,6 +18,11 @@ import sys
 # on a loaded one (see ecompass.blas). A value the user set is kept.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# Also before numpy loads: numpy asks the kernel for transparent huge pages on every large array, and
+# where memory is mostly page cache the kernel compacts memory on the first touch of each one. A
+# command's arrays live for one pass or two, so that is paid again and again: `ecompass heading` on
+# 10^6 rows spent 1.1-1.5 s of system time with them and 0.25-0.5 s without (load 5, 6 runs each).
+os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
 
 from .. import __version__
 from ..atomic import detach_stdout
