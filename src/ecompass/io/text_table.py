@@ -4,8 +4,10 @@ Why these parsers: both are multi-threaded compiled code with correctly
 rounded and strict number parsing (the same doubles as Python's
 ``float``; ``10_0.05`` and ``0x10`` are errors). polars is the fastest of
 pandas, polars and pyarrow on our files (``bench/readers.py``) and is used
-when installed (the ``fast`` extra); pyarrow, a core dependency because it
-also reads Parquet, is the fallback. Both give identical arrays (tested).
+when it is already loaded, or installed (the ``fast`` extra) and the file is
+huge; otherwise pyarrow, a core dependency because it also reads Parquet,
+parses a large file's blocks in two threads (:func:`_parsed`), which costs
+less than importing polars. All give identical arrays (tested).
 
 What the parser is not asked to do is done here, block by block, so that
 memory stays bounded by the block size plus the arrays of the columns used:
@@ -40,6 +42,11 @@ BLOCK_BYTES = 1 << 24
 FIRST_BLOCK_BYTES_PER_ROW = 256
 #: pyarrow's own block size within one read block; several blocks let it use every core.
 PARSE_BLOCK_BYTES = 1 << 20
+#: Threads that parse a large file's blocks with pyarrow side by side (each call itself single-threaded,
+#: without Arrow's thread pool): the machine's cores, at most 2.
+PARSE_THREADS = min(2, os.cpu_count() or 1)
+#: Bytes per block when blocks are parsed in threads: short enough that both threads stay busy to the end.
+THREAD_BLOCK_BYTES = 1 << 22
 #: The longest line accepted, bytes.
 MAX_LINE_BYTES = 1 << 20
 #: Bytes read before a block's end to find its last line end (a longer last line: the block is cut after reading).
@@ -227,10 +234,12 @@ class _Refused(Exception):
         self.needed, self.why = needed, why
 
 
-#: Files smaller than this are parsed by pyarrow even where polars is installed: importing polars
-#: costs more (0.2-0.5 s) than it saves on them (on a 68 MB file polars' blocks took 1.48 s against
-#: pyarrow's 1.82 s, under load: about the break-even).
-POLARS_MIN_BYTES = 1 << 26
+#: Files smaller than this are parsed by pyarrow (in :data:`PARSE_THREADS` threads) even where polars is
+#: installed, unless polars is already loaded: importing polars costs about 0.2 s of CPU, and on the bench's
+#: 68 MB file polars' blocks saved only 0.08-0.1 s of CPU against pyarrow's (0.26-0.28 against 0.36-0.38 s,
+#: in-process, load 5), while pyarrow's two threads were as fast in wall time (best 0.22-0.34 against
+#: 0.25-0.27 s). Past 2 GiB the CPU saved repays the import.
+POLARS_MIN_BYTES = 1 << 31
 
 
 #: Below this size (bytes) a file that neither pyarrow nor polars has been loaded for is parsed by numpy's
@@ -239,7 +248,8 @@ NUMPY_MAX_BYTES = 1 << 21
 
 
 def engine(file_bytes: int | None = None) -> str:
-    """The CSV parser used for a file of ``file_bytes``: polars when installed, else pyarrow.
+    """The CSV parser used for a file of ``file_bytes``: polars when loaded (or installed, for a file past
+    :data:`POLARS_MIN_BYTES`), else pyarrow.
 
     Parameters
     ----------
@@ -374,7 +384,8 @@ def _parse_pyarrow(text: bytes, lay: _Layout, keys, needed) -> dict:
     names = [f"c{j}" for j in range(lay.ncol)]
     try:
         table = pcsv.read_csv(
-            _io.BytesIO(text),
+            # Arrow reads the bytes in place: a Python file object would be read through the GIL, in copies.
+            pa.BufferReader(text),
             # No Arrow thread pool: its threads can abort the interpreter at exit (std::terminate,
             # exit -6, about 1 run in 60 here), and on 2 cores they parsed no faster.
             read_options=pcsv.ReadOptions(column_names=names, block_size=PARSE_BLOCK_BYTES, use_threads=False),
@@ -429,15 +440,61 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES, first_bytes: int | No
         if not f.seekable():
             raise UserError(f"{path}: is a pipe or stream, not a file; save the data to a file and give that")
         lay = _read_layout(path, f)
-        lay.engine = engine(os.fstat(f.fileno()).st_size)
-        for pos, block in _blocks(path, f, lay.data_offset, block_bytes, first_bytes):
+        size = os.fstat(f.fileno()).st_size
+        lay.engine = engine(size)
+        threads = PARSE_THREADS if lay.engine == "pyarrow" and size - lay.data_offset > THREAD_BLOCK_BYTES else 1
+        # A caller that asked for a short first block may want no more: that one is parsed before any other.
+        first_alone = first_bytes is not None and first_bytes < block_bytes
+        if threads > 1:
+            block_bytes = min(block_bytes, THREAD_BLOCK_BYTES)
+            first_bytes = first_bytes if first_alone or first_bytes is None else min(first_bytes, block_bytes)
+        blocks = _blocks(path, f, lay.data_offset, block_bytes, first_bytes)
+        for pos, block, parsed in _parsed(path, blocks, lay, threads, first_alone):
             try:
-                data = _parse_block(path, block, lay)
+                data = parsed()
             except _Refused as r:
                 with _open(path) as g:
                     first = _line_of(g, lay.data_offset, lay.data_line, pos)
                 _locate_error(path, block, first, lay, r.needed, r.why)
             yield lay, data
+
+
+def _parsed(path: str, blocks, lay: _Layout, threads: int, first_alone: bool):
+    """``(offset, bytes, parsed)`` per block, in the file's order; ``parsed()`` returns the block's columns
+    (:func:`_parse_block`) or raises :class:`_Refused`.
+
+    With ``threads`` > 1 the next blocks are parsed in that many threads while the caller copies the
+    current one's columns (pyarrow's parser releases the GIL); at most ``threads`` + 1 blocks are held.
+    The first refused block in the file's order is the one reported, as in the serial path.
+    """
+    if threads <= 1:
+        for pos, block in blocks:
+            yield pos, block, (lambda b=block: _parse_block(path, b, lay))
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .arrow import load_pyarrow
+
+    load_pyarrow()
+    import pyarrow.csv  # noqa: F401  (imported here, not in two threads at once)
+
+    pool = ThreadPoolExecutor(threads, thread_name_prefix="ecompass-csv")
+    pending = deque()
+    try:
+        if first_alone:
+            for pos, block in blocks:
+                yield pos, block, (lambda b=block: _parse_block(path, b, lay))
+                break
+        for pos, block in blocks:
+            pending.append((pos, block, pool.submit(_parse_block, path, block, lay).result))
+            if len(pending) > threads:
+                yield pending.popleft()
+        while pending:
+            yield pending.popleft()
+    finally:
+        # A caller that stops early (or an error) leaves no thread behind: queued blocks are dropped.
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _iter_data(path: str, block_bytes: int, first_bytes: int | None = None):
