@@ -271,6 +271,11 @@ def bench_end_to_end(repeat, tmp, n=1_000_000):
     out = os.path.join(tmp, "h.csv")
     cmd = exe + ["heading", path, "--accel-convention", "specific-force", "--mag-units", "gauss", "-o", out]
     t_e, c_e = best_child(lambda: run(cmd), repeat)
+    from ecompass.io import text_table
+
+    # The command, a fresh process without polars, parses with pyarrow on PARSE_THREADS threads.
+    threads = text_table.PARSE_THREADS if os.path.getsize(path) > text_table.THREAD_BLOCK_BYTES else 1
+    threads = f"its CSV parsed by pyarrow on {threads} thread{'s' if threads > 1 else ''}"
     from ecompass.write_columns import write_table
 
     rows = []
@@ -289,14 +294,16 @@ def bench_end_to_end(repeat, tmp, n=1_000_000):
         wname, t_w = min(writes.items(), key=lambda kv: kv[1])
         lib = {k: v for k, v in writes.items() if k != "ecompass writer"}
         lib_note = "".join(f"; with {k} {v:.2f} s: {t_e / (t_r + v):.2f}×" for k, v in lib.items())
-        rows.append((f"`ecompass heading`, {n:.0e} rows (process), against a write of {what}",
+        rows.append((f"`ecompass heading`, {n:.0e} rows (process; {threads}), against a write of {what}",
                      f"{t_e:.2f} s (CPU {c_e:.2f} s)",
                      f"fastest read ({rname}) {t_r:.2f} s + fastest write ({wname}) {t_w:.2f} s = "
                      f"{t_r + t_w:.2f} s", f"{t_e / (t_r + t_w):.2f}× (target ≤ 2){lib_note}"))
     if reads:
         from ecompass import io
         t_io = best(lambda: io.read(path), repeat)
-        rows.append((f"`io.read` CSV, {n:.0e} rows", f"{t_io:.2f} s",
+        eng = text_table.engine(os.path.getsize(path))
+        how = "polars, loaded here" if eng == "polars" else threads.removeprefix("its CSV parsed by ")
+        rows.append((f"`io.read` CSV, {n:.0e} rows ({how})", f"{t_io:.2f} s",
                      ", ".join(f"{k} {v:.2f} s" for k, v in reads.items()), f"{t_io / t_r:.2f}× the fastest"))
     small = os.path.join(tmp, "small.csv")
     write_input_csv(small, 2000)
