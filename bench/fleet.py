@@ -10,7 +10,9 @@ vehicles, the test fleet's mix of faults) into a temporary folder, then
    the speedup this machine itself allows for two processes, and their CPU per log;
 3. checks them with ``ecompass fleet``'s engine on a LocalCluster of 2 worker processes,
    once with the engine's settings (``engine.local_cluster``: ``LOCAL_WORKER_CONFIG`` and the workers' heap frozen) and once with
-   Dask's defaults (profiler on, ``MALLOC_TRIM_THRESHOLD_`` set), start-up not included;
+   Dask's defaults (profiler on, ``MALLOC_TRIM_THRESHOLD_`` set), start-up not included; ``run_fleet`` is
+   given the bench's own client (``client=``), so the clock covers what a user's run covers after
+   start-up, with one client as in ``ecompass fleet``, not a second one beside it;
 4. prints the speedups (target: 1.7x on 2 cores), the CPU seconds per log of every run
    (workers, split into the task thread and the rest, and this process) and the
    projection to 10^4 and 10^6 logs in worker-hours;
@@ -112,7 +114,7 @@ def on_cluster(logdir: Path, out: Path, first: str, tuned: bool) -> dict:
     try:
         blas = client.run(warm, first)
         w0, m0 = client.run(cpu_split), time.process_time()
-        res = run_fleet([str(logdir)], str(out), scheduler=cluster.scheduler_address, progress=False)
+        res = run_fleet([str(logdir)], str(out), client=client, progress=False)
         w1, m1 = client.run(cpu_split), time.process_time()
     finally:
         client.close()

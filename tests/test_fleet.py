@@ -403,6 +403,43 @@ def test_file_discovery(tmp_path):
         find_logs([str(tmp_path / "*.nothing")])
 
 
+def test_biggest_first(tmp_path):
+    from ecompass.fleet.discover import biggest_first
+
+    for name, n in (("a.ulg", 10), ("b.bin", 300), ("c.ulg", 10), ("d.bin", 0)):
+        (tmp_path / name).write_bytes(bytes(n))
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_bytes(bytes(100))
+    (bag / "bag_0.mcap").write_bytes(bytes(150))        # 250 in all
+    paths = [str(tmp_path / n) for n in ("a.ulg", "b.bin", "c.ulg", "d.bin", "bag", "gone.ulg")]
+    got = [os.path.basename(p) for p in biggest_first(paths)]
+    assert got == ["b.bin", "bag", "a.ulg", "c.ulg", "d.bin", "gone.ulg"]
+
+
+def test_a_given_client_runs_the_biggest_logs_first_and_stays_open(tmp_path):
+    """run_fleet on a client the caller made (one worker, so the tasks run one after another): the biggest file
+    is checked first, and the caller's client still works afterwards."""
+    from ecompass.fleet import engine
+    from ecompass.fleet.store import read_fleet
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    sizes = {"small.ulg": 100, "big.bin": 9000, "mid.ulg": 3000, "tiny.bin": 10}
+    for name, n in sizes.items():
+        (logs / name).write_bytes(bytes(n))
+    cluster, client = engine.local_cluster(1)
+    try:
+        res = engine.run_fleet([str(logs)], str(tmp_path / "out.parquet"), client=client, progress=False)
+        assert res.processed == 4 and res.cluster == "the given client's cluster (1 workers)"
+        rows = sorted(read_fleet(str(tmp_path / "out.parquet")).to_pylist(), key=lambda r: r["processed_utc"])
+        assert [os.path.basename(r["file"]) for r in rows] == sorted(sizes, key=lambda n: -sizes[n])
+        assert client.submit(sum, [1, 2]).result() == 3
+    finally:
+        client.close()
+        cluster.close()
+
+
 def test_a_field_near_the_site_s_wmm_field_is_not_a_units_error():
     """0.85 G (a 1.5x anomaly at a 0.57 G site) is outside the Earth's 0.22-0.67 G: refused as units
     without the site's field; with the WMM's 0.57 G it is the site's field, flagged by its ratio; 10x

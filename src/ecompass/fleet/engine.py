@@ -17,7 +17,7 @@ from datetime import datetime, timezone
 
 from ..errors import UserError
 from . import store
-from .discover import find_logs
+from .discover import biggest_first, find_logs
 
 
 @dataclass
@@ -123,7 +123,9 @@ def task(path: str, model: str, have=None) -> tuple:
     return digest, rows
 
 
-def _client(scheduler: str | None, workers: int | None):
+def _client(scheduler: str | None, workers: int | None, client=None):
+    if client is not None:
+        return client, None, f"the given client's cluster ({len(client.scheduler_info().get('workers', {}))} workers)"
     try:
         from distributed import Client
     except ImportError:
@@ -199,7 +201,7 @@ def local_cluster(n: int, tuned: bool = True):
 
 def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None = None, force: bool = False,
               model: str = "auto", progress: bool = True, all_formats: bool = False, batch: int = 256,
-              flush_s: float = 15.0, stream=None) -> FleetRun:
+              flush_s: float = 15.0, stream=None, client=None) -> FleetRun:
     """Check every log under ``paths`` and write the rows to ``out``.
 
     Parameters
@@ -224,6 +226,10 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
         A partition is written every ``batch`` rows or ``flush_s`` seconds.
     stream : file, optional
         Where the progress bar goes (default: stderr).
+    client : distributed.Client, optional
+        A client of a cluster already running (``scheduler`` and ``workers`` are then not used), left open
+        afterwards: a notebook's own cluster, or ``bench/fleet.py``'s, whose clock then covers what a user's
+        run covers after start-up, with no second client beside it.
     """
     from distributed import as_completed
 
@@ -239,7 +245,8 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
     store.prepare(out)
     have = store.done_hashes(out)
     run = FleetRun(logs=len(logs))
-    client, cluster, run.cluster = _client(scheduler, workers)
+    own = client is None
+    client, cluster, run.cluster = _client(scheduler, workers, client)
     writer = store.PartitionWriter(out, batch=batch, flush_s=flush_s)
     bar = None
     redone = set()
@@ -252,8 +259,10 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
         # A task per log, the hash and the check in one: the set of hashes already written goes to each worker once.
         # (scatter would spread a bare set element by element: in a list it is one value)
         skip = client.scatter([have], broadcast=True, hash=False)[0] if have and not force else None
-        futures = client.map(task, logs, model=model, have=skip, pure=False)
-        path_of = {f.key: p for f, p in zip(futures, logs)}
+        # Dask runs the queued tasks in the order they are given: the biggest logs first.
+        order = biggest_first(logs)
+        futures = client.map(task, order, model=model, have=skip, pure=False)
+        path_of = {f.key: p for f, p in zip(futures, order)}
         # A future is let go once its rows are written, not kept to the end.
         pending = as_completed(futures)
         del futures
@@ -288,7 +297,8 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
         writer.flush()
         if bar is not None:
             bar.close()
-        client.close()
+        if own:
+            client.close()
         if cluster is not None:
             cluster.close()
     run.files = writer.files
