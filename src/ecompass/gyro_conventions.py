@@ -273,6 +273,30 @@ def _check_by_rows(scale, m, ts, units, units_from, time_units, source):
     # nothing; only a factor of 1000 within TIME_FIT is taken as the times' unit.
 
 
+def _unchecked_options(units, format_units, axes_map, accel_axes, enough, m, source):
+    """Refuse a gyro option that contradicts the file or the accelerometer where the data cannot settle it.
+
+    With :data:`MIN_WINDOWS` windows the rotation checks the option (and refuses it when it disagrees);
+    with fewer (a log that turns little, as PX4's sample) nothing would, and the fused heading would turn
+    at 1/57 of the rate, or the other way round, with exit 0.
+    """
+    if enough:
+        return
+    why = f"the data turn too little to check it ({m} windows of {WINDOW_S} s turning {MIN_TURN_DEG:.0f}-" \
+          f"{MAX_TURN_DEG:.0f} deg, {MIN_WINDOWS} needed)"
+    if format_units and units in UNITS and units != format_units[0]:
+        raise _refusal(source, f"--gyro-units {units}: the {format_units[1]} format stores the gyro in "
+                        f"{format_units[0]}, and {why}; drop --gyro-units")
+    if accel_axes:
+        from .conventions import parse_axes
+
+        if np.linalg.det(parse_axes(axes_map)) * np.linalg.det(parse_axes(accel_axes)) < 0:
+            raise _refusal(source, f"--gyro-axes {axes_map} and --accel-axes {accel_axes} have opposite "
+                            "handedness (one is a reflection, determinant -1): a gyro measures in right-handed "
+                            f"axes like the accelerometer, so the fused heading would turn the wrong way, and "
+                            f"{why}; give a --gyro-axes with the accelerometer's handedness")
+
+
 def median_step(t) -> float:
     """The median time step of ``t`` (seconds): ``float(np.median(np.diff(t)))``, 0 for fewer than 2 rows."""
     t = np.asarray(t, float)
@@ -320,7 +344,8 @@ def _refusal(source: str | None, text: str):
 
 def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str = "x,y,z",
                  offset: str | float | None = "auto", source: str | None = None, units_from: str | None = None,
-                 time_units: dict | None = None) -> tuple[np.ndarray, GyroConventions]:
+                 time_units: dict | None = None, format_units: tuple | None = None,
+                 accel_axes: str | None = None) -> tuple[np.ndarray, GyroConventions]:
     """Units, axes check and time offset of a body-axis gyro; returns it in rad/s.
 
     Parameters
@@ -347,6 +372,12 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
     time_units : dict, optional
         How the time column's unit was decided (``Recording.info['time_units']``, from
         :func:`ecompass.io.time_units.decide`), named when the rotation shows the times are off.
+    format_units : (str, str), optional
+        The gyro unit the file's format defines and the format (``("rad/s", "ulog")``): ``units``
+        given otherwise is refused unless the data show it.
+    accel_axes : str, optional
+        The accelerometer's axis map: a gyro map of the other handedness is refused unless the data
+        show it (a gyro, like an accelerometer, measures in right-handed axes).
 
     Returns
     -------
@@ -413,6 +444,7 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
                             f"by {info.scale_observed:.4g} to match the accelerometer/magnetometer rotation over "
                             f"{m} windows, which fits {other}; {fix} --gyro-units {other}"
                             + ("" if units_from else " (or leave it out to detect)"))
+    _unchecked_options(units, format_units, axes_map, accel_axes, enough, m, source)
     k = UNITS[info.units]
     g = gyro * k
 

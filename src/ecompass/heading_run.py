@@ -204,10 +204,15 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
         pg = parse_axes(amap, "--gyro-axes")
         units = gyro_units or rec.conventions.get("gyro_units") or "auto"
         units_from = None if gyro_units else rec.conventions.get("gyro_units_from")
+        fmt_units = rec.conventions.get("gyro_units")
+        # The format's own unit (a log's rad/s), not a header's (which --gyro-units may override), nor a sidecar's.
+        fmt_units = (fmt_units, rec.format) if fmt_units and gyro is None and \
+            not rec.conventions.get("gyro_units_from") else None
         g_body, ginfo = resolve_gyro(norm.t, norm.down, mag, np.asarray(raw_gyro, float) @ pg.T,
                                      units=units, axes_map=amap, offset=gyro_offset,
                                      source=getattr(rec, "source", None), units_from=units_from,
-                                     time_units=rec.info.get("time_units"))
+                                     time_units=rec.info.get("time_units"), format_units=fmt_units,
+                                     accel_axes=norm.conventions.accel_axes if gyro_axes else None)
         msgs += ginfo.messages
         imu = imu_body(rec, norm)
         if imu is not None:
