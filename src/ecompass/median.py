@@ -3,9 +3,9 @@ importing ``numpy.ma``.
 
 ``np.median`` imports ``numpy.ma`` on its first call (about 20 ms of a
 command's start-up: ``ecompass inspect`` on a small file) and copies its input
-before partitioning it. This is the same computation, step by step: a
-partition at the middle element(s) and at the last place (where NaN sorts),
-the mean of the middle one or two (as ``np.mean`` sums them), and NaN when the array holds a NaN. So the
+before partitioning it. This is the same value: the middle order statistic(s)
+(one partition at the middle, the lower middle as the largest value below it),
+their mean as ``np.mean`` sums them, and NaN when the array holds a NaN. So the
 result is the same float, bit for bit. ``overwrite=True`` partitions the
 caller's temporary in place instead of a copy.
 """
@@ -22,7 +22,8 @@ def median(x: np.ndarray, overwrite: bool = False) -> float:
     x : numpy.ndarray, shape (N,)
         Values (float64; other inputs go to ``np.median`` itself).
     overwrite : bool
-        Partition ``x`` in place (its order changes); for a temporary the caller owns.
+        Partition ``x`` in place (its order changes, and numpy's vectorised selection may swap the
+        signs of equal zeros); for a temporary the caller owns.
 
     Returns
     -------
@@ -35,19 +36,22 @@ def median(x: np.ndarray, overwrite: bool = False) -> float:
         return float(np.median(a))
     n = a.size
     half = n // 2
-    # The kth list np.median uses, in its order (-1 puts a NaN, if any, last).
-    kth = [half - 1, half, -1] if n % 2 == 0 else [half, -1]
+    # One selection, at the middle: numpy's selection of several elements at once (np.median asks for
+    # the middle one or two and the last) takes about 5x as long on 10^6 values. The values are the
+    # same order statistics: what np.median's partition puts there, this one puts there too.
     if overwrite and a.flags.writeable:
-        a.partition(kth)
+        a.partition(half)
         part = a
     else:
-        part = np.partition(a, kth)
-    if np.isnan(part[-1]):
+        part = np.partition(a, half)
+    # NaN sorts after every number, so any NaN lies at or after the middle, and max propagates it.
+    if np.isnan(part[half:].max()):
         return float("nan")
     # np.mean of the middle one or two: a sum that starts from 0.0 (so -0.0 gives 0.0), over the count.
+    # The lower middle is the largest value below the middle; its sign of zero cannot show (0.0 + -0.0).
     if n % 2:
         return float((0.0 + part[half]) / 1.0)
-    return float(((0.0 + part[half - 1]) + part[half]) / 2.0)
+    return float(((0.0 + part[:half].max()) + part[half]) / 2.0)
 
 
 def percentile(x: np.ndarray, q):
