@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import UserError
 from .median import median
-from .rows import finite_norms, row_finite, row_norm
+from .rows import RowSizes, row_finite, row_norm
 
 
 class AccelConvention(str, Enum):
@@ -205,7 +205,7 @@ class Detection:
         return f"{name}: detected {self.value} ({self.reason}); override with {self.override}"
 
 
-def detect_mag_units(mag: np.ndarray) -> Detection:
+def detect_mag_units(mag: np.ndarray, sizes=None) -> Detection:
     """Decide the magnetometer units from the median field magnitude.
 
     The Earth's field is 0.25-0.65 G = 25-65 uT = 25 000-65 000 nT
@@ -217,11 +217,13 @@ def detect_mag_units(mag: np.ndarray) -> Detection:
     ----------
     mag : numpy.ndarray, shape (N, 3)
         Raw magnetometer readings in unknown units.
+    sizes : ecompass.rows.RowSizes, optional
+        Their row norms, when the caller has them (the same result, from those).
     """
-    norm = finite_norms(mag, nonzero=True)
-    if norm.size == 0:
+    sizes = RowSizes.of(mag, sizes)
+    if sizes.finite(nonzero=True).size == 0:
         raise UserError("magnetometer: no finite, non-zero samples to decide the units from; pass --mag-units")
-    med = median(norm, overwrite=True)
+    med = sizes.median(nonzero=True)
     if med < 1e-3:
         unit = MagUnits.TESLA      # ROS sensor_msgs/MagneticField
     elif med < 8.0:
@@ -233,12 +235,20 @@ def detect_mag_units(mag: np.ndarray) -> Detection:
     return Detection(unit.value, f"median |m| = {med:.4g}", "--mag-units gauss|ut|nt|mgauss|tesla")
 
 
-def detect_accel_units(accel: np.ndarray) -> Detection:
-    """Decide between g and m/s^2 from the median magnitude (1 against 9.81)."""
-    norm = finite_norms(accel)
-    if norm.size == 0:
+def detect_accel_units(accel: np.ndarray, sizes=None) -> Detection:
+    """Decide between g and m/s^2 from the median magnitude (1 against 9.81).
+
+    Parameters
+    ----------
+    accel : numpy.ndarray, shape (N, 3)
+        Accelerometer readings in unknown units.
+    sizes : ecompass.rows.RowSizes, optional
+        Their row norms, when the caller has them (the same result, from those).
+    """
+    sizes = RowSizes.of(accel, sizes)
+    if sizes.finite().size == 0:
         raise UserError("accelerometer: no finite samples")
-    med = median(norm, overwrite=True)
+    med = sizes.median()
     unit = AccelUnits.MPS2 if med > 3.0 else AccelUnits.G
     return Detection(unit.value, f"median |a| = {med:.4g}", "--accel-units g|m/s2")
 

@@ -17,7 +17,7 @@ from .errors import UserError
 from .median import median
 from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, fuse, spans
 from .normalise import Normalised
-from .rows import row_finite, row_norm
+from .rows import RowSizes, row_finite
 from .segment_calibration import calibrated_field
 
 from .names import FUSION_CHOICES  # noqa: E402 (the command line reads it without loading numpy)
@@ -174,7 +174,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     mag, usable, seg_msgs = calibrated_field(norm, cal)
     msgs += seg_msgs
     raw_gyro = gyro if gyro is not None else (None if rec is None else rec.gyro)
-    down_norm = row_norm(norm.down)       # g; shared by the quasi-static share and the dip
+    down_norm = RowSizes.of(norm.down, norm.down_sizes).norms   # g; shared by the quasi-static share and the dip
     qs = np.abs(down_norm - 1.0) <= QUASI_STATIC_TOL_G
     qs_frac = float(np.mean(qs)) if len(qs) else float("nan")
     f_ref = cal.field_strength if cal is not None else None
@@ -267,13 +267,22 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     h = np.where(usable, hr.heading_deg, np.nan)
     q = quat.from_triad(norm.down, mag, earth)
     q[~usable] = np.nan
-    norm_m = row_norm(mag)
+    # Without a calibration the field is the normalised one, whose norms the checks already took.
+    m_sizes = RowSizes.of(mag, norm.mag_sizes if cal is None else None)
+    norm_m = m_sizes.norms
     dips = dip_deg(norm.down / down_norm[:, None], mag)
     if references is not None:
         f0, i0 = references          # a later chunk: the first chunk's, so its own medians are not taken
     else:
         ok = usable & np.isfinite(norm_m)
-        f0 = f_ref if f_ref else (median(norm_m[ok], overwrite=True) if ok.any() else np.nan)
+        if f_ref:
+            f0 = f_ref
+        elif cal is None:
+            # usable is row_finite(mag) there, and a finite norm has finite components: ok holds exactly
+            # the finite norms, whose median the units checks took.
+            f0 = m_sizes.median() if m_sizes.finite().size else np.nan
+        else:
+            f0 = median(norm_m[ok], overwrite=True) if ok.any() else np.nan
         i0 = incl if incl is not None else (median(dips[ok & qs], overwrite=True) if (ok & qs).any() else np.nan)
     with np.errstate(invalid="ignore"):
         dist = (np.abs(norm_m / f0 - 1.0) > NORM_TOLERANCE) | (np.abs(dips - i0) > DIP_TOLERANCE_DEG) | ~usable

@@ -20,7 +20,7 @@ from .physical import RAW_FIELD_G as STATED_FIELD_G
 from .physical import STATED_ACCEL_G, hemisphere_warning, mixed_units_reason
 from .plausible import screen
 from .recording import Recording
-from .rows import row_finite
+from .rows import RowSizes, row_finite
 
 
 @dataclass
@@ -52,6 +52,10 @@ class Normalised:
     conventions: Conventions
     messages: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
+    #: Row norms of ``down`` and ``mag`` (:class:`ecompass.rows.RowSizes`) the checks share; each belongs
+    #: to its array only (``RowSizes.of`` checks), so a copy with another ``mag`` does not reuse it.
+    down_sizes: object = None
+    mag_sizes: object = None
 
 
 def _choice(name, value, enum):
@@ -175,21 +179,27 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     if accel_units is None and "accel_units_from" in fmt:
         _stated_units_agree(rec, "accel_units", au, accel)
         msgs.append(f"accel-units: {au}, as {fmt['accel_units_from']} states; override with --accel-units")
+    # One norm pass per sensor serves the checks below (and the heading's), while the rows keep their norms.
+    acc_sizes = None
     if au == "auto":
-        det = detect_accel_units(accel)
+        acc_sizes = RowSizes(accel)
+        det = detect_accel_units(accel, acc_sizes)
         au = det.value
         conv.detected["accel_units"] = det.reason
         msgs.append(det.message("accel-units"))
     conv.accel_units = _choice("accel_units", au, AccelUnits)
     if conv.accel_units == AccelUnits.MPS2.value:
         accel = accel / STANDARD_GRAVITY
+        acc_sizes = None
 
     mu = pick("mag_units", mag_units)
     if mag_units is None and "mag_units_from" in fmt:
         _stated_units_agree(rec, "mag_units", mu, mag)
         msgs.append(f"mag-units: {mu}, as {fmt['mag_units_from']} states; override with --mag-units")
+    mag_sizes = None
     if mu == "auto":
-        det = detect_mag_units(mag)
+        mag_sizes = RowSizes(mag)
+        det = detect_mag_units(mag, mag_sizes)
         mu = det.value
         conv.detected["mag_units"] = det.reason
         msgs.append(det.message("mag-units"))
@@ -197,6 +207,7 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     to_gauss = TO_GAUSS[MagUnits(conv.mag_units)]
     if to_gauss != 1.0:
         mag = mag * to_gauss
+        mag_sizes = None
 
     ac = pick("accel_convention", accel_convention)
     if ac == "auto":
@@ -208,6 +219,8 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
         warns += [south] if south else []
     conv.accel_convention = _choice("accel_convention", ac, AccelConvention)
     down = accel if conv.accel_convention == AccelConvention.GRAVITY.value else -accel
+    # -accel has the norms of accel, bit for bit.
+    down_sizes = None if acc_sizes is None else acc_sizes.same_norms(down)
 
     fr = pick("frame", frame)
     if fr == "auto":
@@ -220,12 +233,15 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
                     "override with --frame z-down|z-up")
     conv.frame = _choice("frame", fr, Frame)
     down, mag, gyro, screened = screen(down, mag, gyro)
-    for v, what, opt in ((mag, "magnetometer", "--mag-units"), (down, "accelerometer", "--accel-units")):
-        why = mixed_units_reason(v, what, opt)
+    # Screened rows are copies with NaN: their norms are new (RowSizes.of sees another array).
+    down_sizes, mag_sizes = RowSizes.of(down, down_sizes), RowSizes.of(mag, mag_sizes)
+    for v, what, opt, sizes in ((mag, "magnetometer", "--mag-units", mag_sizes),
+                                (down, "accelerometer", "--accel-units", down_sizes)):
+        why = mixed_units_reason(v, what, opt, sizes)
         if why:
             raise UserError(why)
     msgs.extend(screened)
-    return Normalised(rec.t, down, mag, gyro, conv, msgs, warns)
+    return Normalised(rec.t, down, mag, gyro, conv, msgs, warns, down_sizes, mag_sizes)
 
 
 def to_body_axes(v: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ import numpy as np
 
 from .conventions import STANDARD_GRAVITY, TO_GAUSS, MagUnits
 from .median import median
-from .rows import finite_norms, row_norm
+from .rows import RowSizes
 
 #: |dip| (degrees) from which its sign is trusted; nearer the magnetic equator either sign is real.
 DIP_SIGN_MIN_DEG = 10.0
@@ -213,7 +213,7 @@ MIXED_UNITS_SHARE = 0.02
 MIN_FIELD_TILT_DEG = 2.0
 
 
-def mixed_units_reason(v: np.ndarray, what: str, option: str) -> str | None:
+def mixed_units_reason(v: np.ndarray, what: str, option: str, sizes=None) -> str | None:
     """Why the magnitudes of one sensor's rows say the file mixes units (None when they do not).
 
     Parameters
@@ -224,11 +224,14 @@ def mixed_units_reason(v: np.ndarray, what: str, option: str) -> str | None:
         The sensor's name for the message.
     option : str
         The units option to name.
+    sizes : ecompass.rows.RowSizes, optional
+        The row norms of ``v``, when the caller has them (the same result, from those).
     """
-    n = finite_norms(v, nonzero=True)
+    sizes = RowSizes.of(v, sizes)
+    n = sizes.finite(nonzero=True)
     if n.size < 20:
         return None
-    med = median(n, overwrite=True)
+    med = sizes.median(nonzero=True)
     r = n / med
     far = (r > MIXED_UNITS_FACTOR) | (r < 1.0 / MIXED_UNITS_FACTOR)
     share = float(np.mean(far))
@@ -240,7 +243,7 @@ def mixed_units_reason(v: np.ndarray, what: str, option: str) -> str | None:
             f"for both, so fix the file (one unit per column) and give {option}")
 
 
-def field_tilt_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
+def field_tilt_deg(down: np.ndarray, mag: np.ndarray, down_sizes=None, mag_sizes=None) -> np.ndarray:
     """Angle between the field and the vertical (either way), degrees; NaN where undefined.
 
     Parameters
@@ -249,11 +252,14 @@ def field_tilt_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
         Gravity direction, g.
     mag : numpy.ndarray, shape (N, 3)
         Field, Gauss.
+    down_sizes, mag_sizes : ecompass.rows.RowSizes, optional
+        Their row norms, when the caller has them (the same result, from those).
     """
     d = np.asarray(down, float)
     m = np.asarray(mag, float)
+    dn, mn = RowSizes.of(down, down_sizes).norms, RowSizes.of(mag, mag_sizes).norms
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        c = np.abs(np.einsum("ij,ij->i", d, m)) / (row_norm(d) * row_norm(m))
+        c = np.abs(np.einsum("ij,ij->i", d, m)) / (dn * mn)
     return np.degrees(np.arccos(np.clip(c, 0.0, 1.0)))
 
 
@@ -282,7 +288,7 @@ def x_vertical_warning(rows_x_vertical: int, rows: int) -> str | None:
 
 
 def recorded_units_check(down: np.ndarray, mag: np.ndarray, accel_units: str, accel_scale: float,
-                         mag_units: str, source: str, calibrated: bool) -> list:
+                         mag_units: str, source: str, calibrated: bool, down_sizes=None, mag_sizes=None) -> list:
     """Refuse an accelerometer whose units cannot be gravity's; warn of a raw field in no Earth's units.
 
     For the heading. The accelerometer's magnitude feeds the quasi-static share and the fusion
@@ -306,6 +312,8 @@ def recorded_units_check(down: np.ndarray, mag: np.ndarray, accel_units: str, ac
         The file, for the messages.
     calibrated : bool
         Whether a calibration is applied to ``mag``.
+    down_sizes, mag_sizes : ecompass.rows.RowSizes, optional
+        The row norms of ``down`` and ``mag``, when the caller has them (the same result, from those).
 
     Returns
     -------
@@ -318,13 +326,12 @@ def recorded_units_check(down: np.ndarray, mag: np.ndarray, accel_units: str, ac
     """
     from .errors import UserError
 
-    a = finite_norms(down)
-    if a.size >= 10:
-        why = accel_range_reason(float(median(a, overwrite=True)), accel_units, accel_scale)
+    down_sizes, mag_sizes = RowSizes.of(down, down_sizes), RowSizes.of(mag, mag_sizes)
+    if down_sizes.finite().size >= 10:
+        why = accel_range_reason(float(down_sizes.median()), accel_units, accel_scale)
         if why:
-            m = finite_norms(mag)
             # The numbers of the magnetometer columns, as in the file: 1 g or 9.81 m/s^2 there means swapped columns.
-            raw = float(median(m, overwrite=True)) / TO_GAUSS[MagUnits(mag_units)] if m.size else np.nan
+            raw = float(mag_sizes.median()) / TO_GAUSS[MagUnits(mag_units)] if mag_sizes.finite().size else np.nan
             lo, hi = ACCEL_RANGE_G
             if lo <= raw <= hi or lo * STANDARD_GRAVITY <= raw <= hi * STANDARD_GRAVITY:
                 why += (f"; the magnetometer columns read {raw:.4g} (median magnitude), as an accelerometer does: "
@@ -332,10 +339,9 @@ def recorded_units_check(down: np.ndarray, mag: np.ndarray, accel_units: str, ac
             raise UserError(f"{source}: {why}")
     if calibrated:
         return []
-    m = finite_norms(mag, nonzero=True)
-    if m.size < 10:
+    if mag_sizes.finite(nonzero=True).size < 10:
         return []
-    field_g = float(median(m, overwrite=True))
+    field_g = float(mag_sizes.median(nonzero=True))
     if RAW_FIELD_G[0] <= field_g <= RAW_FIELD_G[1]:
         return []
     return [f"{source}: {field_range_reason(field_g, mag_units)}; the heading's direction does not depend on the "

@@ -53,7 +53,8 @@ def units_check(norm: Normalised, path: str, calibrated: bool) -> list:
     from .physical import recorded_units_check
 
     c = norm.conventions
-    return recorded_units_check(norm.down, norm.mag, c.accel_units, c.accel_scale, c.mag_units, path, calibrated)
+    return recorded_units_check(norm.down, norm.mag, c.accel_units, c.accel_scale, c.mag_units, path, calibrated,
+                                norm.down_sizes, norm.mag_sizes)
 
 
 def load_for_calibration(path: str, inclination_deg: float | None = None, **options):
@@ -511,7 +512,7 @@ def compute_heading(norm: Normalised, cal: Calibration | None = None) -> Heading
     from .physical import MIN_FIELD_TILT_DEG, field_tilt_deg
 
     # A field (nearly) along gravity has no horizontal part to point north: no heading, not noise.
-    h[field_tilt_deg(norm.down, mag) < MIN_FIELD_TILT_DEG] = np.nan
+    h[field_tilt_deg(norm.down, mag, norm.down_sizes, norm.mag_sizes) < MIN_FIELD_TILT_DEG] = np.nan
     return HeadingResult(norm.t, roll, pitch, h, int(np.count_nonzero(np.isnan(h))))
 
 

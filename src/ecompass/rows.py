@@ -117,3 +117,59 @@ def take_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     if rows.dtype == bool:
         rows = np.flatnonzero(rows)
     return np.asarray(a).take(rows, axis=0)
+
+
+class RowSizes:
+    """The row norms of one (N, 3) array and the medians of its finite (and non-zero) ones, each taken once.
+
+    Several checks take the median magnitude of one sensor's rows: the units detection, the mixed-units
+    check, the heading's units check and the disturbance test's reference field. One object per array
+    gives each of them what :func:`finite_norms` and :func:`ecompass.median.median` give, from one norm
+    pass; where the array has no all-zero row its finite and its finite non-zero norms are the same
+    values, so one median serves both.
+
+    Parameters
+    ----------
+    array : numpy.ndarray, shape (N, 3)
+        The vectors, any unit; the object belongs to this very array (see :meth:`of`).
+    norms : numpy.ndarray, shape (N,), optional
+        ``row_norm(array)`` when the caller has it (the rows of another array with the same norms).
+    """
+
+    def __init__(self, array, norms: np.ndarray | None = None):
+        self.array = array
+        self.norms = row_norm(array) if norms is None else norms
+        self._finite = None       # finite_norms(array), finite_norms(array, nonzero=True)
+        self._median = {}
+
+    @staticmethod
+    def of(v, known: "RowSizes | None") -> "RowSizes":
+        """``known`` when it belongs to the array ``v`` itself, else the sizes of ``v``."""
+        return known if known is not None and known.array is v else RowSizes(v)
+
+    def same_norms(self, array) -> "RowSizes":
+        """These sizes for another array whose rows have exactly these norms (``-array``, for one)."""
+        out = RowSizes(array, self.norms)
+        out._finite, out._median = self._finite, self._median
+        return out
+
+    def finite(self, nonzero: bool = False) -> np.ndarray:
+        """Exactly ``finite_norms(array, nonzero)`` (do not change it: it is shared)."""
+        if self._finite is None:
+            n = self.norms
+            fin = np.isfinite(n)
+            every = n[fin]
+            pos = fin & (n > 0)
+            # No finite zero norm: the non-zero ones are the same values.
+            self._finite = (every, every if np.count_nonzero(pos) == every.size else n[pos])
+        return self._finite[bool(nonzero)]
+
+    def median(self, nonzero: bool = False) -> float:
+        """``median(finite_norms(array, nonzero))``, from the same values (NaN when there are none)."""
+        sel = self.finite(nonzero)
+        key = 0 if sel is self._finite[0] else 1      # one key for both when they are one array
+        if key not in self._median:
+            from .median import median
+
+            self._median[key] = median(sel) if sel.size else float("nan")
+        return self._median[key]
