@@ -223,8 +223,14 @@ def axis_search(down: np.ndarray, mag: np.ndarray) -> list[tuple[np.ndarray, flo
     # instead of trading off against the constant.
     dc = d - w @ d
     gram = (dc * w[:, None]).T @ dc + RIDGE * np.eye(3)
-    out = []
+    out, done = [], {}
     for p in signed_permutations():
+        # -P negates y, yc, c and r exactly (sums of negated terms, a solve with a negated right side)
+        # and keeps |P m - c|: its spread is P's to the bit, so each pair is computed once.
+        twin = done.get((0.0 - p).tobytes())          # 0 - p: +0.0 where p is 0, as in the twin
+        if twin is not None:
+            out.append((p, twin[1], -twin[2]))
+            continue
         y = np.einsum("ij,ij->i", d, m @ p.T)
         yc = y - w @ y
         c = np.linalg.solve(gram, (dc * w[:, None]).T @ yc)
@@ -232,6 +238,7 @@ def axis_search(down: np.ndarray, mag: np.ndarray) -> list[tuple[np.ndarray, flo
         strength = median(np.linalg.norm(m @ p.T - c, axis=1), overwrite=True)
         spread = float(np.degrees(np.sqrt(w @ (r ** 2)) / max(strength, 1e-12)))
         out.append((p, spread, c))
+        done[p.tobytes()] = out[-1]
     out.sort(key=lambda x: x[1])
     return out
 
