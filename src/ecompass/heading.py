@@ -147,34 +147,46 @@ def _rows(a: np.ndarray) -> np.ndarray:
 
 
 def _compiled_blocks(lib, d, m, out, roll, pitch, z_sign: float) -> None:
-    """The blocks of :func:`_heading_block` through the C kernels (same numbers)."""
+    """The blocks of :func:`_heading_block` through the C kernels (same numbers), on two threads
+    (:func:`ecompass.row_threads.split_rows`: the C passes and numpy's ufuncs run without the GIL)."""
+    from .row_threads import split_rows
+
     d, m = _rows(d), _rows(m)
     n = len(d)
-    k0 = min(n, CHUNK)
-    w = np.empty((2 if roll is None else 5, k0))
-    wa, step = compiled.address(w), 8 * k0
     da, ma, oa = compiled.address(d), compiled.address(m), compiled.address(out)
     ds, ms = d.strides[0], m.strides[0]
     if roll is None:
         args, finish = lib.ecompass_heading_args, lib.ecompass_heading_finish
-        y, x = w
-        for i in range(0, n, CHUNK):
-            k = min(CHUNK, n - i)
-            args(k, da + i * ds, ds // 8, ma + i * ms, ms // 8, _H2, wa, wa + step)
-            np.arctan2(y[:k], x[:k], out=out[i:i + k])
-            finish(k, _DEG, oa + 8 * i)
+
+        def rows(start, stop):
+            k0 = min(stop - start, CHUNK)
+            w = np.empty((2, k0))          # each thread its own work columns
+            wa, step = compiled.address(w), 8 * k0
+            y, x = w
+            for i in range(start, stop, CHUNK):
+                k = min(CHUNK, stop - i)
+                args(k, da + i * ds, ds // 8, ma + i * ms, ms // 8, _H2, wa, wa + step)
+                np.arctan2(y[:k], x[:k], out=out[i:i + k])
+                finish(k, _DEG, oa + 8 * i)
+        split_rows(n, rows)
         return
     args, finish = lib.ecompass_attitude_args, lib.ecompass_attitude_finish
     ra, pa = compiled.address(roll), compiled.address(pitch)
-    y, x, asin_arg, ry, rx = w
-    for i in range(0, n, CHUNK):
-        k = min(CHUNK, n - i)
-        args(k, da + i * ds, ds // 8, ma + i * ms, ms // 8, _H2, z_sign,
-             wa, wa + step, wa + 2 * step, wa + 3 * step, wa + 4 * step)
-        np.arctan2(y[:k], x[:k], out=out[i:i + k])
-        np.arcsin(asin_arg[:k], out=pitch[i:i + k])
-        np.arctan2(ry[:k], rx[:k], out=roll[i:i + k])
-        finish(k, _DEG, oa + 8 * i, ra + 8 * i, pa + 8 * i)
+
+    def rows(start, stop):
+        k0 = min(stop - start, CHUNK)
+        w = np.empty((5, k0))
+        wa, step = compiled.address(w), 8 * k0
+        y, x, asin_arg, ry, rx = w
+        for i in range(start, stop, CHUNK):
+            k = min(CHUNK, stop - i)
+            args(k, da + i * ds, ds // 8, ma + i * ms, ms // 8, _H2, z_sign,
+                 wa, wa + step, wa + 2 * step, wa + 3 * step, wa + 4 * step)
+            np.arctan2(y[:k], x[:k], out=out[i:i + k])
+            np.arcsin(asin_arg[:k], out=pitch[i:i + k])
+            np.arctan2(ry[:k], rx[:k], out=roll[i:i + k])
+            finish(k, _DEG, oa + 8 * i, ra + 8 * i, pa + 8 * i)
+    split_rows(n, rows)
 
 
 def _blocks(down, mag, with_attitude: bool, frame: str = Frame.Z_DOWN.value):

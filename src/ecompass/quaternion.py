@@ -192,10 +192,13 @@ def from_triad(down: np.ndarray, mag: np.ndarray, earth: str = "ned") -> np.ndar
     if lib is not None and d_.ndim == 2 and d_.shape == m_.shape and d_.shape[1] == 3:
         # The same operations in the same order in one C pass (ecompass.compiled): the same bits.
         d_, m_ = (a if a.strides[1] == 8 and a.strides[0] % 8 == 0 else np.ascontiguousarray(a) for a in (d_, m_))
+        from .row_threads import split_rows
+
         q = np.empty((len(d_), 4))
-        if len(q):
-            lib.ecompass_triad_quaternion(len(q), compiled.address(d_), d_.strides[0] // 8, compiled.address(m_),
-                                          m_.strides[0] // 8, int(earth != "ned"), compiled.address(q))
+        da, ds, ma, ms, qa = compiled.address(d_), d_.strides[0], compiled.address(m_), m_.strides[0], compiled.address(q)
+        enu = int(earth != "ned")
+        split_rows(len(q), lambda a, b: lib.ecompass_triad_quaternion(b - a, da + a * ds, ds // 8, ma + a * ms,
+                                                                      ms // 8, enu, qa + 32 * a))
         return q
     n, e, d = level_frame(down, mag)
     rows = (n, e, d) if earth == "ned" else (e, n, -d)
