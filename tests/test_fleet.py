@@ -440,6 +440,47 @@ def test_a_given_client_runs_the_biggest_logs_first_and_stays_open(tmp_path):
         cluster.close()
 
 
+def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
+    """The client waits up to GATHER_S for more results after the first of a batch, but no longer than it takes
+    the tasks left to complete: here the last one completes on the second look, so there are two sleeps of
+    POLL_S, not GATHER_S / POLL_S of them, and the batch's results come with one gather."""
+    from ecompass.fleet import engine
+
+    class Fut:
+        status = "finished"
+
+        def __init__(self, key):
+            self.key = key
+
+    class Pending:                  # as_completed's count / next_batch / is_empty, on a script
+        def __init__(self):
+            self.script = [[Fut("a"), Fut("b")], [], [Fut("c")]]
+
+        def count(self):
+            return sum(len(b) for b in self.script)
+
+        def is_empty(self):
+            return not self.count()
+
+        def next_batch(self, block=True):
+            assert block is False or self.script[0], "a blocking wait would hang"
+            return self.script.pop(0) if self.script else []
+
+    class Client:
+        gathers = []
+
+        def gather(self, futs):
+            self.gathers.append([f.key for f in futs])
+            return [f"rows of {f.key}" for f in futs]
+
+    sleeps = []
+    monkeypatch.setattr(engine.time, "sleep", sleeps.append)
+    client = Client()
+    got = [(f.key, r) for f, r in engine._results(client, Pending(), 60.0)]
+    assert got == [("a", "rows of a"), ("b", "rows of b"), ("c", "rows of c")]
+    assert sleeps == [engine.POLL_S, engine.POLL_S] and client.gathers == [["a", "b", "c"]]
+
+
 def test_a_field_near_the_site_s_wmm_field_is_not_a_units_error():
     """0.85 G (a 1.5x anomaly at a 0.57 G site) is outside the Earth's 0.22-0.67 G: refused as units
     without the site's field; with the WMM's 0.57 G it is the site's field, flagged by its ratio; 10x

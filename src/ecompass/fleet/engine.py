@@ -83,11 +83,17 @@ LOCAL_WORKER_CONFIG = {
 }
 
 
-#: Results are fetched in batches: after the first task of a batch completes, the client waits this long, s,
-#: and then fetches the results of every task completed by then with one request to the scheduler and one to
+#: Results are fetched in batches: after the first task of a batch completes, the client waits up to this long,
+#: s, and then fetches the results of every task completed by then with one request to the scheduler and one to
 #: each worker that holds some, instead of a request of each kind per log (as ``as_completed(...,
-#: with_results=True)`` makes). Rows are still written as they arrive; this is their latency, not a buffer.
-GATHER_S = 0.2
+#: with_results=True)`` makes). The wait ends early when every task left has completed, so the end of a run
+#: does not wait for it. Rows are still written as they arrive; this is their latency, not a buffer. 1 s, not
+#: 0.2 s: a log takes about 0.1 s, so a 0.2 s batch held one or two results and each batch cost its requests
+#: (about 7 ms of CPU at load 10; fixed-CPU tasks of 90 ms, alternated: 12.9 -> 9.2 ms of non-task CPU per task).
+GATHER_S = 1.0
+
+#: How often, s, the client looks for more completed tasks while it waits for a batch.
+POLL_S = 0.02
 
 
 def task(path: str, model: str, have=None) -> tuple:
@@ -316,7 +322,7 @@ def _results(client, pending, gather_s: float):
         The tasks.
     gather_s : float
         After the first task of a batch completes, the results of all the tasks completed within this many
-        seconds are fetched at once, s.
+        seconds (or until every task left has completed) are fetched at once, s.
 
     Yields
     ------
@@ -325,8 +331,10 @@ def _results(client, pending, gather_s: float):
     """
     while not pending.is_empty():
         batch = pending.next_batch(block=True)
-        if gather_s and not pending.is_empty():
-            time.sleep(gather_s)
+        deadline = time.monotonic() + gather_s
+        # pending.count() is the tasks not yet taken: 0 once every task left has completed and been taken.
+        while pending.count() and time.monotonic() < deadline:
+            time.sleep(min(POLL_S, max(0.0, deadline - time.monotonic())))
             batch += pending.next_batch(block=False)
         done = [f for f in batch if f.status == "finished"]
         try:
