@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from ecompass import gyro_conventions as gc
+from ecompass import quaternion as quat
 from ecompass.calibration_gyro_check import _block_mean, _identity, _rms, azimuth_residual_deg, horizontal_rows
 from ecompass.rows import row_finite
 
@@ -307,3 +308,98 @@ def test_compiled_attitude_over_several_blocks():
         got, want = _numpy_too(lambda: _attitude(q, m, earth, "z-down"))
         for a, b in zip(got, want):
             _same_bits(a, b)
+
+
+ROWS3 = arrays(np.float64, st.tuples(st.integers(0, 60), st.just(3)),
+               elements=st.one_of(st.floats(-1e3, 1e3, width=64), ANY, st.sampled_from([0.0, -0.0, 1e-300, 1e308])))
+
+
+@settings(max_examples=100, deadline=None)
+@given(ROWS3, st.integers(0, 2 ** 32 - 1))
+def test_compiled_running_sums_are_the_numpy_steps(g, seed):
+    """The gyro stage's trapezoid integral and window means through C add in np.cumsum's order."""
+    from ecompass import compiled
+
+    if compiled.kernel("ecompass_window_means") is None:
+        pytest.skip("the compiled kernels are not built")
+    rng = np.random.default_rng(seed)
+    g = np.concatenate([g, rng.standard_normal((int(rng.integers(0, 300)), 3)) * 10.0 ** rng.uniform(-6, 6)])
+    t = np.cumsum(rng.uniform(0.001, 0.02, len(g)))
+    width = int(rng.integers(1, 40))
+    got, want = _numpy_too(lambda: (gc._trapezoid_cumsum(t, g), gc._window_means(g, width) if width <= len(g)
+                                    else np.zeros((3, 0))))
+    for a, b in zip(got, want):
+        _same_bits(a, b)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 400), st.integers(0, 2 ** 32 - 1))
+def test_compiled_relative_rotations_are_einsum_and_rotvec(m, seed):
+    from ecompass import compiled
+
+    if compiled.kernel("ecompass_relative_rotation_args") is None:
+        pytest.skip("the compiled kernels are not built")
+    rng = np.random.default_rng(seed)
+    q = rng.standard_normal((2 * m, 4))
+    r = quat.matrices(q / np.linalg.norm(q, axis=1, keepdims=True))
+    r[rng.random(2 * m) < 0.02] += rng.standard_normal((3, 3)) * 1e-3      # not quite rotations
+    ra, rb = r[:m], r[m:]
+    want = gc._rotvec(np.einsum("mji,mjk->mik", ra, rb))
+    _same_bits(gc.relative_rotvec(ra, rb), want)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 9), st.integers(0, 200), ROWS3, st.integers(0, 2 ** 32 - 1))
+def test_compiled_block_means_are_the_numpy_steps(k, m, extra, seed):
+    """gyro_orientation's scaled, zeroed block means, and fuse's specific force, are the numpy steps' bits."""
+    from ecompass import compiled
+    from ecompass.calibration_gyro_check import _block_mean
+    from ecompass.conventions import STANDARD_GRAVITY
+    from ecompass.fusion import _clean, _specific_force
+
+    kern = compiled.kernel("ecompass_block_means")
+    if kern is None:
+        pytest.skip("the compiled kernels are not built")
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((m * k, 3)) * 10.0 ** rng.uniform(-3, 3)
+    x[rng.random(len(x)) < 0.05, int(rng.integers(0, 3))] = rng.choice([np.nan, np.inf, -np.inf, 1e308])
+    x = np.concatenate([x, extra[:len(x)]]) if len(extra) and len(x) else x
+    m = len(x) // k
+    for scale in (1.0, -STANDARD_GRAVITY):
+        with np.errstate(all="ignore"):
+            want = np.array(x) * scale if scale != 1.0 else np.array(x)
+            want[~row_finite(want)] = 0.0
+            want = _block_mean(want, k, m)
+        got = np.empty((m, 3))
+        kern(m, k, compiled.address(np.ascontiguousarray(x)), scale, compiled.address(got))
+        _same_bits(got, want)
+    with np.errstate(all="ignore"):
+        _same_bits(_specific_force(x), _clean(-x * STANDARD_GRAVITY))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 300), st.integers(1, 2000), st.integers(0, 2 ** 32 - 1))
+def test_interpolate_through_the_column_kernel_is_stack_and_normalise(m, n, seed):
+    from ecompass import quaternion as quat
+
+    rng = np.random.default_rng(seed)
+    ts = np.cumsum(rng.uniform(0.01, 0.03, m))
+    q = rng.standard_normal((m, 4))
+    q[rng.random(m) < 0.03] = np.nan
+    td = np.sort(rng.uniform(ts[0] - 0.1, ts[-1] + 0.1, n))
+    got, want = _numpy_too(lambda: quat.interpolate(ts, q, td))
+    _same_bits(got, want)
+
+
+def test_shared_time_step_is_each_parts_own():
+    from ecompass.fusion import sample_time
+    from ecompass.heading_run import _time_step
+
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.uniform(0.002, 0.005, 5000))
+    ts = _time_step(t)
+    assert ts == gc.median_step(t) == sample_time(t) == float(np.median(np.diff(t)))
+    t_bad = t.copy()
+    t_bad[10] = np.nan
+    assert _time_step(t_bad) is None and _time_step(t[:1]) is None
+    assert _time_step(np.zeros(10)) is None       # not increasing: each part refuses it itself

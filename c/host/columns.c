@@ -320,22 +320,46 @@ void ecompass_quat_matrices(size_t n, const double *q, const double *eye, double
  * horizontal direction (cx, cy) = (ex, ey) / hypot(ex, ey), and ok = valid, hypot > 0 and finite;
  * (0, 0) where not ok. m: contiguous rows of 3; q: of 4; valid, ok: one byte per row. */
 ECOMPASS_CLONES
-void ecompass_azimuth_directions(size_t n, const double *q, const double *m, const unsigned char *valid,
-                                 double *cx, double *cy, unsigned char *ok)
+static void azimuth_earth(size_t k, const double *restrict q, const double *restrict m,
+                          const unsigned char *restrict valid, double *restrict ex_, double *restrict ey_)
 {
-    for (size_t i = 0; i < n; i++) {
+    for (size_t i = 0; i < k; i++) {
         const double w = q[4 * i], a = q[4 * i + 1], b = q[4 * i + 2], c = q[4 * i + 3];
         const double r00 = 1.0 - 2.0 * (b * b + c * c), r01 = 2.0 * (a * b - w * c), r02 = 2.0 * (a * c + w * b);
         const double r10 = 2.0 * (a * b + w * c), r11 = 1.0 - 2.0 * (a * a + c * c), r12 = 2.0 * (b * c - w * a);
         const int v = valid[i] != 0;
         const double m0 = v ? m[3 * i] : 0.0, m1 = v ? m[3 * i + 1] : 0.0, m2 = v ? m[3 * i + 2] : 0.0;
-        const double ex = (r00 * m0 + r01 * m1) + r02 * m2;
-        const double ey = (r10 * m0 + r11 * m1) + r12 * m2;
-        const double h = hypot(ex, ey);
-        const int k = v & (h > 0.0) & (isfinite(h) != 0);
-        ok[i] = (unsigned char)k;
-        cx[i] = k ? ex / h : 0.0;
-        cy[i] = k ? ey / h : 0.0;
+        ex_[i] = (r00 * m0 + r01 * m1) + r02 * m2;
+        ey_[i] = (r10 * m0 + r11 * m1) + r12 * m2;
+    }
+}
+
+ECOMPASS_CLONES
+static void azimuth_unit(size_t k, const double *restrict ex_, const double *restrict ey_, const double *restrict h_,
+                         const unsigned char *restrict valid, double *restrict cx, double *restrict cy,
+                         unsigned char *restrict ok)
+{
+    for (size_t i = 0; i < k; i++) {
+        const double h = h_[i];
+        const int g = (valid[i] != 0) & (h > 0.0) & (h < HUGE_VAL);
+        ok[i] = (unsigned char)g;
+        cx[i] = g ? ex_[i] / h : 0.0;
+        cy[i] = g ? ey_[i] / h : 0.0;
+    }
+}
+
+/* Block by block in three loops: the earth-frame components (vectorised), hypot (a call), the unit
+ * direction (vectorised). h >= 0 or NaN, so h < HUGE_VAL is isfinite(h) once h > 0 holds. */
+void ecompass_azimuth_directions(size_t n, const double *q, const double *m, const unsigned char *valid,
+                                 double *cx, double *cy, unsigned char *ok)
+{
+    double ex[ECOMPASS_BLOCK], ey[ECOMPASS_BLOCK], h[ECOMPASS_BLOCK];
+    for (size_t i = 0; i < n; i += ECOMPASS_BLOCK) {
+        const size_t k = n - i < ECOMPASS_BLOCK ? n - i : ECOMPASS_BLOCK;
+        azimuth_earth(k, q + 4 * i, m + 3 * i, valid + i, ex, ey);
+        for (size_t j = 0; j < k; j++)
+            h[j] = hypot(ex[j], ey[j]);
+        azimuth_unit(k, ex, ey, h, valid + i, cx + i, cy + i, ok + i);
     }
 }
 
@@ -456,5 +480,124 @@ void ecompass_fused_attitude_finish(size_t n, double deg, const unsigned char *h
         roll[i] *= deg;
         pitch[i] *= deg;
         dip[i] *= deg;
+    }
+}
+
+/* np.nan_to_num of one value: NaN to 0, +-inf to +-DBL_MAX. */
+static inline double nan_to_num(double v)
+{
+    if (v != v) return 0.0;
+    if (v == HUGE_VAL) return DBL_MAX;
+    if (v == -HUGE_VAL) return -DBL_MAX;
+    return v;
+}
+
+/* ecompass.calibration_gyro_check.gyro_orientation's inputs: x (rows of 3) times scale, a row holding
+ * a non-finite product set to zero, then the means of m blocks of k rows, each the rows added in
+ * order and divided by k (_block_mean's bits). out: m rows of 3. */
+ECOMPASS_CLONES
+void ecompass_block_means(size_t m, size_t k, const double *x, double scale, double *out)
+{
+    for (size_t j = 0; j < m; j++) {
+        double s0 = 0.0, s1 = 0.0, s2 = 0.0;
+        for (size_t i = 0; i < k; i++) {
+            const double *r = x + 3 * (j * k + i);
+            double a = r[0] * scale, b = r[1] * scale, c = r[2] * scale;
+            if (!(isfinite(a) && isfinite(b) && isfinite(c))) a = b = c = 0.0;
+            if (i == 0) { s0 = a; s1 = b; s2 = c; }
+            else { s0 += a; s1 += b; s2 += c; }
+        }
+        out[3 * j] = s0 / (double)k;
+        out[3 * j + 1] = s1 / (double)k;
+        out[3 * j + 2] = s2 / (double)k;
+    }
+}
+
+/* ecompass.gyro_conventions.static_rotations' cumulative trapezoid of the rate: with g the rate
+ * (rows of 3, each value through nan_to_num), cum[0] = 0 and cum[i + 1] = cum[i] + x[i] with
+ * x[i] = (0.5 (g[i + 1] + g[i])) (t[i + 1] - t[i]) (cum[1] = x[0], as np.cumsum). cum: n rows of 3. */
+void ecompass_trapezoid_cumsum(size_t n, const double *t, const double *g, double *cum)
+{
+    if (n == 0) return;
+    cum[0] = cum[1] = cum[2] = 0.0;
+    double s[3] = {0.0, 0.0, 0.0};
+    for (size_t i = 0; i + 1 < n; i++) {
+        const double dt = t[i + 1] - t[i];
+        for (int c = 0; c < 3; c++) {
+            const double x = (0.5 * (nan_to_num(g[3 * (i + 1) + c]) + nan_to_num(g[3 * i + c]))) * dt;
+            s[c] = i == 0 ? x : s[c] + x;
+            cum[3 * (i + 1) + c] = s[c];
+        }
+    }
+}
+
+/* ecompass.gyro_conventions.estimate_offset's window means of the rate: cum the running sum of g
+ * (rows of 3, each value through nan_to_num; cum[0] = 0, cum[1] = g[0]), then for the n + 1 - width
+ * windows j the mean (cum[j + width] - cum[j]) / width, written component by component: out[c (n + 1 -
+ * width) + j]. cum: a buffer of n + 1 rows of 3. */
+void ecompass_window_means(size_t n, const double *g, size_t width, double *cum, double *out)
+{
+    if (width > n) return;
+    cum[0] = cum[1] = cum[2] = 0.0;
+    for (size_t i = 0; i < n; i++)
+        for (int c = 0; c < 3; c++) {
+            const double v = nan_to_num(g[3 * i + c]);
+            cum[3 * (i + 1) + c] = i == 0 ? v : cum[3 * i + c] + v;
+        }
+    const size_t w = n + 1 - width;
+    for (int c = 0; c < 3; c++)
+        for (size_t j = 0; j < w; j++)
+            out[(size_t)c * w + j] = (cum[3 * (j + width) + c] - cum[3 * j + c]) / (double)width;
+}
+
+/* ecompass.gyro_conventions.estimate_offset's squared differences, for nl lags at once: with
+ * j = first[i] + lags[l] clipped into [0, nm - 1], d_c = mean[c nm + j] - w[c nc + i] and
+ * s[l nc + i] = (d_0 d_0 + d_1 d_1) + d_2 d_2 (numpy's take, -=, *= and d[0] + d[1] + d[2]). */
+ECOMPASS_CLONES
+void ecompass_lag_squares(size_t nl, const long long *lags, size_t nc, const long long *first, size_t nm,
+                          const double *mean, const double *w, double *s)
+{
+    const long long top = (long long)nm - 1;
+    for (size_t l = 0; l < nl; l++) {
+        for (size_t i = 0; i < nc; i++) {
+            long long j = first[i] + lags[l];
+            j = j < 0 ? 0 : (j > top ? top : j);
+            const double d0 = mean[j] - w[i];
+            const double d1 = mean[(ptrdiff_t)nm + j] - w[nc + i];
+            const double d2 = mean[2 * (ptrdiff_t)nm + j] - w[2 * nc + i];
+            s[l * nc + i] = (d0 * d0 + d1 * d1) + d2 * d2;
+        }
+    }
+}
+
+/* ecompass.quaternion.normalise of quaternions given as four columns (w, x, y, z: n values each),
+ * into rows of 4: np.stack(columns, axis=1) then normalise, without the stacked copy. */
+ECOMPASS_CLONES
+void ecompass_quat_normalise_columns(size_t n, const double *w, const double *x, const double *y,
+                                     const double *z, double *out)
+{
+    for (size_t i = 0; i < n; i++)
+        normalise_row(w[i], x[i], y[i], z[i], out + 4 * i);
+}
+
+/* ecompass.gyro_conventions' relative rotations and their rotation vectors' arguments: for each of the m
+ * pairs of rotation matrices (9 doubles, row-major) a and b, rel = a^T b as
+ * np.einsum("mji,mjk->mik", a, b) adds (((0 + p_0) + p_1) + p_2 over j), then _rotvec's
+ * c = clip((trace(rel) - 1) / 2, -1, 1) (trace (rel00 + rel11) + rel22) and
+ * v = (rel21 - rel12, rel02 - rel20, rel10 - rel01) / 2 (3 doubles per row). */
+ECOMPASS_CLONES
+void ecompass_relative_rotation_args(size_t m, const double *a, const double *b, double *c, double *v)
+{
+    for (size_t n = 0; n < m; n++) {
+        const double *ra = a + 9 * n, *rb = b + 9 * n;
+        double rel[9];
+        for (int i = 0; i < 3; i++)
+            for (int k = 0; k < 3; k++)
+                rel[3 * i + k] = ((0.0 + ra[i] * rb[k]) + ra[3 + i] * rb[3 + k]) + ra[6 + i] * rb[6 + k];
+        const double t = ((rel[0] + rel[4]) + rel[8] - 1.0) / 2.0;
+        c[n] = t < -1.0 ? -1.0 : (t > 1.0 ? 1.0 : t);
+        v[3 * n] = (rel[7] - rel[5]) / 2.0;
+        v[3 * n + 1] = (rel[2] - rel[6]) / 2.0;
+        v[3 * n + 2] = (rel[3] - rel[1]) / 2.0;
     }
 }

@@ -66,6 +66,10 @@ void ecompass_row_max_abs(size_t n, const double *v, ptrdiff_t stride, double *o
  * ecompass.quaternion.normalise. */
 void ecompass_quat_normalise(size_t n, const double *q, double *out);
 
+/* The same of quaternions given as four columns of n values (w, x, y, z), into rows of 4. */
+void ecompass_quat_normalise_columns(size_t n, const double *w, const double *x, const double *y,
+                                     const double *z, double *out);
+
 /* ecompass.quaternion.to_earth(q, "ned") of n contiguous rows of 4 (a: ENU_TO_NED). */
 void ecompass_quat_enu_to_ned(size_t n, const double *q, const double *a, double *out);
 
@@ -88,6 +92,23 @@ void ecompass_fused_attitude_args(size_t n, const double *q_enu, const double *a
                                   unsigned char *hok, double *pa, double *ry, double *rx);
 void ecompass_fused_attitude_finish(size_t n, double deg, const unsigned char *hok, double *h, double *roll,
                                     double *pitch, double *dip);
+
+/* The gyro stage's running sums (ecompass.calibration_gyro_check, ecompass.gyro_conventions), numpy's
+ * order: block means of a scaled input with non-finite rows zeroed; the cumulative trapezoid of a rate;
+ * the means of a rate over every window of `width` rows, component by component. */
+void ecompass_block_means(size_t m, size_t k, const double *x, double scale, double *out);
+void ecompass_trapezoid_cumsum(size_t n, const double *t, const double *g, double *cum);
+void ecompass_window_means(size_t n, const double *g, size_t width, double *cum, double *out);
+
+/* estimate_offset's squared differences of the gyro's window means against the static rate, nl lags at
+ * once (index clipped into the nm means; lags, first: int64). */
+/* The relative rotations a^T b of m pairs of rotation matrices (np.einsum's order) and the arguments of
+ * their rotation vectors (ecompass.gyro_conventions._rotvec): the arccos argument c and the half
+ * differences v (3 per row). */
+void ecompass_relative_rotation_args(size_t m, const double *a, const double *b, double *c, double *v);
+
+void ecompass_lag_squares(size_t nl, const long long *lags, size_t nc, const long long *first, size_t nm,
+                          const double *mean, const double *w, double *s);
 
 #ifdef __cplusplus
 }

@@ -81,7 +81,7 @@ class GyroCheck:
         return any(s.applied for s in self.spans)
 
 
-def gyro_orientation(t, down, gyro, imu=None) -> np.ndarray:
+def gyro_orientation(t, down, gyro, imu=None, ts: float | None = None) -> np.ndarray:
     """VQF's 6-D (gyro + accelerometer) orientation at the rows ``t``, ENU, scalar first.
 
     Parameters
@@ -94,28 +94,41 @@ def gyro_orientation(t, down, gyro, imu=None) -> np.ndarray:
         Body rates, rad/s (ignored when ``imu`` is given).
     imu : tuple (t_imu, down_imu, gyro_imu), optional
         The IMU at its own rate (seconds, g, rad/s); the result is interpolated onto ``t``.
+    ts : float, optional
+        ``fusion.sample_time(t)`` (seconds), when the caller has it (not used with ``imu``).
     """
     import vqf
 
+    from . import compiled
     from .fusion import sample_time
 
     tf, df, gf = (t, down, gyro) if imu is None else imu
     tf = np.asarray(tf, float)
-    acc = np.array(df, float) * -STANDARD_GRAVITY
-    acc[~row_finite(acc)] = 0.0
-    g = np.array(gf, float)
-    g[~row_finite(g)] = 0.0
-    ts = sample_time(tf, "the IMU stream")
+    ts = sample_time(tf, "the IMU stream") if ts is None or imu is not None else ts
     # Only the heading change over WINDOW_S matters here: the causal filter (a quarter of the offline
     # filter's time) on block means of CHECK_RATE_HZ is enough; a block mean of the rate integrates to
     # the same rotation, and the accelerometer only steadies the tilt.
     k = max(1, int(1.0 / (ts * CHECK_RATE_HZ)))
     m = len(tf) // k
-    if k > 1 and m >= 10:
-        g, acc = _block_mean(g, k, m), _block_mean(acc, k, m)
+    k_mean = compiled.kernel("ecompass_block_means")
+    rows3 = all(np.shape(x) == (len(tf), 3) for x in (df, gf))
+    if k > 1 and m >= 10 and k_mean is not None and rows3:
+        # Scaled, zeroed where not finite and averaged in one C pass: the bits of the steps below.
+        g, acc = np.empty((m, 3)), np.empty((m, 3))
+        for x, scale, out in ((gf, 1.0, g), (df, -STANDARD_GRAVITY, acc)):
+            x = np.ascontiguousarray(x, float)
+            k_mean(m, k, compiled.address(x), scale, compiled.address(out))
         tq = tf[:m * k].reshape(m, k).mean(axis=1)
     else:
-        k, tq = 1, tf
+        acc = np.array(df, float) * -STANDARD_GRAVITY
+        acc[~row_finite(acc)] = 0.0
+        g = np.array(gf, float)
+        g[~row_finite(g)] = 0.0
+        if k > 1 and m >= 10:
+            g, acc = _block_mean(g, k, m), _block_mean(acc, k, m)
+            tq = tf[:m * k].reshape(m, k).mean(axis=1)
+        else:
+            k, tq = 1, tf
     q = vqf.VQF(ts * k).updateBatch(np.ascontiguousarray(g), np.ascontiguousarray(acc))["quat6D"]
     q = quat.normalise(np.asarray(q, float))
     return q if (k == 1 and imu is None) else quat.interpolate(tq, q, np.asarray(t, float))
@@ -223,7 +236,7 @@ def _rms(x, inside):
 
 
 def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_s: float = WINDOW_S,
-                                mode: str = "auto") -> GyroCheck:
+                                mode: str = "auto", ts: float | None = None) -> GyroCheck:
     """Keep the calibration in each span only where it makes the field agree better with the gyro.
 
     Parameters
@@ -244,6 +257,8 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
         Seconds.
     mode : {"auto", "always"}
         ``always`` measures and reports but keeps the calibration everywhere.
+    ts : float, optional
+        The median time step of ``t`` (seconds), when the caller has it.
 
     Returns
     -------
@@ -251,7 +266,8 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
     """
     t = np.asarray(t, float)
     n = len(t)
-    ts = median(np.diff(t), overwrite=True) if n > 1 else 1.0
+    if ts is None:
+        ts = median(np.diff(t), overwrite=True) if n > 1 else 1.0
     window = max(3, int(round(window_s / ts)))
     finite = row_finite(raw)
     from . import compiled
@@ -264,6 +280,7 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
         spans = [(float(t[0]), float(t[-1]), "the whole recording")] if n else []
     mag, use = np.array(cal_mag, float), np.array(usable, bool)
     out = GyroCheck(mag, use)
+    raw = np.asarray(raw, float)
     for a, b, label in spans:
         inside = (t >= a) & (t <= b) & usable
         k = int(inside.sum())
@@ -274,7 +291,8 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
         keep = mode == "always" or not judged or sc < MIN_IMPROVEMENT * sr
         out.spans.append(SpanVerdict(a, b, k, sc, sr, keep, label))
         if not keep:
-            mag[inside] = raw[inside]
+            # mag[inside] = raw[inside], without gathering the rows first.
+            np.copyto(mag, raw, where=inside[:, None])
     for s in out.spans:
         if not np.isfinite(s.scatter_cal_deg) or s.rows < MIN_ROWS:
             continue

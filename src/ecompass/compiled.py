@@ -35,11 +35,17 @@ _OPTIONAL = {
     "ecompass_fit_jacobian": ([_N, _P, _N, _P, _P, _P, _N, _P, _P, _P], ctypes.c_int),
     "ecompass_quat_normalise": ([_N, _P, _P], None),
     "ecompass_quat_enu_to_ned": ([_N, _P, _P, _P], None),
+    "ecompass_quat_normalise_columns": ([_N, _P, _P, _P, _P, _P], None),
     "ecompass_quat_matrices": ([_N, _P, _P, _P], None),
     "ecompass_azimuth_directions": ([_N, _P, _P, _P, _P, _P, _P], None),
     "ecompass_azimuth_arguments": ([_N, _P, _P, _P, _P, _P, _P, _P], None),
     "ecompass_fused_attitude_args": ([_N, _P, _P, ctypes.c_int, _D, _D, _P, _P, _P, _P, _P, _P, _P, _P], None),
     "ecompass_fused_attitude_finish": ([_N, _D, _P, _P, _P, _P, _P], None),
+    "ecompass_block_means": ([_N, _N, _P, _D, _P], None),
+    "ecompass_trapezoid_cumsum": ([_N, _P, _P, _P], None),
+    "ecompass_window_means": ([_N, _P, _N, _P, _P], None),
+    "ecompass_lag_squares": ([_N, _P, _N, _P, _N, _P, _P, _P], None),
+    "ecompass_relative_rotation_args": ([_N, _P, _P, _P, _P], None),
 }
 
 _lib: ctypes.CDLL | None | bool = False

@@ -180,6 +180,20 @@ def _clean(x: np.ndarray, finite: np.ndarray | None = None) -> np.ndarray:
 
 
 _DEG = 180.0 / np.pi
+def _specific_force(down: np.ndarray) -> np.ndarray:
+    """``_clean(-down * STANDARD_GRAVITY)`` (m/s^2, rows with a non-finite value zeroed), in one C pass
+    where it is built: ``x * -G`` is ``-x * G`` to the bit, and a block mean of one row divides by 1."""
+    from . import compiled
+
+    k = compiled.kernel("ecompass_block_means")
+    if k is None or down.ndim != 2 or down.shape[1] != 3:
+        return _clean(-down * STANDARD_GRAVITY)
+    x = np.ascontiguousarray(down, float)
+    out = np.empty(x.shape)
+    k(len(x), 1, compiled.address(x), -STANDARD_GRAVITY, compiled.address(out))
+    return out
+
+
 #: Rows per block of the per-row outputs: each temporary stays in cache (and below the allocator's
 #: mmap threshold) instead of being a fresh array of the whole recording.
 BLOCK_ROWS = 8192
@@ -265,7 +279,7 @@ def _attitude_compiled(k_args, k_finish, q_enu, mag, earth, frame, q, roll, pitc
 def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame: str = "z-down",
          field_strength: float | None = None, inclination_deg: float | None = None,
          mag_usable=None, imu=None, params: dict | None = None,
-         inclination_source: str = "given") -> FusionResult:
+         inclination_source: str = "given", time_step: float | None = None) -> FusionResult:
     """Fuse gyro, accelerometer and calibrated magnetometer with VQF.
 
     Parameters
@@ -304,6 +318,8 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         sample once, at the first IMU sample not before it.
     params : dict, optional
         VQF parameters to override (``tauMag`` is in seconds of magnetometer time).
+    time_step : float, optional
+        :func:`sample_time` of ``t`` (seconds), when the caller has it already.
 
     Returns
     -------
@@ -329,7 +345,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     if imu is not None:
         t_f, down_f, gyro_f = (np.asarray(x, float) for x in imu)
         ts = sample_time(t_f, "the IMU stream")
-        ts_mag = sample_time(t, "the magnetometer")
+        ts_mag = sample_time(t, "the magnetometer") if time_step is None else time_step
         messages.append(f"fusion: ran at the IMU rate, {1 / ts:.0f} Hz, with the magnetometer's "
                         f"{1 / ts_mag:.0f} Hz samples " + ("held until the next one" if mode == "offline"
                                                            else "given as they arrive"))
@@ -337,7 +353,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         if gyro is None:
             raise UserError("fusion needs a gyro; give --gyro FILE or use --fusion off")
         t_f, down_f, gyro_f = t, down, np.asarray(gyro, float)
-        ts = ts_mag = sample_time(t)
+        ts = ts_mag = sample_time(t) if time_step is None else time_step
     mag_finite = None
     if mode == "online":
         # The online filter skips an all-zero sample: each magnetometer sample goes in once, at the
@@ -359,7 +375,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         else:
             j = np.clip(np.searchsorted(t[src], t_f, side="right") - 1, 0, src.size - 1)
             mag_f = mag[src[j]]
-    acc_f = _clean(-down_f * STANDARD_GRAVITY)   # VQF wants specific force, m/s^2
+    acc_f = _specific_force(down_f)   # VQF wants specific force, m/s^2
     gyr_f = _clean(gyro_f)
     mag_f = _clean(mag_f, mag_finite)
 

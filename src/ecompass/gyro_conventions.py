@@ -80,11 +80,32 @@ class GyroConventions:
 def _rotvec(r: np.ndarray) -> np.ndarray:
     """Rotation vectors (radians) of rotation matrices (M, 3, 3)."""
     c = np.clip((np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    ang = np.arccos(c)
     v = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], 1) / 2.0
+    return _rotvec_finish(c, v)
+
+
+def _rotvec_finish(c: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """:func:`_rotvec` from its arccos argument ``c`` (M,) and half differences ``v`` (M, 3)."""
+    ang = np.arccos(c)
     with np.errstate(invalid="ignore", divide="ignore"):
         k = np.where(ang > 1e-9, ang / np.sin(np.maximum(ang, 1e-12)), 1.0)
     return v * k[:, None]
+
+
+def relative_rotvec(ra: np.ndarray, rb: np.ndarray) -> np.ndarray:
+    """``_rotvec(np.einsum("mji,mjk->mik", ra, rb))``: the rotation vectors (radians, body axes of ``ra``)
+    of ``R_a^T R_b`` for stacks of rotation matrices (M, 3, 3); the products, trace and differences in one
+    C pass where it is built (einsum's order; arccos and sin stay numpy's)."""
+    from . import compiled
+
+    k = compiled.kernel("ecompass_relative_rotation_args")
+    if k is None or ra.shape != rb.shape or ra.ndim != 3 or ra.shape[1:] != (3, 3) or not len(ra):
+        return _rotvec(np.einsum("mji,mjk->mik", ra, rb))
+    ra, rb = np.ascontiguousarray(ra, float), np.ascontiguousarray(rb, float)
+    c, v = np.empty(len(ra)), np.empty((len(ra), 3))
+    a = compiled.address
+    k(len(ra), a(ra), a(rb), a(c), a(v))
+    return _rotvec_finish(c, v)
 
 
 def _matrices(down, mag):
@@ -157,11 +178,9 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
     rb, okb = static.at(b)
     keep = oka & okb
     a, b, ra, rb = a[keep], b[keep], ra[keep], rb[keep]
-    rel = np.einsum("mji,mjk->mik", ra, rb)      # R_a^T R_b: body_a from body_b
-    theta = _rotvec(rel)
-    g = _finite_or_zero(np.asarray(gyro, float))
+    theta = relative_rotvec(ra, rb)              # of R_a^T R_b: body_a from body_b
     # Trapezoidal integral of the rate over each window.
-    cum = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(t)[:, None], axis=0)])
+    cum = _trapezoid_cumsum(t, np.asarray(gyro, float))
     gint = cum[b] - cum[a]
     turn = np.degrees(np.linalg.norm(theta, axis=1))
     turning = (turn > MIN_TURN_DEG) & (turn < MAX_TURN_DEG)
@@ -297,6 +316,40 @@ def _unchecked_options(units, format_units, axes_map, accel_axes, enough, m, sou
                             f"{why}; give a --gyro-axes with the accelerometer's handedness")
 
 
+def _trapezoid_cumsum(t: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+    """The running trapezoidal integral of ``gyro`` (rows of 3, NaN as 0, inf as the largest float) over
+    ``t`` (seconds), shape (N, 3), starting at 0; the compiled pass adds in np.cumsum's order."""
+    from . import compiled
+
+    k = compiled.kernel("ecompass_trapezoid_cumsum")
+    if k is not None and gyro.ndim == 2 and gyro.shape == (len(t), 3) and len(t):
+        t, g = np.ascontiguousarray(t, float), np.ascontiguousarray(gyro)
+        cum = np.empty((len(t), 3))
+        k(len(t), compiled.address(t), compiled.address(g), compiled.address(cum))
+        return cum
+    g = _finite_or_zero(gyro)
+    return np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(t)[:, None], axis=0)])
+
+
+def _window_means(gyro: np.ndarray, width: int) -> np.ndarray:
+    """The mean of ``gyro`` (rows of 3, NaN as 0, inf as the largest float) over every window of ``width``
+    rows (window j is rows j..j+width-1), component by component: shape (3, N + 1 - width). From the
+    running sum, as np.cumsum adds, in one compiled pass where it is built."""
+    from . import compiled
+
+    n = len(gyro)
+    k = compiled.kernel("ecompass_window_means")
+    if k is not None and gyro.ndim == 2 and gyro.shape[1] == 3 and 0 < width <= n:
+        g = np.ascontiguousarray(gyro, float)
+        cum, out = np.empty((n + 1, 3)), np.empty((3, n + 1 - width))
+        k(n, compiled.address(g), width, compiled.address(cum), compiled.address(out))
+        return out
+    g = _finite_or_zero(np.asarray(gyro, float))
+    cum = np.concatenate([np.zeros((1, 3)), np.cumsum(g, axis=0)])
+    # Component by component (contiguous rows of one axis): the same sum of squares, x then y then z.
+    return np.ascontiguousarray(((cum[width:] - cum[:-width]) / width).T)
+
+
 def median_step(t) -> float:
     """The median time step of ``t`` (seconds): ``float(np.median(np.diff(t)))``, 0 for fewer than 2 rows."""
     t = np.asarray(t, float)
@@ -345,7 +398,7 @@ def _refusal(source: str | None, text: str):
 def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str = "x,y,z",
                  offset: str | float | None = "auto", source: str | None = None, units_from: str | None = None,
                  time_units: dict | None = None, format_units: tuple | None = None,
-                 accel_axes: str | None = None) -> tuple[np.ndarray, GyroConventions]:
+                 accel_axes: str | None = None, ts: float | None = None) -> tuple[np.ndarray, GyroConventions]:
     """Units, axes check and time offset of a body-axis gyro; returns it in rad/s.
 
     Parameters
@@ -378,6 +431,8 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
     accel_axes : str, optional
         The accelerometer's axis map: a gyro map of the other handedness is refused unless the data
         show it (a gyro, like an accelerometer, measures in right-handed axes).
+    ts : float, optional
+        The median time step of ``t`` (seconds), when the caller has it already.
 
     Returns
     -------
@@ -387,7 +442,7 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
 
     gyro = np.asarray(gyro, float)
     static = _StaticOrientation(down, mag)        # |m| and its median once, for both searches
-    ts = median_step(t)                           # and the time step
+    ts = median_step(t) if ts is None else ts     # and the time step
     theta, gint, turning = static_rotations(t, down, mag, gyro, static=static, ts=ts)
     m = len(theta)
     info = GyroConventions(units="rad/s", windows=m)
@@ -528,28 +583,32 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
     r_hi, ok_hi = static.at(c + h)
     good = ok_lo & ok_hi
     c, r_lo, r_hi = c[good], r_lo[good], r_hi[good]
-    w_obs = _rotvec(np.einsum("mji,mjk->mik", r_lo, r_hi)) / (t[c + h] - t[c - h])[:, None]
+    w_obs = relative_rotvec(r_lo, r_hi) / (t[c + h] - t[c - h])[:, None]
     speed = np.linalg.norm(w_obs, axis=1)
     sel = speed > np.radians(5.0)
     if sel.sum() < MIN_OFFSET_WINDOWS:
         return None
     c, w_obs = c[sel], w_obs[sel]
-    # The static rate at c is a mean over [c-h, c+h]: compare with the same mean of the gyro.
-    g = _finite_or_zero(np.asarray(gyro_rad_s))
-    cum = np.concatenate([np.zeros((1, 3)), np.cumsum(g, axis=0)])
-    # The gyro's mean over every window of 2h+1 rows, once (window j is rows j..j+2h); each lag then
-    # only picks rows of it.
+    # The static rate at c is a mean over [c-h, c+h]: compare with the same mean of the gyro, over
+    # every window of 2h+1 rows, once (window j is rows j..j+2h); each lag then only picks rows of it.
     width = 2 * h + 1
-    mean_all = (cum[width:] - cum[:-width]) / width
-    # Component by component (contiguous rows of one axis): the same sum of squares, x then y then z.
-    mean_cols = np.ascontiguousarray(mean_all.T)
+    mean_cols = _window_means(np.asarray(gyro_rad_s), width)
     w_cols = np.ascontiguousarray(w_obs.T)
     first = c - h
     kmax = int(round(max_offset_s / ts))
     costs = {}
+    from . import compiled
 
-    def cost(L):
-        if L not in costs:
+    # The squared differences in one C pass where it is built (numpy's element steps, in their order).
+    k_sq = compiled.kernel("ecompass_lag_squares")
+    first64 = np.ascontiguousarray(first, np.int64)
+
+    def evaluate(lags):
+        """The cost of each lag not yet known, the lags taken together (each its own numbers)."""
+        todo, spans = [], []
+        for L in dict.fromkeys(lags):
+            if L in costs:
+                continue
             # The windows that stay inside the recording at this lag: first is increasing, so they are
             # the run with 0 <= first + L and first + L + width <= n.
             i0 = int(np.searchsorted(first, -L, side="left"))
@@ -557,17 +616,38 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
             if abs(L) > kmax or i1 - i0 < 0.5 * len(c):
                 costs[L] = np.inf
             else:
-                d = np.take(mean_cols, first[i0:i1] + L, axis=1)
-                d -= w_cols[:, i0:i1]
-                d *= d
-                costs[L] = float(np.mean(d[0] + d[1] + d[2]))
+                todo.append(L)
+                spans.append((i0, i1))
+        if not todo:
+            return
+        # Each lag's rows, clipped into the windows' range where it leaves them (those are not averaged).
+        lags = np.array(todo, np.int64)
+        if k_sq is not None:
+            s = np.empty((len(lags), len(first)))
+            a = compiled.address
+            k_sq(len(lags), a(lags), len(first), a(first64), mean_cols.shape[1], a(mean_cols), a(w_cols), a(s))
+        else:
+            d = np.take(mean_cols, np.clip(first[None, :] + lags[:, None], 0, mean_cols.shape[1] - 1), axis=1)
+            d -= w_cols[:, None, :]
+            d *= d
+            s = d[0] + d[1] + d[2]
+        for row, L, (i0, i1) in zip(s, todo, spans):
+            costs[L] = float(np.mean(row[i0:i1]))
+
+    def cost(L):
+        if L not in costs:
+            evaluate([L])
         return costs[L]
 
     # The cost is smooth over lags much shorter than the 2h+1 window: a coarse grid, then every lag
     # around its best point.
     step = max(1, h // 4)
-    best = min(range(-kmax, kmax + 1, step), key=cost)
-    best = min(range(best - step, best + step + 1), key=cost)
+    coarse = range(-kmax, kmax + 1, step)
+    evaluate(coarse)
+    best = min(coarse, key=cost)
+    fine = range(best - step, best + step + 1)
+    evaluate(list(fine) + [best - step - 1, best + step + 1])
+    best = min(fine, key=cost)
     if not np.isfinite(cost(best)):
         return None
     frac = 0.0

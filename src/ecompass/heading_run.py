@@ -200,6 +200,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                             "time, split it where two recordings were joined, or give --fusion off for the "
                             "per-sample heading")
         msgs += _repeated_times(norm.t, getattr(rec, "source", "the data"))
+        ts = _time_step(norm.t)
         amap = gyro_axes or norm.conventions.accel_axes
         pg = parse_axes(amap, "--gyro-axes")
         units = gyro_units or rec.conventions.get("gyro_units") or "auto"
@@ -212,7 +213,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                                      units=units, axes_map=amap, offset=gyro_offset,
                                      source=getattr(rec, "source", None), units_from=units_from,
                                      time_units=rec.info.get("time_units"), format_units=fmt_units,
-                                     accel_axes=norm.conventions.accel_axes if gyro_axes else None)
+                                     accel_axes=norm.conventions.accel_axes if gyro_axes else None, ts=ts)
         msgs += ginfo.messages
         imu = imu_body(rec, norm)
         if imu is not None:
@@ -225,7 +226,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
             imu = (t_i, d_i, g_i)
         chk = None
         if cal is not None and apply_cal == "auto":
-            chk = _gyro_checked_field(norm, cal, mag, usable, g_body, imu)
+            chk = _gyro_checked_field(norm, cal, mag, usable, g_body, imu, ts)
             mag, usable = chk.mag, chk.usable
             msgs += chk.messages
             if chk.spans and not chk.applied_anywhere:
@@ -235,7 +236,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                     incl = None
         res = fuse(norm.t, norm.down, mag, g_body, earth=earth, mode=mode, frame=norm.conventions.frame,
                    field_strength=f_ref, inclination_deg=incl, mag_usable=usable, imu=imu,
-                   inclination_source=incl_source)
+                   inclination_source=incl_source, time_step=ts)
         msgs += res.messages
         if cal is None:
             field_what = "magnetometer as recorded (no --cal)"
@@ -325,8 +326,22 @@ def _repeated_times(t: np.ndarray, source: str) -> list:
             "corrects it)"]
 
 
-def _gyro_checked_field(norm, cal, mag, usable, gyro, imu):
-    """The calibrated field, kept only in the spans where it agrees better with the gyro than the raw one."""
+def _time_step(t: np.ndarray) -> float | None:
+    """The median time step of ``t`` (seconds) when every step is finite and the median positive: then
+    it is what each of the gyro stage's parts (``median_step``, ``sample_time``, the gyro check) takes,
+    and they take it from here; otherwise None, and each finds (or refuses) its own."""
+    if len(t) < 2:
+        return None
+    dt = np.diff(t)
+    if not np.isfinite(dt).all():
+        return None
+    ts = median(dt, overwrite=True)      # dt is this function's own
+    return ts if ts > 0 else None
+
+
+def _gyro_checked_field(norm, cal, mag, usable, gyro, imu, ts=None):
+    """The calibrated field, kept only in the spans where it agrees better with the gyro than the raw one
+    (``ts``: :func:`_time_step` of ``norm.t``, or None)."""
     from .calibration_gyro_check import check_calibration_with_gyro, gyro_orientation
     from .segment_calibration import matches_source
 
@@ -335,8 +350,8 @@ def _gyro_checked_field(norm, cal, mag, usable, gyro, imu):
     if segs and matches_source(segs, norm.t):
         spans = [(s["t_start"], s["t_end"], f"segment {s['segment']} (state {s['state']})")
                  for s in segs["spans"] if s["calibrated"]]
-    q6 = gyro_orientation(norm.t, norm.down, gyro, imu)
-    return check_calibration_with_gyro(norm.t, q6, norm.mag, mag, usable, spans)
+    q6 = gyro_orientation(norm.t, norm.down, gyro, imu, ts=ts)
+    return check_calibration_with_gyro(norm.t, q6, norm.mag, mag, usable, spans, ts=ts)
 
 
 def heading_of_file(path: str, cal=None, cal_path: str | None = None, gyro_path: str | None = None,

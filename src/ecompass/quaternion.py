@@ -238,9 +238,19 @@ def interpolate(t_src: np.ndarray, q: np.ndarray, t_dst: np.ndarray) -> np.ndarr
     Adjacent samples are made to lie in the same hemisphere first, so the
     interpolation takes the short way; times outside ``t_src`` get the end value.
     """
-    q = np.array(q, float)
+    q = np.asarray(q, float)
     flip = np.einsum("ij,ij->i", q[1:], q[:-1]) < 0
     sign = np.concatenate([[1.0], np.cumprod(np.where(flip, -1.0, 1.0))])
     q = q * sign[:, None]
-    out = np.stack([np.interp(t_dst, t_src, q[:, j]) for j in range(4)], axis=1)
-    return normalise(out)
+    cols = [np.interp(t_dst, t_src, q[:, j]) for j in range(4)]
+    from . import compiled
+
+    k = compiled.kernel("ecompass_quat_normalise_columns")
+    if k is None or cols[0].ndim != 1:
+        return normalise(np.stack(cols, axis=1))
+    # np.stack then normalise in one C pass (the same operations on the same values).
+    a = compiled.address
+    out = np.empty((len(cols[0]), 4))
+    if len(out):
+        k(len(out), a(cols[0]), a(cols[1]), a(cols[2]), a(cols[3]), a(out))
+    return out
