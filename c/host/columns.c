@@ -523,7 +523,7 @@ void ecompass_trapezoid_cumsum(size_t n, const double *t, const double *g, doubl
     double s[3] = {0.0, 0.0, 0.0};
     for (size_t i = 0; i + 1 < n; i++) {
         const double dt = t[i + 1] - t[i];
-        for (int c = 0; c < 3; c++) {
+        for (size_t c = 0; c < 3; c++) {
             const double x = (0.5 * (nan_to_num(g[3 * (i + 1) + c]) + nan_to_num(g[3 * i + c]))) * dt;
             s[c] = i == 0 ? x : s[c] + x;
             cum[3 * (i + 1) + c] = s[c];
@@ -540,14 +540,14 @@ void ecompass_window_means(size_t n, const double *g, size_t width, double *cum,
     if (width > n) return;
     cum[0] = cum[1] = cum[2] = 0.0;
     for (size_t i = 0; i < n; i++)
-        for (int c = 0; c < 3; c++) {
+        for (size_t c = 0; c < 3; c++) {
             const double v = nan_to_num(g[3 * i + c]);
             cum[3 * (i + 1) + c] = i == 0 ? v : cum[3 * i + c] + v;
         }
     const size_t w = n + 1 - width;
-    for (int c = 0; c < 3; c++)
+    for (size_t c = 0; c < 3; c++)
         for (size_t j = 0; j < w; j++)
-            out[(size_t)c * w + j] = (cum[3 * (j + width) + c] - cum[3 * j + c]) / (double)width;
+            out[c * w + j] = (cum[3 * (j + width) + c] - cum[3 * j + c]) / (double)width;
 }
 
 /* ecompass.gyro_conventions.estimate_offset's squared differences, for nl lags at once: with
