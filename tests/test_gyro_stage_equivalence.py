@@ -403,3 +403,22 @@ def test_shared_time_step_is_each_parts_own():
     t_bad[10] = np.nan
     assert _time_step(t_bad) is None and _time_step(t[:1]) is None
     assert _time_step(np.zeros(10)) is None       # not increasing: each part refuses it itself
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(1, 300), st.integers(0, 2000), st.integers(0, 2 ** 32 - 1), st.booleans())
+def test_compiled_interpolation_is_np_interp(m, n, seed, shuffle):
+    """interpolate's one-pass kernel gives np.interp's numbers on each component (then normalised), with
+    NaN/inf in the quaternions, times on the knots, outside them and out of order."""
+    from ecompass import quaternion as quat
+
+    rng = np.random.default_rng(seed)
+    ts = np.cumsum(rng.uniform(1e-4, 0.03, m)) - 5.0
+    q = rng.standard_normal((m, 4)) * 10.0 ** rng.uniform(-3, 3)
+    q[rng.random(m) < 0.05] = np.nan
+    q[rng.random(m) < 0.03, int(rng.integers(0, 4))] = rng.choice([np.inf, -np.inf, 0.0, -0.0])
+    td = rng.uniform(ts[0] - 0.1, ts[-1] + 0.1, n)
+    td[rng.random(n) < 0.1] = rng.choice(ts, int(np.count_nonzero(rng.random(n) < 0.1)) or 1)[0]
+    td = td if shuffle else np.sort(td)
+    got, want = _numpy_too(lambda: quat.interpolate(ts, q, td))
+    _same_bits(got, want)

@@ -534,20 +534,27 @@ void ecompass_trapezoid_cumsum(size_t n, const double *t, const double *g, doubl
 /* ecompass.gyro_conventions.estimate_offset's window means of the rate: cum the running sum of g
  * (rows of 3, each value through nan_to_num; cum[0] = 0, cum[1] = g[0]), then for the n + 1 - width
  * windows j the mean (cum[j + width] - cum[j]) / width, written component by component: out[c (n + 1 -
- * width) + j]. cum: a buffer of n + 1 rows of 3. */
-void ecompass_window_means(size_t n, const double *g, size_t width, double *cum, double *out)
+ * width) + j]. Only the last width + 1 sums are held (ring: a buffer of width + 1 doubles). */
+void ecompass_window_means(size_t n, const double *g, size_t width, double *ring, double *out)
 {
-    if (width > n) return;
-    cum[0] = cum[1] = cum[2] = 0.0;
-    for (size_t i = 0; i < n; i++)
-        for (size_t c = 0; c < 3; c++) {
-            const double v = nan_to_num(g[3 * i + c]);
-            cum[3 * (i + 1) + c] = i == 0 ? v : cum[3 * i + c] + v;
+    if (width == 0 || width > n) return;
+    const size_t w = n + 1 - width, len = width + 1;
+    for (size_t c = 0; c < 3; c++) {
+        double s = 0.0;
+        ring[0] = 0.0;
+        /* at = i mod len, back = (i - width) mod len = (i + 1) mod len, kept by wrapping. */
+        size_t at = 0;
+        for (size_t i = 1; i <= n; i++) {
+            const double v = nan_to_num(g[3 * (i - 1) + c]);
+            s = i == 1 ? v : s + v;
+            at = at + 1 == len ? 0 : at + 1;
+            ring[at] = s;
+            if (i >= width) {
+                const size_t back = at + 1 == len ? 0 : at + 1;
+                out[c * w + (i - width)] = (s - ring[back]) / (double)width;
+            }
         }
-    const size_t w = n + 1 - width;
-    for (size_t c = 0; c < 3; c++)
-        for (size_t j = 0; j < w; j++)
-            out[c * w + j] = (cum[3 * (j + width) + c] - cum[3 * j + c]) / (double)width;
+    }
 }
 
 /* ecompass.gyro_conventions.estimate_offset's squared differences, for nl lags at once: with
@@ -599,5 +606,56 @@ void ecompass_relative_rotation_args(size_t m, const double *a, const double *b,
         v[3 * n] = (rel[7] - rel[5]) / 2.0;
         v[3 * n + 1] = (rel[2] - rel[6]) / 2.0;
         v[3 * n + 2] = (rel[3] - rel[1]) / 2.0;
+    }
+}
+
+/* np.interp(x, xp, f) for strictly increasing, finite xp (m values) and finite x (the caller checks
+ * both), numpy's steps: f[0] below xp[0], f[m - 1] from xp[m - 1] on, f[j] at x == xp[j], otherwise
+ * slope (x - xp[j]) + f[j] with slope = (f[j + 1] - f[j]) / (xp[j + 1] - xp[j]), tried from xp[j + 1]
+ * when that is NaN, and f[j] when both are NaN and f[j] == f[j + 1]. */
+static inline double interp_one(double xv, size_t j, const double *xp, double f0, double f1, double slope)
+{
+    if (xp[j] == xv) return f0;
+    double r = slope * (xv - xp[j]) + f0;
+    if (r != r) {
+        r = slope * (xv - xp[j + 1]) + f1;
+        if (r != r && f0 == f1) r = f0;
+    }
+    return r;
+}
+
+/* ecompass.quaternion.interpolate's np.interp of the four (sign-aligned) components, rows of 4 in f,
+ * at the n times x, then normalise_row: the bits of np.stack([np.interp(...) ...]) and normalise. */
+void ecompass_quat_interp(size_t n, const double *x, size_t m, const double *xp, const double *f, double *slopes,
+                          double *out)
+{
+    /* The slopes once per interval, as numpy does when there are fewer knots than times (the same
+     * quotient either way). slopes: m - 1 rows of 4. */
+    for (size_t j = 0; j + 1 < m; j++)
+        for (size_t c = 0; c < 4; c++)
+            slopes[4 * j + c] = (f[4 * (j + 1) + c] - f[4 * j + c]) / (xp[j + 1] - xp[j]);
+    size_t j = 0;
+    for (size_t i = 0; i < n; i++) {
+        const double xv = x[i];
+        double v[4];
+        if (m == 1 || xv <= xp[0]) {
+            for (size_t c = 0; c < 4; c++) v[c] = f[c];
+        } else if (xv >= xp[m - 1]) {
+            for (size_t c = 0; c < 4; c++) v[c] = f[4 * (m - 1) + c];
+        } else {
+            /* xp[j] <= xv < xp[j + 1]: from the last row's j when the times go on, else by bisection. */
+            if (!(xp[j] <= xv)) {
+                size_t lo = 0, hi = m - 1;
+                while (hi - lo > 1) {
+                    const size_t mid = lo + (hi - lo) / 2;
+                    if (xp[mid] <= xv) lo = mid; else hi = mid;
+                }
+                j = lo;
+            }
+            while (xp[j + 1] <= xv) j++;
+            for (size_t c = 0; c < 4; c++)
+                v[c] = interp_one(xv, j, xp, f[4 * j + c], f[4 * (j + 1) + c], slopes[4 * j + c]);
+        }
+        normalise_row(v[0], v[1], v[2], v[3], out + 4 * i);
     }
 }

@@ -70,6 +70,12 @@ void ecompass_quat_normalise(size_t n, const double *q, double *out);
 void ecompass_quat_normalise_columns(size_t n, const double *w, const double *x, const double *y,
                                      const double *z, double *out);
 
+/* ecompass.quaternion.interpolate's np.interp of rows of 4 (f, at m strictly increasing finite times xp)
+ * at n finite times x, then normalised: numpy's interpolation steps, one search for the four (slopes:
+ * a buffer of m - 1 rows of 4). */
+void ecompass_quat_interp(size_t n, const double *x, size_t m, const double *xp, const double *f, double *slopes,
+                          double *out);
+
 /* ecompass.quaternion.to_earth(q, "ned") of n contiguous rows of 4 (a: ENU_TO_NED). */
 void ecompass_quat_enu_to_ned(size_t n, const double *q, const double *a, double *out);
 
@@ -98,7 +104,7 @@ void ecompass_fused_attitude_finish(size_t n, double deg, const unsigned char *h
  * the means of a rate over every window of `width` rows, component by component. */
 void ecompass_block_means(size_t m, size_t k, const double *x, double scale, double *out);
 void ecompass_trapezoid_cumsum(size_t n, const double *t, const double *g, double *cum);
-void ecompass_window_means(size_t n, const double *g, size_t width, double *cum, double *out);
+void ecompass_window_means(size_t n, const double *g, size_t width, double *ring, double *out);
 
 /* estimate_offset's squared differences of the gyro's window means against the static rate, nl lags at
  * once (index clipped into the nm means; lags, first: int64). */

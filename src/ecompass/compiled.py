@@ -36,6 +36,7 @@ _OPTIONAL = {
     "ecompass_quat_normalise": ([_N, _P, _P], None),
     "ecompass_quat_enu_to_ned": ([_N, _P, _P, _P], None),
     "ecompass_quat_normalise_columns": ([_N, _P, _P, _P, _P, _P], None),
+    "ecompass_quat_interp": ([_N, _P, _N, _P, _P, _P, _P], None),
     "ecompass_quat_matrices": ([_N, _P, _P, _P], None),
     "ecompass_azimuth_directions": ([_N, _P, _P, _P, _P, _P, _P], None),
     "ecompass_azimuth_arguments": ([_N, _P, _P, _P, _P, _P, _P, _P], None),

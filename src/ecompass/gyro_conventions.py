@@ -341,8 +341,8 @@ def _window_means(gyro: np.ndarray, width: int) -> np.ndarray:
     k = compiled.kernel("ecompass_window_means")
     if k is not None and gyro.ndim == 2 and gyro.shape[1] == 3 and 0 < width <= n:
         g = np.ascontiguousarray(gyro, float)
-        cum, out = np.empty((n + 1, 3)), np.empty((3, n + 1 - width))
-        k(n, compiled.address(g), width, compiled.address(cum), compiled.address(out))
+        ring, out = np.empty(width + 1), np.empty((3, n + 1 - width))
+        k(n, compiled.address(g), width, compiled.address(ring), compiled.address(out))
         return out
     g = _finite_or_zero(np.asarray(gyro, float))
     cum = np.concatenate([np.zeros((1, 3)), np.cumsum(g, axis=0)])
@@ -437,6 +437,7 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
     Returns
     -------
     gyro_rad_s : numpy.ndarray, shape (N, 3)
+        ``gyro`` itself (not a copy) when it is in rad/s and no offset is applied.
     conventions : GyroConventions
     """
 
@@ -501,7 +502,7 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
                             + ("" if units_from else " (or leave it out to detect)"))
     _unchecked_options(units, format_units, axes_map, accel_axes, enough, m, source)
     k = UNITS[info.units]
-    g = gyro * k
+    g = gyro * k if k != 1.0 else gyro          # x * 1.0 is x: rad/s needs no new copy
 
     if enough:
         a, *_ = np.linalg.lstsq(gint * k, theta, rcond=None)   # theta ≈ gint @ A, A ≈ I when the axes agree

@@ -242,9 +242,21 @@ def interpolate(t_src: np.ndarray, q: np.ndarray, t_dst: np.ndarray) -> np.ndarr
     flip = np.einsum("ij,ij->i", q[1:], q[:-1]) < 0
     sign = np.concatenate([[1.0], np.cumprod(np.where(flip, -1.0, 1.0))])
     q = q * sign[:, None]
-    cols = [np.interp(t_dst, t_src, q[:, j]) for j in range(4)]
     from . import compiled
 
+    k = compiled.kernel("ecompass_quat_interp")
+    xs, xd = np.asarray(t_src, float), np.asarray(t_dst, float)
+    if (k is not None and q.ndim == 2 and q.shape == (len(xs), 4) and xs.ndim == 1 and xd.ndim == 1 and len(xs)
+            and np.isfinite(xs).all() and np.isfinite(xd).all() and (len(xs) == 1 or (np.diff(xs) > 0).all())):
+        # np.interp's steps for increasing finite times, the four components at once and normalised:
+        # the same numbers (numpy's own search gives the one j with xp[j] <= x < xp[j + 1]).
+        xs, xd, q = np.ascontiguousarray(xs), np.ascontiguousarray(xd), np.ascontiguousarray(q)
+        out, slopes = np.empty((len(xd), 4)), np.empty((max(len(xs) - 1, 1), 4))
+        a = compiled.address
+        if len(out):
+            k(len(xd), a(xd), len(xs), a(xs), a(q), a(slopes), a(out))
+        return out
+    cols = [np.interp(t_dst, t_src, q[:, j]) for j in range(4)]
     k = compiled.kernel("ecompass_quat_normalise_columns")
     if k is None or cols[0].ndim != 1:
         return normalise(np.stack(cols, axis=1))
