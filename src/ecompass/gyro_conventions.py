@@ -606,34 +606,37 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
 
     def evaluate(lags):
         """The cost of each lag not yet known, the lags taken together (each its own numbers)."""
-        todo, spans = [], []
-        for L in dict.fromkeys(lags):
-            if L in costs:
-                continue
-            # The windows that stay inside the recording at this lag: first is increasing, so they are
-            # the run with 0 <= first + L and first + L + width <= n.
-            i0 = int(np.searchsorted(first, -L, side="left"))
-            i1 = int(np.searchsorted(first, n - width - L, side="right"))
-            if abs(L) > kmax or i1 - i0 < 0.5 * len(c):
-                costs[L] = np.inf
-            else:
-                todo.append(L)
-                spans.append((i0, i1))
-        if not todo:
+        todo = np.array([L for L in dict.fromkeys(lags) if L not in costs], np.int64)
+        if not len(todo):
+            return
+        # The windows that stay inside the recording at each lag: first is increasing, so they are the
+        # run with 0 <= first + L and first + L + width <= n.
+        i0s = np.searchsorted(first, -todo, side="left")
+        i1s = np.searchsorted(first, n - width - todo, side="right")
+        out = (np.abs(todo) > kmax) | (i1s - i0s < 0.5 * len(c))
+        for L in todo[out]:
+            costs[int(L)] = np.inf
+        lags_in, i0s, i1s = todo[~out], i0s[~out], i1s[~out]
+        if not len(lags_in):
             return
         # Each lag's rows, clipped into the windows' range where it leaves them (those are not averaged).
-        lags = np.array(todo, np.int64)
         if k_sq is not None:
-            s = np.empty((len(lags), len(first)))
+            s = np.empty((len(lags_in), len(first)))
             a = compiled.address
-            k_sq(len(lags), a(lags), len(first), a(first64), mean_cols.shape[1], a(mean_cols), a(w_cols), a(s))
+            k_sq(len(lags_in), a(lags_in), len(first), a(first64), mean_cols.shape[1], a(mean_cols), a(w_cols), a(s))
         else:
-            d = np.take(mean_cols, np.clip(first[None, :] + lags[:, None], 0, mean_cols.shape[1] - 1), axis=1)
+            d = np.take(mean_cols, np.clip(first[None, :] + lags_in[:, None], 0, mean_cols.shape[1] - 1), axis=1)
             d -= w_cols[:, None, :]
             d *= d
             s = d[0] + d[1] + d[2]
-        for row, L, (i0, i1) in zip(s, todo, spans):
-            costs[L] = float(np.mean(row[i0:i1]))
+        # The lags whose windows are the same run share one mean along rows (each row's sum is the 1-D
+        # mean's: the same pairwise sum over a contiguous row).
+        spans = i0s * (len(first) + 1) + i1s
+        for key in np.unique(spans):
+            rows = np.flatnonzero(spans == key)
+            i0, i1 = int(i0s[rows[0]]), int(i1s[rows[0]])
+            for L, v in zip(lags_in[rows], np.mean(s[rows, i0:i1], axis=1)):
+                costs[int(L)] = float(v)
 
     def cost(L):
         if L not in costs:
