@@ -481,6 +481,16 @@ def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
     assert sleeps == [engine.POLL_S, engine.POLL_S] and client.gathers == [["a", "b", "c"]]
 
 
+def test_the_partition_writer_loads_parquet_with_its_first_rows(tmp_path):
+    """PartitionWriter imports the Parquet writer when its first rows arrive (mid-run), not at its first partition
+    (after the last log of a short run); in a fresh interpreter, where nothing else has imported it."""
+    code = ("import sys; from ecompass.fleet.store import PartitionWriter; w = PartitionWriter(sys.argv[1]); "
+            "before = 'pyarrow.parquet' in sys.modules; w.add([{'file': 'x'}]); "
+            "print(before, 'pyarrow.parquet' in sys.modules, len(w.files))")
+    got = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, check=True)
+    assert got.stdout.split() == ["False", "True", "0"]
+
+
 def test_a_field_near_the_site_s_wmm_field_is_not_a_units_error():
     """0.85 G (a 1.5x anomaly at a 0.57 G site) is outside the Earth's 0.22-0.67 G: refused as units
     without the site's field; with the WMM's 0.57 G it is the site's field, flagged by its ratio; 10x

@@ -63,6 +63,12 @@ class PartitionWriter:
         self.stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime())
 
     def add(self, rows: list) -> None:
+        if self.n == 0 and not self.rows:
+            # The first rows: import the Parquet writer now (about 60 ms of CPU, more on a busy disk), while the
+            # workers check the next logs, not at the first partition: in a run shorter than flush_s, that one
+            # is written after the last log, where the import added to the run's time. Not before the tasks
+            # start either: the import holds the GIL that this process's scheduler needs to send them out.
+            import pyarrow.parquet  # noqa: F401
         self.rows += rows
         if len(self.rows) >= self.batch or time.monotonic() - self.last >= self.flush_s:
             self.flush()
