@@ -108,3 +108,23 @@ def test_a_reader_stopped_early_parses_no_more_and_leaves_no_thread(tmp_path, mo
     next(chunks)
     del chunks                                        # stopped with blocks in flight
     assert threading.active_count() == before
+
+
+def test_large_outputs_in_their_own_memory_maps_read_the_same(tmp_path, monkeypatch):
+    # The reader's large output arrays are anonymous memory maps (no huge-page compaction on first
+    # touch): the same numbers, writable, and alive after the reader has returned.
+    import gc
+
+    path = _table(tmp_path, n=5000)
+    monkeypatch.setattr(text_table, "_fresh", lambda shape: np.empty(shape))
+    want = io.read(path), concat(list(io.iter_chunks(path, rows=1234)))
+    monkeypatch.undo()
+    monkeypatch.setattr(text_table, "FRESH_MAP_BYTES", 0)
+    got = io.read(path), concat(list(io.iter_chunks(path, rows=1234)))
+    gc.collect()
+    for g, w in zip(got, want):
+        assert _arrays(g) == _arrays(w)
+    rec = io.read(path)
+    assert rec.mag.base is not None and rec.mag.flags.writeable
+    rec.mag[0] = 1.0
+    assert rec.mag[0].tolist() == [1.0, 1.0, 1.0]

@@ -635,11 +635,11 @@ class _Arrays:
     """Growable output arrays: ``t`` (N,), ``accel``/``mag``/``gyro`` (N, 3)."""
 
     def __init__(self, cap: int, has_t: bool, has_gyro: bool):
-        self.a = {"accel": np.empty((cap, 3)), "mag": np.empty((cap, 3))}
+        self.a = {"accel": _fresh((cap, 3)), "mag": _fresh((cap, 3))}
         if has_t:
-            self.a["t"] = np.empty(cap)
+            self.a["t"] = _fresh((cap,))
         if has_gyro:
-            self.a["gyro"] = np.empty((cap, 3))
+            self.a["gyro"] = _fresh((cap, 3))
 
     def put(self, at: int, d: dict) -> None:
         """Copy ``{key: [pieces]}`` (one block's columns) into rows ``at``... of the arrays."""
@@ -660,6 +660,26 @@ class _Arrays:
 
     def trimmed(self, n: int) -> dict:
         return {name: v[:n] for name, v in self.a.items()}
+
+
+#: Output arrays from this size (bytes) get their own anonymous memory map (:func:`_fresh`).
+FRESH_MAP_BYTES = 1 << 22
+
+
+def _fresh(shape: tuple) -> np.ndarray:
+    """An uninitialised float64 array; a large one in its own anonymous memory map.
+
+    numpy asks the kernel for transparent huge pages on every large array, and where memory is mostly
+    page cache the kernel compacts memory on the first touch of each 2 MB page: filling the 56 MB of a
+    10^6-row table's output took 0.25 s of system time so, 0.06 s in ordinary pages. The reader's own
+    output is filled once, column by column, and gains nothing from huge pages.
+    """
+    size = int(np.prod(shape)) * 8
+    if size < FRESH_MAP_BYTES:
+        return np.empty(shape)
+    import mmap
+
+    return np.frombuffer(mmap.mmap(-1, size), np.float64).reshape(shape)
 
 
 def _fill(dst: np.ndarray, at: int, pieces: list) -> None:
