@@ -37,8 +37,12 @@ US_MAX_STEP = 2e6
 def median_step(t: np.ndarray) -> float | None:
     """Median of the positive steps between consecutive finite times (None when there are none)."""
     t = np.asarray(t, float)
-    d = np.diff(t[np.isfinite(t)])
-    d = d[d > 0]
+    fin = np.isfinite(t)
+    # The usual column (every time finite, every step forward) is used as it is, not copied twice.
+    d = np.diff(t if fin.all() else t[fin])
+    pos = d > 0
+    if not pos.all():
+        d = d[pos]
     return float(median(d, overwrite=True)) if d.size else None
 
 
