@@ -37,6 +37,7 @@ from .errors import UserError
 from .median import median, percentile
 from .heading import heading_deg, horizontal_field, roll_pitch_deg
 from .recording import Recording
+from .rows import row_norm
 
 #: Largest number of samples the axis search uses (evenly thinned).
 SEARCH_SAMPLES = 20000
@@ -235,7 +236,7 @@ def axis_search(down: np.ndarray, mag: np.ndarray) -> list[tuple[np.ndarray, flo
         yc = y - w @ y
         c = np.linalg.solve(gram, (dc * w[:, None]).T @ yc)
         r = yc - dc @ c
-        strength = median(np.linalg.norm(m @ p.T - c, axis=1), overwrite=True)
+        strength = median(row_norm(m @ p.T - c), overwrite=True)      # row_norm: np.linalg.norm's bits
         spread = float(np.degrees(np.sqrt(w @ (r ** 2)) / max(strength, 1e-12)))
         out.append((p, spread, c))
         done[p.tobytes()] = out[-1]
@@ -458,10 +459,13 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     spread = float(percentile(np.degrees(np.arccos(np.clip(du @ mean_d, -1, 1))), 99))
     level = spread < LEVEL_TILT_DEG
 
-    # Pairs {P, -P} tie; rank the 24 pairs by their best member.
-    pairs = []
+    # Pairs {P, -P} tie; rank the 24 pairs by their best member. A pair is known by the bytes of its two
+    # signed permutations (0 written as +0.0): equal bytes are equal matrices, as np.array_equal has them.
+    pairs, seen = [], set()
     for p, s, c in ranking:
-        if not any(np.array_equal(p, -q) or np.array_equal(p, q) for q, _, _ in pairs):
+        key = frozenset(((0.0 + p).tobytes(), (0.0 - p).tobytes()))
+        if key not in seen:
+            seen.add(key)
             pairs.append((p, s, c))
     best_s = pairs[0][1]
     tied = [pp for pp in pairs if pp[1] <= AMBIGUOUS_RATIO * best_s + 1e-9]
