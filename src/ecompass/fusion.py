@@ -194,6 +194,35 @@ def _specific_force(down: np.ndarray) -> np.ndarray:
     return out
 
 
+#: A step between two rows longer than this many median steps is a gap (dropped rows): the filter, which
+#: steps by the median interval, restarts after it. On BROAD 01 with 0.1, 0.5 or 2 s cut out at 50, 100 and
+#: 150 s, stepping over the gaps gave 1.9, 5.9 and 6.1 deg heading RMS over the movement (offline; online
+#: 2.3, 9.4, 3.8) and restarting 1.2 (online 1.4-1.6), the uncut recording 1.2 (online 1.1).
+GAP_STEPS = 5.0
+
+
+def gap_starts(t: np.ndarray, ts: float) -> np.ndarray:
+    """Rows that follow a gap: more than :data:`GAP_STEPS` times ``ts`` (seconds) after the row before."""
+    if len(t) < 2 or not ts > 0:
+        return np.zeros(0, np.intp)
+    return np.flatnonzero(np.diff(t) > GAP_STEPS * ts) + 1
+
+
+def _runs(n: int, starts: np.ndarray) -> list:
+    """Slices of the runs of rows between the gaps (``starts``: the rows after each gap)."""
+    edges = [0, *(int(i) for i in starts), n]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float) -> str:
+    dt = t[starts] - t[starts - 1]
+    k = int(np.argmax(dt))
+    return (f"fusion: {len(starts)} time gap{'s' if len(starts) > 1 else ''} longer than {GAP_STEPS:.0f} sample steps "
+            f"({1000 * GAP_STEPS * ts:.0f} ms; the longest {dt[k]:.3f} s, after {t[starts[k] - 1]:.2f} s): the filter "
+            "restarts after each (it steps by the median interval, so across a gap it would not turn the gyro for the "
+            "time without rows; offline, each run is filtered forward and backward on its own)")
+
+
 #: Rows per block of the per-row outputs: each temporary stays in cache (and below the allocator's
 #: mmap threshold) instead of being a fresh array of the whole recording.
 BLOCK_ROWS = 8192
@@ -379,13 +408,27 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     gyr_f = _clean(gyro_f)
     mag_f = _clean(mag_f, mag_finite)
 
-    if mode == "offline":
-        out = vqf.offlineVQF(gyr_f, acc_f, mag_f, ts, params)
+    starts = gap_starts(t_f, ts)
+    if starts.size:
+        messages.append(_gap_note(t_f, starts, ts))
+    pieces = []
+    for s in _runs(len(t_f), starts):
+        # The filter steps by the median interval: across a gap it would not turn the gyro for the time
+        # without rows, so each run between gaps is filtered on its own.
+        g_s, a_s, m_s = (x[s] if starts.size else x for x in (gyr_f, acc_f, mag_f))
+        if mode == "offline":
+            pieces.append(vqf.offlineVQF(g_s, a_s, m_s, ts, params))
+        else:
+            pieces.append(vqf.VQF(ts, -1.0, ts_mag, **params).updateBatch(g_s, a_s, m_s))
+    if len(pieces) == 1:
+        out = pieces[0]
+        q_enu = out["quat9D"]                # to_earth (and interpolate) normalise it
+        dist_f = np.asarray(out["magDistDetected"], bool)
+        bias_f = np.asarray(out["bias"], float)
     else:
-        out = vqf.VQF(ts, -1.0, ts_mag, **params).updateBatch(gyr_f, acc_f, mag_f)
-    q_enu = out["quat9D"]                # to_earth (and interpolate) normalise it
-    dist_f = np.asarray(out["magDistDetected"], bool)
-    bias_f = np.asarray(out["bias"], float)
+        q_enu = np.concatenate([p["quat9D"] for p in pieces])
+        dist_f = np.concatenate([np.asarray(p["magDistDetected"], bool) for p in pieces])
+        bias_f = np.concatenate([np.asarray(p["bias"], float) for p in pieces])
     if imu is not None:
         q_enu = quat.interpolate(t_f, q_enu, t)
         idx = np.clip(np.searchsorted(t_f, t, side="left"), 0, len(t_f) - 1)
