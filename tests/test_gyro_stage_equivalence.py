@@ -422,3 +422,16 @@ def test_compiled_interpolation_is_np_interp(m, n, seed, shuffle):
     td = td if shuffle else np.sort(td)
     got, want = _numpy_too(lambda: quat.interpolate(ts, q, td))
     _same_bits(got, want)
+
+
+@settings(max_examples=200, deadline=None)
+@given(arrays(np.float64, (3, 3), elements=st.one_of(st.floats(-1e3, 1e3, width=64), ANY,
+                                                      st.sampled_from([0.0, -0.0]))))
+def test_stacked_axis_scores_are_the_one_at_a_time_products(a):
+    """resolve_gyro's 48 axis-map scores from one stacked product equal the former loop's, and pick the same map."""
+    with np.errstate(all="ignore"):
+        old = [float(np.trace(p.T @ a.T)) for p in gc._signed_perms()]
+        perms = gc._perm_stack()
+        new = [float(v) for v in np.trace(np.matmul(perms.transpose(0, 2, 1), a.T), axis1=1, axis2=2)]
+    assert all(x == y or (np.isnan(x) and np.isnan(y)) for x, y in zip(old, new))
+    assert max(range(48), key=lambda j: old[j]) == max(range(48), key=lambda j: new[j])

@@ -236,7 +236,7 @@ def _rms(x, inside):
 
 
 def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_s: float = WINDOW_S,
-                                mode: str = "auto", ts: float | None = None) -> GyroCheck:
+                                mode: str = "auto", ts: float | None = None, raw_finite=None) -> GyroCheck:
     """Keep the calibration in each span only where it makes the field agree better with the gyro.
 
     Parameters
@@ -259,6 +259,8 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
         ``always`` measures and reports but keeps the calibration everywhere.
     ts : float, optional
         The median time step of ``t`` (seconds), when the caller has it.
+    raw_finite : numpy.ndarray of bool, shape (N,), optional
+        ``row_finite(raw)``, when the caller has it.
 
     Returns
     -------
@@ -269,7 +271,7 @@ def check_calibration_with_gyro(t, q6, raw, cal_mag, usable, spans=None, window_
     if ts is None:
         ts = median(np.diff(t), overwrite=True) if n > 1 else 1.0
     window = max(3, int(round(window_s / ts)))
-    finite = row_finite(raw)
+    finite = row_finite(raw) if raw_finite is None else raw_finite
     from . import compiled
 
     # The compiled residual takes q6 itself; the numpy one shares the rotation rows of both fields.

@@ -288,11 +288,15 @@ def _attitude_compiled(k_args, k_finish, q_enu, mag, earth, frame, q, roll, pitc
     hy, hx, pa, ry, rx = np.empty((5, k0))
     hok = np.empty(k0, bool)
     ned, z_sign = int(earth == "ned"), 1.0 if Frame(frame) == Frame.Z_DOWN else -1.0
+    # Addresses once (each lookup builds the array interface): the blocks add their offsets.
+    work = [a(x) for x in (d_body, hy, hx, hok, pa, ry, rx)]
+    qe_a, q_a, rot_a = a(q_enu), a(q), a(quat.ENU_TO_NED)
+    out_a = [a(x) for x in (head, roll, pitch, dips)]
+    hok_a = work[3]
     for i in range(0, n, BLOCK_ROWS):
         k = min(BLOCK_ROWS, n - i)
         s = slice(i, i + k)
-        k_args(k, a(q_enu) + 32 * i, a(quat.ENU_TO_NED), ned, z_sign, MIN_HORIZONTAL, a(q) + 32 * i, a(d_body),
-               a(hy), a(hx), a(hok), a(pa), a(ry), a(rx))
+        k_args(k, qe_a + 32 * i, rot_a, ned, z_sign, MIN_HORIZONTAL, q_a + 32 * i, *work)
         np.arctan2(hy[:k], hx[:k], out=head[s])
         np.arcsin(pa[:k], out=pitch[s])
         np.arctan2(ry[:k], rx[:k], out=roll[s])
@@ -302,7 +306,7 @@ def _attitude_compiled(k_args, k_finish, q_enu, mag, earth, frame, q, roll, pitc
         with np.errstate(invalid="ignore", divide="ignore"):
             dp = np.divide(np.einsum("ij,ij->i", d_body[:k], m), nm, out=dips[s])
         np.arcsin(np.clip(dp, -1.0, 1.0, out=dp), out=dp)
-        k_finish(k, _DEG, a(hok), a(head) + 8 * i, a(roll) + 8 * i, a(pitch) + 8 * i, a(dips) + 8 * i)
+        k_finish(k, _DEG, hok_a, *(x + 8 * i for x in out_a))
 
 
 def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame: str = "z-down",

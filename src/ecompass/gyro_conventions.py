@@ -370,6 +370,17 @@ def _signed_perms():
             yield p
 
 
+_PERMS = None
+
+
+def _perm_stack() -> np.ndarray:
+    """The 48 signed permutations of :func:`_signed_perms`, in its order, as one (48, 3, 3) array (made once)."""
+    global _PERMS
+    if _PERMS is None:
+        _PERMS = np.stack(list(_signed_perms()))
+    return _PERMS
+
+
 def axes_string(p: np.ndarray) -> str:
     """A signed permutation matrix as an axis map such as ``y,x,-z`` (body = P @ file)."""
     out = []
@@ -506,7 +517,11 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
 
     if enough:
         a, *_ = np.linalg.lstsq(gint * k, theta, rcond=None)   # theta ≈ gint @ A, A ≈ I when the axes agree
-        scores = [(float(np.trace(p.T @ a.T)), p) for p in _signed_perms()]
+        # Every entry of p.T @ a.T is one entry of a times +-1 plus two zero products, so the stacked
+        # product and its traces are the values of one product at a time (the former loop).
+        perms = _perm_stack()
+        traces = np.trace(np.matmul(perms.transpose(0, 2, 1), a.T), axis1=1, axis2=2)
+        scores = [(float(v), p) for v, p in zip(traces, perms)]
         score, p = max(scores, key=lambda sp: sp[0])
         info.axes_found = axes_string(p)
         info.handedness_ok = bool(np.linalg.det(p) > 0)

@@ -171,7 +171,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     if apply_cal not in ("auto", "always"):
         raise UserError(f"--apply-cal {apply_cal!r}: use auto or always")
     msgs = []
-    mag, usable, seg_msgs = calibrated_field(norm, cal)
+    mag_finite = row_finite(norm.mag)     # the recorded field's finite rows: for the segments, the check, the notes
+    mag, usable, seg_msgs = calibrated_field(norm, cal, mag_finite)
     msgs += seg_msgs
     raw_gyro = gyro if gyro is not None else (None if rec is None else rec.gyro)
     down_norm = RowSizes.of(norm.down, norm.down_sizes).norms   # g; shared by the quasi-static share and the dip
@@ -226,7 +227,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
             imu = (t_i, d_i, g_i)
         chk = None
         if cal is not None and apply_cal == "auto":
-            chk = _gyro_checked_field(norm, cal, mag, usable, g_body, imu, ts)
+            chk = _gyro_checked_field(norm, cal, mag, usable, g_body, imu, ts, mag_finite)
             mag, usable = chk.mag, chk.usable
             msgs += chk.messages
             if chk.spans and not chk.applied_anywhere:
@@ -248,7 +249,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
             field_what = "calibrated magnetometer"
         msgs.append(f"heading: fused with VQF ({res.method}, gyro + accelerometer + {field_what}, "
                     f"{res.rate_hz:.0f} Hz); --fusion off gives the per-sample heading")
-        msgs.append(_describe_disturbance(res.t, res.mag_disturbed, no_sample=~row_finite(norm.mag),
+        msgs.append(_describe_disturbance(res.t, res.mag_disturbed, no_sample=~mag_finite,
                                           held=": the filter carries the heading on the gyro between readings")
                     + f" (|m| more than {100 * NORM_TOLERANCE:.0f} % from {res.field_ref_g:.3f} G "
                       f"({res.references['field']}), dip more than {DIP_TOLERANCE_DEG:.0f} deg from "
@@ -294,7 +295,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                 f"{QUASI_STATIC_TOL_G} g from 1 g), so their tilt and heading are wrong"
                 + ("; record the gyro and fuse it (--gyro FILE) for a heading that holds while moving"
                    if fusion != "off" and not no_vqf else ""))
-    msgs.append(_describe_disturbance(norm.t, dist, no_sample=~row_finite(norm.mag),
+    msgs.append(_describe_disturbance(norm.t, dist, no_sample=~mag_finite,
                                       held=": those rows have no per-sample heading"))
     return HeadingRun(norm.t, roll, pitch, h, q, dist, h, earth, "per-sample", None, None, qs_frac, msgs, f0, i0)
 
@@ -339,9 +340,9 @@ def _time_step(t: np.ndarray) -> float | None:
     return ts if ts > 0 else None
 
 
-def _gyro_checked_field(norm, cal, mag, usable, gyro, imu, ts=None):
+def _gyro_checked_field(norm, cal, mag, usable, gyro, imu, ts=None, raw_finite=None):
     """The calibrated field, kept only in the spans where it agrees better with the gyro than the raw one
-    (``ts``: :func:`_time_step` of ``norm.t``, or None)."""
+    (``ts``: :func:`_time_step` of ``norm.t``, or None; ``raw_finite``: ``row_finite(norm.mag)``)."""
     from .calibration_gyro_check import check_calibration_with_gyro, gyro_orientation
     from .segment_calibration import matches_source
 
@@ -351,7 +352,7 @@ def _gyro_checked_field(norm, cal, mag, usable, gyro, imu, ts=None):
         spans = [(s["t_start"], s["t_end"], f"segment {s['segment']} (state {s['state']})")
                  for s in segs["spans"] if s["calibrated"]]
     q6 = gyro_orientation(norm.t, norm.down, gyro, imu, ts=ts)
-    return check_calibration_with_gyro(norm.t, q6, norm.mag, mag, usable, spans, ts=ts)
+    return check_calibration_with_gyro(norm.t, q6, norm.mag, mag, usable, spans, ts=ts, raw_finite=raw_finite)
 
 
 def heading_of_file(path: str, cal=None, cal_path: str | None = None, gyro_path: str | None = None,

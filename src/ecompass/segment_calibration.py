@@ -103,13 +103,15 @@ def matches_source(segments: dict, t: np.ndarray) -> bool:
             and abs(float(segments.get("source_duration_s", -1)) - float(t[-1] - t[0])) <= max(step, 1e-6))
 
 
-def calibrated_field(norm, cal):
+def calibrated_field(norm, cal, finite=None):
     """The calibrated field and where it is usable.
 
     Parameters
     ----------
     norm : ecompass.normalise.Normalised
     cal : ecompass.calfile.Calibration or None
+    finite : numpy.ndarray of bool, shape (N,), optional
+        ``row_finite(norm.mag)``, when the caller has it.
 
     Returns
     -------
@@ -118,7 +120,7 @@ def calibrated_field(norm, cal):
     usable : numpy.ndarray of bool, shape (N,)
     messages : list of str
     """
-    finite = row_finite(norm.mag)
+    finite = row_finite(norm.mag) if finite is None else finite
     if cal is None:
         return norm.mag, finite, []
     mag = apply_calibration(norm.mag, cal.offset, cal.matrix)
