@@ -34,6 +34,10 @@ MAG_TOL = 0.1
 #: Rotation of a window (degrees) to be used: big enough above noise, small enough for the rotation vector.
 MIN_TURN_DEG, MAX_TURN_DEG = 15.0, 90.0
 MIN_WINDOWS = 30
+#: Median angle (degrees) between the static rotation and the integrated gyro over the windows, above which
+#: the gyro is not this recording's: BROAD 01's and the demo's own gyro give 12 deg, BROAD 01's gyro taken
+#: from 10 % or 50 % further into the log 77-84 deg (uncorrelated rotations).
+MAX_AXIS_ANGLE_DEG = 45.0
 #: Window of the static rate compared with the gyro for the offset, seconds.
 OFFSET_WINDOW_S = 0.1
 #: Windows the offset estimate uses at most (evenly thinned), and at least (turning faster than 5 deg/s).
@@ -390,6 +394,12 @@ def axes_string(p: np.ndarray) -> str:
     return ",".join(out)
 
 
+def _median_axis_angle(theta: np.ndarray, gint: np.ndarray) -> float:
+    """Median angle (degrees) between the static rotation vectors and the integrated gyro, window by window."""
+    c = np.einsum("ij,ij->i", theta, gint) / (np.linalg.norm(theta, axis=1) * np.linalg.norm(gint, axis=1))
+    return float(np.degrees(median(np.arccos(np.clip(c, -1.0, 1.0)), overwrite=True)))
+
+
 def _units_off(scale: float, unit: str) -> float:
     """How far (|log| of the ratio) an observed scale (radians per file unit) is from ``unit``'s."""
     return abs(np.log(scale / UNITS[unit]))
@@ -535,6 +545,14 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
             raise _refusal(source, f"--gyro-axes {axes_map}: the gyro disagrees with the accelerometer and magnetometer: "
                             f"their rotation matches the gyro mapped by {info.axes_found} ({why}, "
                             f"over {m} windows); pass --gyro-axes {suggest}")
+        spread = _median_axis_angle(theta, gint)
+        if spread > MAX_AXIS_ANGLE_DEG:
+            raise _refusal(source, f"the gyro does not turn as the accelerometer and magnetometer do: over {m} "
+                            f"windows the median angle between the rotation they see and the gyro's is "
+                            f"{spread:.0f} deg (this recording's own gyro stays within {MAX_AXIS_ANGLE_DEG:.0f}; "
+                            "BROAD's about 12): the gyro is not this recording's, or its rows are shifted against "
+                            "the data (a gyro table from another log?); give this recording's gyro, or --fusion "
+                            "off for the per-sample heading")
         info.messages.append(f"gyro-axes: {axes_map} (checked: the gyro turns as the accelerometer and "
                              f"magnetometer do, right-handed, over {m} windows)")
 
