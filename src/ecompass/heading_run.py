@@ -178,6 +178,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     down_norm = RowSizes.of(norm.down, norm.down_sizes).norms   # g; shared by the quasi-static share and the dip
     qs = np.abs(down_norm - 1.0) <= QUASI_STATIC_TOL_G
     qs_frac = float(np.mean(qs)) if len(qs) else float("nan")
+    if inclination_deg is not None and references is None:
+        _site_dip_check(norm, mag, usable & qs, down_norm, inclination_deg, getattr(rec, "source", None))
     f_ref = cal.field_strength if cal is not None else None
     incl, incl_source = inclination_deg, "World Magnetic Model at --location"
     if incl is None and cal is not None:
@@ -298,6 +300,25 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     msgs.append(_describe_disturbance(norm.t, dist, no_sample=~mag_finite,
                                       held=": those rows have no per-sample heading"))
     return HeadingRun(norm.t, roll, pitch, h, q, dist, h, earth, "per-sample", None, None, qs_frac, msgs, f0, i0)
+
+
+#: Rows the site's dip check takes its median over, at most (evenly thinned).
+SITE_DIP_ROWS = 20000
+
+
+def _site_dip_check(norm, mag, ok, down_norm, inclination_deg, source):
+    """Refuse a ``--location`` whose inclination the field's dip disagrees with (:func:`physical.site_dip_reason`)."""
+    from .physical import site_dip_reason
+
+    idx = np.flatnonzero(ok)
+    idx = idx[::max(1, len(idx) // SITE_DIP_ROWS)]
+    if not idx.size:
+        return
+    d = dip_deg(norm.down[idx] / down_norm[idx, None], mag[idx])
+    d = d[np.isfinite(d)]
+    why = site_dip_reason(median(d, overwrite=True) if d.size else np.nan, inclination_deg, int(d.size))
+    if why:
+        raise UserError(f"{source}: {why}" if source else why)
 
 
 #: Share of rows repeating the time of the row before from which the fused heading is refused: the demo with

@@ -195,12 +195,49 @@ def hemisphere_warning(accel_convention: str, inclination_deg: float | None) -> 
     inclination_deg : float or None
         The site's inclination, degrees, positive down, when known (then nothing is assumed).
     """
-    if inclination_deg is not None or accel_convention != "gravity":
+    if accel_convention != "gravity":
         return None
+    if inclination_deg is not None:
+        if inclination_deg >= 0:
+            return None
+        # The mirror case: the site, not the data, chose the sign. A northern recording given a southern
+        # --location (a sign dropped, latitude and longitude swapped) looks exactly like this.
+        return (f"accel-convention: gravity (+1 g on the downward axis) was chosen only because the site's field "
+                f"points up (inclination {inclination_deg:+.1f} deg, southern hemisphere); read as real sensors "
+                "read (+1 g upward), the data's field points down, as in the northern hemisphere: if this sensor "
+                "reads +1 g upward, the location is wrong (its sign? latitude first), and every heading here is "
+                "mirrored; give the right --location, or --accel-convention gravity if the sensor reads +1 g "
+                "downward")
     return ("accel-convention: gravity (+1 g on the downward axis) was chosen only because the field is assumed "
             "to point down, as in the northern hemisphere; real sensors read +1 g upward, and a real sensor in "
             "the southern hemisphere looks exactly like this, with every heading mirrored: give --location "
             "LAT,LON (or --inclination DEG) for the site, or --accel-convention")
+
+
+#: Degrees the field's measured dip may differ from the World Magnetic Model's inclination at the site given:
+#: steel and buildings move it by a few (BROAD's lab: 67-71 deg against the model's 68), a wrong site by tens.
+SITE_DIP_TOLERANCE_DEG = 10.0
+
+
+def site_dip_reason(dip_deg: float, inclination_deg: float, samples: int) -> str | None:
+    """Why the data disagree with the site's inclination, or None within :data:`SITE_DIP_TOLERANCE_DEG`.
+
+    Parameters
+    ----------
+    dip_deg : float
+        The field's median dip in the data (quasi-static samples), degrees, positive down.
+    inclination_deg : float
+        The World Magnetic Model's inclination at ``--location``, degrees, positive down.
+    samples : int
+        Samples the median is over.
+    """
+    if not (np.isfinite(dip_deg) and abs(dip_deg - inclination_deg) > SITE_DIP_TOLERANCE_DEG):
+        return None
+    return (f"--location: the World Magnetic Model's inclination there is {inclination_deg:+.1f} deg, but the field "
+            f"in the data dips {dip_deg:+.1f} deg (median of {samples} quasi-static samples): "
+            f"{abs(dip_deg - inclination_deg):.0f} deg apart, where steel or a building moves it by a few; the "
+            "declination and the disturbance test would be another place's: check the location (latitude "
+            "first, then longitude; the signs), or leave --location out")
 
 
 #: A row whose magnitude differs from the file's median by more than this factor is in other units.

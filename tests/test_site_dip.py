@@ -1,0 +1,51 @@
+"""A --location the data disagree with (the model's inclination more than 10 deg from the measured dip; a
+southern site on northern data) is refused or said (ecompass.physical.site_dip_reason, hemisphere_warning)."""
+import numpy as np
+import pytest
+
+from ecompass.cli import main
+
+from conftest import shared
+
+BROAD01 = "broad/01_undisturbed_slow_rotation_A"
+HEADER = "t,ax,ay,az,mx,my,mz"
+
+
+def _broad(rows=slice(None)):
+    return np.loadtxt(shared(BROAD01 + ".csv"), delimiter=",", skiprows=1)[rows]
+
+
+def _save(path, a, header=HEADER):
+    np.savetxt(path, a, delimiter=",", header=header, comments="", fmt="%.6f")
+    return str(path)
+
+
+def _run(capsys, *args):
+    rc = main([str(a) for a in args])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return rc, err.strip().splitlines()[-1] if err.strip() else ""
+
+
+def test_a_location_whose_inclination_the_data_disagree_with_is_refused(tmp_path, capsys):
+    path = _save(tmp_path / "b.csv", _broad(slice(None, None, 4)))
+    out = tmp_path / "h.csv"
+    # Latitude and longitude swapped: the model's inclination there is +5 deg, the field dips 70.
+    for extra in ([], ["--fusion", "off"]):
+        rc, last = _run(capsys, "heading", path, "--location", "13.4,52.5", "--date", "2026-06-01", "-o", out, *extra)
+        assert rc == 2 and not out.exists()
+        assert "--location: the World Magnetic Model's inclination there is" in last
+        assert "check the location (latitude first" in last
+    # Berlin, where BROAD was recorded: 68 deg against 70.7 measured.
+    rc, _ = _run(capsys, "heading", path, "--location", "52.5,13.4", "--date", "2026-06-01", "-o", out)
+    assert rc == 0
+
+
+def test_a_southern_location_on_northern_data_is_said_not_fitted_away(tmp_path, capsys):
+    path = _save(tmp_path / "b.csv", _broad(slice(None, None, 4)))
+    rc = main(["heading", path, "--location", "-33.9,151.2", "--date", "2026-06-01", "-o", str(tmp_path / "h.csv")])
+    err = capsys.readouterr().err
+    assert rc == 0
+    warn = [x for x in err.splitlines() if x.startswith("warning: accel-convention: gravity")]
+    assert len(warn) == 1 and "chosen only because the site's field points up" in warn[0]
+    assert "the location is wrong" in warn[0] and "mirrored" in warn[0]
