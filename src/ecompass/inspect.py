@@ -408,6 +408,12 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
         The board axis that points forward (``--forward``): the frame and tilt are reported for it,
         and it is carried into the suggested command.
     """
+    from .physical import dead_axis_reason
+
+    dead = dead_axis_reason(rec.accel, rec.mag, rec.info.get("columns"))
+    if dead:
+        # Every conclusion below (axes, sign, coverage) would be drawn from two axes.
+        raise UserError(f"{rec.source}: {dead}" if rec.source else dead)
     notes = []
     fkey = "x" if forward in (None, "auto") else str(forward).strip().lower().removeprefix("+")
     fmap = forward_map(fkey)

@@ -17,7 +17,7 @@ from .errors import UserError
 from .median import median
 # A magnitude this far from the Earth's in the units a header states is in other units (Gauss, g).
 from .physical import RAW_FIELD_G as STATED_FIELD_G
-from .physical import STATED_ACCEL_G, hemisphere_warning, mixed_units_reason
+from .physical import STATED_ACCEL_G, dead_axis_reason, hemisphere_warning, mixed_units_reason
 from .plausible import screen
 from .recording import Recording
 from .rows import RowSizes, row_finite
@@ -136,6 +136,9 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
     fmt = rec.conventions
     conv = Conventions()
     msgs = []
+    dead = dead_axis_reason(rec.accel, rec.mag, rec.info.get("columns"))
+    if dead:
+        raise UserError(f"{rec.source}: {dead}" if rec.source else dead)
 
     def pick(name, given):
         if given is not None:

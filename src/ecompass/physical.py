@@ -17,6 +17,8 @@ the option that fixes them, instead of being written:
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from .conventions import STANDARD_GRAVITY, TO_GAUSS, MagUnits
@@ -238,6 +240,68 @@ def site_dip_reason(dip_deg: float, inclination_deg: float, samples: int) -> str
             f"{abs(dip_deg - inclination_deg):.0f} deg apart, where steel or a building moves it by a few; the "
             "declination and the disturbance test would be another place's: check the location (latitude "
             "first, then longitude; the signs), or leave --location out")
+
+
+#: Rows from which a column that never changes is a dead axis (fewer: a short still capture may hold one).
+DEAD_AXIS_MIN_ROWS = 500
+#: Degrees the other sensor's direction must turn through for a constant column to be impossible.
+DEAD_AXIS_TURN_DEG = 20.0
+#: Rows the dead-axis screen looks at first (evenly thinned); only a column constant there is read in full.
+DEAD_AXIS_SCREEN_ROWS = 4096
+
+
+def _turn_deg(v: np.ndarray) -> float:
+    """Largest angle (degrees) between the directions of the rows of ``v`` and their mean direction."""
+    n = np.linalg.norm(v, axis=1)
+    ok = np.isfinite(n) & (n > 0)
+    if not ok.any():
+        return 0.0
+    u = v[ok] / n[ok, None]
+    mean = u.mean(axis=0)
+    if not np.linalg.norm(mean) > 0:
+        return 180.0
+    c = u @ (mean / np.linalg.norm(mean))
+    return float(np.degrees(np.arccos(np.clip(c.min(), -1.0, 1.0))))
+
+
+def dead_axis_reason(accel: np.ndarray, mag: np.ndarray, columns: dict | None = None) -> str | None:
+    """Why a magnetometer column that holds one value on every row, while the accelerometer turns, is no reading.
+
+    A real axis of a turning sensor changes with the turn (and has noise besides): a column that never
+    changes is a dead axis or a column the logger did not write, and the heading from the two others is
+    wrong everywhere.
+
+    Parameters
+    ----------
+    accel, mag : numpy.ndarray, shape (N, 3)
+        The file's accelerometer and magnetometer columns, any units.
+    columns : dict, optional
+        The file's column names by key (``{"mx": "mag_x", ...}``), for the message.
+    """
+    n = len(mag)
+    # The magnetometer only: a constant accelerometer axis can be a level sensor's (and a synthetic table's),
+    # and the accelerometer's turn is what says the sensor moved.
+    step = max(1, n // DEAD_AXIS_SCREEN_ROWS)
+    sub = mag[::step]
+    if n < DEAD_AXIS_MIN_ROWS or not np.isfinite(sub).any():
+        return None
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)        # an all-NaN column: no reading, said elsewhere
+        ptp = np.nanmax(sub, axis=0) - np.nanmin(sub, axis=0)
+    for j in np.flatnonzero(ptp == 0):
+        col = mag[:, j]
+        fin = col[np.isfinite(col)]
+        if fin.size < DEAD_AXIS_MIN_ROWS or not np.all(fin == fin[0]):
+            continue
+        turn = _turn_deg(accel[::step])
+        if turn < DEAD_AXIS_TURN_DEG:
+            return None
+        name = (columns or {}).get("m" + "xyz"[j], "m" + "xyz"[j])
+        return (f"column {name!r} (magnetometer {'xyz'[j]}) holds {fin[0]:g} on all {fin.size} rows while the "
+                f"sensor turns (the accelerometer's direction moves by {turn:.0f} deg): a dead axis, or a column "
+                "the logger never wrote, and a heading from the other two axes is wrong everywhere; fix the "
+                "logger or the file")
+    return None
 
 
 #: A row whose magnitude differs from the file's median by more than this factor is in other units.

@@ -1,0 +1,48 @@
+"""A magnetometer column that never changes while the sensor turns is a dead axis, refused by heading,
+calibrate and inspect (ecompass.physical.dead_axis_reason); the heading from two axes was written with exit 0."""
+import numpy as np
+import pytest
+
+from ecompass import physical
+from ecompass.cli import main
+
+from conftest import shared
+
+BROAD01 = "broad/01_undisturbed_slow_rotation_A"
+HEADER = "t,ax,ay,az,mx,my,mz"
+
+
+def _broad(rows=slice(None)):
+    return np.loadtxt(shared(BROAD01 + ".csv"), delimiter=",", skiprows=1)[rows]
+
+
+def _save(path, a, header=HEADER):
+    np.savetxt(path, a, delimiter=",", header=header, comments="", fmt="%.6f")
+    return str(path)
+
+
+def _run(capsys, *args):
+    rc = main([str(a) for a in args])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return rc, err.strip().splitlines()[-1] if err.strip() else ""
+
+
+@pytest.mark.parametrize("col, value", [(6, 0.0), (5, 0.158218)])
+@pytest.mark.parametrize("command", ["heading", "calibrate", "inspect"])
+def test_a_dead_magnetometer_axis_is_refused(tmp_path, capsys, col, value, command):
+    a = _broad(slice(None, None, 4))
+    a[:, col] = value
+    path = _save(tmp_path / "dead.csv", a)
+    extra = ["-o", str(tmp_path / "out")] if command != "inspect" else []
+    rc, last = _run(capsys, command, path, *extra)
+    name = HEADER.split(",")[col]
+    assert rc == 2
+    assert f"column {name!r} (magnetometer {name[1]}) holds {value:g} on all" in last and "a dead axis" in last
+
+
+def test_a_still_capture_with_a_constant_column_is_not_a_dead_axis():
+    rng = np.random.default_rng(1)
+    acc = np.tile([0.0, 0.0, 1.0], (2000, 1)) + rng.normal(0, 1e-3, (2000, 3))
+    mag = np.tile([0.2, 0.0, 0.4], (2000, 1))
+    assert physical.dead_axis_reason(acc, mag) is None       # nothing turns: a constant field is right
