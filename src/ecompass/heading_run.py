@@ -178,6 +178,13 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     down_norm = RowSizes.of(norm.down, norm.down_sizes).norms   # g; shared by the quasi-static share and the dip
     qs = np.abs(down_norm - 1.0) <= QUASI_STATIC_TOL_G
     qs_frac = float(np.mean(qs)) if len(qs) else float("nan")
+    if cal is None and references is None:
+        from .physical import offset_field_reason
+
+        why = offset_field_reason(norm.down, norm.mag)
+        if why:
+            src = getattr(rec, "source", None)
+            raise UserError(f"{src}: {why}" if src else why)
     if inclination_deg is not None and references is None:
         _site_dip_check(norm, mag, usable & qs, down_norm, inclination_deg, getattr(rec, "source", None))
     f_ref = cal.field_strength if cal is not None else None

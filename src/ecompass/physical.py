@@ -304,6 +304,53 @@ def dead_axis_reason(accel: np.ndarray, mag: np.ndarray, columns: dict | None = 
     return None
 
 
+#: Share of rows on which each magnetometer axis keeps its usual sign from which the field holds an offset
+#: larger than the Earth's, when the sensor turns through OFFSET_TURN_DEG or more.
+OFFSET_SIGN_SHARE = 0.995
+OFFSET_TURN_DEG = 60.0
+#: Rows the offset screen looks at (evenly thinned).
+OFFSET_SCREEN_ROWS = 20000
+
+
+def offset_field_reason(down: np.ndarray, mag: np.ndarray) -> str | None:
+    """Why an uncalibrated field whose three axes never change sign while the sensor turns gives no heading.
+
+    The Earth's field turns with the sensor as gravity does; turned by more than
+    :data:`OFFSET_TURN_DEG` from its mean attitude, some axis of it changes sign. Axes that all keep their
+    sign hold an offset larger than the field (raw counts whose zero is at mid-range, 0-4096; strong hard
+    iron), and the heading from them points at the offset, not north.
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, body axes, g.
+    mag : numpy.ndarray, shape (N, 3)
+        The field as recorded (no calibration), body axes, any units.
+    """
+    n = len(mag)
+    if n < DEAD_AXIS_MIN_ROWS:
+        return None
+    step = max(1, n // OFFSET_SCREEN_ROWS)
+    m, d = mag[::step], down[::step]
+    ok = np.all(np.isfinite(m), axis=1) & np.all(np.isfinite(d), axis=1)
+    m, d = m[ok], d[ok]
+    if len(m) < DEAD_AXIS_MIN_ROWS // step:
+        return None
+    pos = np.mean(m > 0, axis=0)
+    same = np.maximum(pos, np.mean(m < 0, axis=0))
+    if not np.all(same >= OFFSET_SIGN_SHARE):
+        return None
+    turn = _turn_deg(d)
+    if turn < OFFSET_TURN_DEG:
+        return None
+    signs = ", ".join(f"m{'xyz'[j]} {'> 0' if pos[j] >= 0.5 else '< 0'}" for j in range(3))
+    return (f"the magnetometer keeps one sign on every axis ({signs} on {100 * same.min():.1f} % of the rows or "
+            f"more) while the sensor turns (the accelerometer's direction moves by {turn:.0f} deg): the field as "
+            "recorded holds an offset larger than the Earth's (raw counts with their zero at mid-range, or strong "
+            "hard iron), and a heading from it points at the offset; run ecompass calibrate on a recording turned "
+            "through many orientations, and give --cal")
+
+
 #: A row whose magnitude differs from the file's median by more than this factor is in other units.
 #: Hard iron and a magnet beside the sensor change |m| by up to about 3x (BROAD trial 32: 2.3x).
 MIXED_UNITS_FACTOR = 8.0
