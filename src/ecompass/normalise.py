@@ -18,6 +18,7 @@ from .median import median
 # A magnitude this far from the Earth's in the units a header states is in other units (Gauss, g).
 from .physical import RAW_FIELD_G as STATED_FIELD_G
 from .physical import STATED_ACCEL_G, dead_axis_reason, hemisphere_warning, mixed_units_reason
+from .mag_faults import stuck_rows
 from .plausible import screen
 from .recording import Recording
 from .rows import RowSizes, row_finite
@@ -244,6 +245,13 @@ def _normalise(rec: Recording, accel_convention: str | None = None, mag_units: s
         if why:
             raise UserError(why)
     msgs.extend(screened)
+    # After the units check: a stuck stretch is a fault of some rows, not of the file's units.
+    stuck, said = stuck_rows(down, mag)
+    if said:
+        mag = mag.copy()
+        mag[stuck] = np.nan
+        mag_sizes = RowSizes.of(mag, mag_sizes)
+        warns += [f"{rec.source}: {w}" if rec.source else w for w in said]
     return Normalised(rec.t, down, mag, gyro, conv, msgs, warns, down_sizes, mag_sizes)
 
 

@@ -1,0 +1,53 @@
+"""A magnetometer that repeats one reading while the sensor turns is stuck: those rows are set aside (NaN)
+and said (ecompass.mag_faults.stuck_rows). A heading was written through them with exit 0, unflagged for
+most of the span."""
+import numpy as np
+import pytest
+
+from ecompass.cli import main
+from ecompass.mag_faults import stuck_rows
+
+from conftest import shared
+
+BROAD01 = "broad/01_undisturbed_slow_rotation_A"
+
+
+@pytest.fixture(scope="module")
+def stuck(tmp_path_factory):
+    a = np.loadtxt(shared(BROAD01 + ".csv"), delimiter=",", skiprows=1)
+    a[20000:30000, 4:7] = a[20000, 4:7]             # 35 s of one reading, the sensor turning
+    path = tmp_path_factory.mktemp("stuck") / "stuck.csv"
+    np.savetxt(path, a, delimiter=",", header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.6f")
+    return str(path)
+
+
+def test_the_stuck_rows_are_said_and_get_no_heading(stuck, tmp_path, capsys):
+    out = tmp_path / "h.csv"
+    assert main(["heading", stuck, "--fusion", "off", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    warn = [x for x in err.splitlines() if "stuck there" in x]
+    assert len(warn) == 1 and warn[0].startswith(f"warning: {stuck}: magnetometer: 10000 rows in 1 run")
+    assert "data rows 20001-30000" in warn[0]
+    h = np.genfromtxt(out, delimiter=",", names=True)
+    assert np.isnan(h["heading_deg"][20000:30000]).all() and np.all(h["mag_disturbed"][20000:30000] == 1)
+    assert np.isfinite(h["heading_deg"][:20000]).mean() > 0.99
+
+
+def test_fused_the_stuck_span_is_flagged(stuck, tmp_path, capsys):
+    pytest.importorskip("vqf")
+    out = tmp_path / "h.csv"
+    assert main(["heading", stuck, "--gyro", shared(BROAD01 + "_gyr.csv"), "-o", str(out)]) == 0
+    assert "stuck there" in capsys.readouterr().err
+    h = np.genfromtxt(out, delimiter=",", names=True)
+    assert np.all(h["mag_disturbed"][20000:30000] == 1)
+
+
+def test_a_slower_magnetometer_holding_its_reading_is_not_stuck():
+    # The ROS bag's magnetometer repeats about a quarter of its readings, 2-4 rows at a time.
+    a = np.loadtxt(shared("ros1/phidgets_upside_down.csv"), delimiter=",", skiprows=1)
+    mask, said = stuck_rows(-a[:, 1:4], a[:, 4:7])
+    assert not mask.any() and not said
+    # Still: one reading for 500 rows is a sensor at rest, not stuck.
+    down = np.tile([0.0, 0.0, 1.0], (500, 1))
+    mask, said = stuck_rows(down, np.tile([0.2, 0.0, 0.4], (500, 1)))
+    assert not mask.any()
