@@ -210,6 +210,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                             "time, split it where two recordings were joined, or give --fusion off for the "
                             "per-sample heading")
         msgs += _repeated_times(norm.t, getattr(rec, "source", "the data"))
+        msgs += _gaps(norm.t)
         ts = _time_step(norm.t)
         amap = gyro_axes or norm.conventions.accel_axes
         pg = parse_axes(amap, "--gyro-axes")
@@ -366,6 +367,19 @@ def _time_step(t: np.ndarray) -> float | None:
         return None
     ts = median(dt, overwrite=True)      # dt is this function's own
     return ts if ts > 0 else None
+
+
+def _gaps(t: np.ndarray) -> list:
+    """A note on gaps in time: the filter steps over each as one sample, so the turn made in it is not seen."""
+    from .recording import time_gaps
+
+    n, at, longest = time_gaps(t)
+    if not n:
+        return []
+    return [f"time: {n} gap{'s' if n > 1 else ''} in the rows, the longest {longest:.1f} s before data row {at + 1} "
+            f"({t[at]:.3f} s): the filter steps over a gap as over one sample, so a turn made in it is not "
+            "integrated, and the heading after it holds the orientation from before until the magnetometer "
+            "corrects it (seconds); split the file at the gap for a fresh start"]
 
 
 def _gyro_checked_field(norm, cal, mag, usable, gyro, imu, ts=None, raw_finite=None):

@@ -158,3 +158,30 @@ def time_repeats(t: np.ndarray) -> tuple[int, int | None]:
     idx, d = steps
     same = np.flatnonzero(d == 0)
     return int(same.size), (int(idx[same[0] + 1]) if same.size else None)
+
+
+def time_gaps(t: np.ndarray, factor: float = 50.0, min_s: float = 1.0) -> tuple[int, int | None, float]:
+    """Steps longer than ``factor`` median steps and ``min_s`` seconds: their count, the longest one's
+    index (the row after it) and its length, seconds.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample times, seconds.
+    factor : float
+        Median steps a gap is longer than.
+    min_s : float
+        Seconds a gap is longer than.
+    """
+    steps = _finite_steps(t)
+    if steps is None:
+        return 0, None, 0.0
+    idx, d = steps
+    pos = d[d > 0]
+    if not pos.size:
+        return 0, None, 0.0
+    big = d > max(factor * float(np.median(pos)), min_s)
+    if not big.any():
+        return 0, None, 0.0
+    k = int(np.argmax(np.where(big, d, -np.inf)))
+    return int(big.sum()), int(idx[k + 1]), float(d[k])
