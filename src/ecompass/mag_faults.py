@@ -54,7 +54,7 @@ def stuck_rows(down: np.ndarray, mag: np.ndarray) -> tuple[np.ndarray, list]:
     step = max(1, n // SCREEN_ROWS)
     if n < STUCK_ROWS:
         return mask, []
-    sub = mag[::step]
+    sub = np.ascontiguousarray(mag[::step])
     same = np.all(sub[1:] == sub[:-1], axis=1)
     # Runs of the thinned rows equal to the one before: a stuck run of STUCK_ROWS rows gives STUCK_ROWS/step.
     edges = np.diff(np.concatenate([[0], same.astype(np.int8), [0]]))

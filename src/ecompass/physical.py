@@ -331,7 +331,8 @@ def offset_field_reason(down: np.ndarray, mag: np.ndarray) -> str | None:
     if n < DEAD_AXIS_MIN_ROWS:
         return None
     step = max(1, n // OFFSET_SCREEN_ROWS)
-    m, d = mag[::step], down[::step]
+    # One gather of the thinned rows: the checks below then read contiguous memory.
+    m, d = np.ascontiguousarray(mag[::step]), np.ascontiguousarray(down[::step])
     ok = np.all(np.isfinite(m), axis=1) & np.all(np.isfinite(d), axis=1)
     m, d = m[ok], d[ok]
     if len(m) < DEAD_AXIS_MIN_ROWS // step:

@@ -164,6 +164,9 @@ def time_gaps(t: np.ndarray, factor: float = 50.0, min_s: float = 1.0) -> tuple[
     """Steps longer than ``factor`` median steps and ``min_s`` seconds: their count, the longest one's
     index (the row after it) and its length, seconds.
 
+    The median step is taken over an evenly thinned tenth of the steps at most 10^4 (a gap's bar need not
+    be exact), and a step next to a NaN time is no gap.
+
     Parameters
     ----------
     t : numpy.ndarray, shape (N,)
@@ -173,15 +176,17 @@ def time_gaps(t: np.ndarray, factor: float = 50.0, min_s: float = 1.0) -> tuple[
     min_s : float
         Seconds a gap is longer than.
     """
-    steps = _finite_steps(t)
-    if steps is None:
+    t = np.asarray(t, float)
+    if len(t) < 2:
         return 0, None, 0.0
-    idx, d = steps
-    pos = d[d > 0]
+    d = np.diff(t)
+    sample = d[::max(1, len(d) // 10000)]
+    pos = sample[sample > 0]
     if not pos.size:
         return 0, None, 0.0
-    big = d > max(factor * float(np.median(pos)), min_s)
+    with np.errstate(invalid="ignore"):
+        big = d > max(factor * float(np.median(pos)), min_s)
     if not big.any():
         return 0, None, 0.0
     k = int(np.argmax(np.where(big, d, -np.inf)))
-    return int(big.sum()), int(idx[k + 1]), float(d[k])
+    return int(big.sum()), k + 1, float(d[k])
