@@ -6,6 +6,7 @@ import pytest
 from test_heading_kernel import assert_bits, edge_cases, strided_inputs
 
 from ecompass import compiled, row_threads
+from ecompass import heading as heading_mod
 from ecompass import quaternion as quat
 from ecompass.heading import attitude_deg, heading_deg
 
@@ -16,6 +17,7 @@ def _both(monkeypatch, fn, *args):
     one = fn(*args)
     monkeypatch.setattr(row_threads, "THREADS", 2)
     monkeypatch.setattr(row_threads, "MIN_ROWS", 1)
+    monkeypatch.setattr(heading_mod, "THREAD_MIN_ROWS", 1)
     return one, fn(*args)
 
 
@@ -61,6 +63,9 @@ def test_split_rows_covers_every_row_once_and_raises_the_threads_error(monkeypat
     assert (hits == 1).all() and len(names) == 2
     row_threads.split_rows(3, work)                  # below MIN_ROWS: this thread only
     assert hits[:3].tolist() == [2, 2, 2]
+    names.clear()
+    row_threads.split_rows(101, work, min_rows=200)  # a caller's own, higher bar
+    assert (hits == [3] * 3 + [2] * 98).all() and names == {threading.current_thread().name}
 
     def fails(a, b):
         if a > 0:

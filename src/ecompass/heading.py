@@ -146,6 +146,12 @@ def _rows(a: np.ndarray) -> np.ndarray:
     return a
 
 
+#: Rows from which the heading blocks run on two threads. Each block goes back to Python between its C
+#: passes and numpy's arctan2, and below this the two threads slowed each other (idle, 2026-12-15: at 10^5
+#: rows heading_deg took 1.4x the time of one thread, at 2*10^5 the same, at 4*10^5 0.65x).
+THREAD_MIN_ROWS = 1 << 18
+
+
 def _compiled_blocks(lib, d, m, out, roll, pitch, z_sign: float) -> None:
     """The blocks of :func:`_heading_block` through the C kernels (same numbers), on two threads
     (:func:`ecompass.row_threads.split_rows`: the C passes and numpy's ufuncs run without the GIL)."""
@@ -168,7 +174,7 @@ def _compiled_blocks(lib, d, m, out, roll, pitch, z_sign: float) -> None:
                 args(k, da + i * ds, ds // 8, ma + i * ms, ms // 8, _H2, wa, wa + step)
                 np.arctan2(y[:k], x[:k], out=out[i:i + k])
                 finish(k, _DEG, oa + 8 * i)
-        split_rows(n, rows)
+        split_rows(n, rows, THREAD_MIN_ROWS)
         return
     args, finish = lib.ecompass_attitude_args, lib.ecompass_attitude_finish
     ra, pa = compiled.address(roll), compiled.address(pitch)
@@ -186,7 +192,7 @@ def _compiled_blocks(lib, d, m, out, roll, pitch, z_sign: float) -> None:
             np.arcsin(asin_arg[:k], out=pitch[i:i + k])
             np.arctan2(ry[:k], rx[:k], out=roll[i:i + k])
             finish(k, _DEG, oa + 8 * i, ra + 8 * i, pa + 8 * i)
-    split_rows(n, rows)
+    split_rows(n, rows, THREAD_MIN_ROWS)
 
 
 def _blocks(down, mag, with_attitude: bool, frame: str = Frame.Z_DOWN.value):

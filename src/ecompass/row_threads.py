@@ -14,12 +14,13 @@ import threading
 
 #: Threads for one call: the machine's cores, at most 2.
 THREADS = min(2, os.cpu_count() or 1)
-#: Fewer rows than this run in one thread: starting a thread (about 0.1 ms) would cost more than it saves.
+#: Fewer rows than this run in one thread: starting a thread (about 0.1 ms) would cost more than it saves
+#: (one C pass per row, as the triad quaternion: two threads won from 7*10^4 rows, idle).
 MIN_ROWS = 1 << 16
 
 
-def split_rows(n: int, work) -> None:
-    """Call ``work(start, stop)`` for the rows ``[0, n)``: in two halves at once from :data:`MIN_ROWS` rows.
+def split_rows(n: int, work, min_rows: int | None = None) -> None:
+    """Call ``work(start, stop)`` for the rows ``[0, n)``: in two halves at once from ``min_rows`` rows.
 
     Parameters
     ----------
@@ -28,8 +29,11 @@ def split_rows(n: int, work) -> None:
     work : callable
         ``work(start, stop)`` computes rows ``start:stop`` into its outputs; the two calls must not
         write the same rows. An exception in either is raised here, after both have ended.
+    min_rows : int, optional
+        Fewer rows run in this thread only; default :data:`MIN_ROWS`. Work that goes back to Python
+        between short blocks needs more rows before a second thread pays.
     """
-    if THREADS < 2 or n < MIN_ROWS:
+    if THREADS < 2 or n < (MIN_ROWS if min_rows is None else min_rows):
         work(0, n)
         return
     cut = n // 2
