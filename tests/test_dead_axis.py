@@ -4,28 +4,8 @@ import numpy as np
 import pytest
 
 from ecompass import physical
-from ecompass.cli import main
 
-from conftest import shared
-
-BROAD01 = "broad/01_undisturbed_slow_rotation_A"
-HEADER = "t,ax,ay,az,mx,my,mz"
-
-
-def _broad(rows=slice(None)):
-    return np.loadtxt(shared(BROAD01 + ".csv"), delimiter=",", skiprows=1)[rows]
-
-
-def _save(path, a, header=HEADER):
-    np.savetxt(path, a, delimiter=",", header=header, comments="", fmt="%.6f")
-    return str(path)
-
-
-def _run(capsys, *args):
-    rc = main([str(a) for a in args])
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    return rc, err.strip().splitlines()[-1] if err.strip() else ""
+from broad_edits import HEADER, broad as _broad, run_cli as _run, save as _save
 
 
 @pytest.mark.parametrize("col, value", [(6, 0.0), (5, 0.158218)])

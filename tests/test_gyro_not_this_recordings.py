@@ -3,34 +3,14 @@ is refused (ecompass.gyro_conventions.MAX_AXIS_ANGLE_DEG): it was fused with exi
 import numpy as np
 import pytest
 
-from ecompass.cli import main
-
+from broad_edits import BROAD01, broad as _broad, run_cli as _run, save as _save
 from conftest import shared
-
-BROAD01 = "broad/01_undisturbed_slow_rotation_A"
-HEADER = "t,ax,ay,az,mx,my,mz"
-
-
-def _broad(rows=slice(None)):
-    return np.loadtxt(shared(BROAD01 + ".csv"), delimiter=",", skiprows=1)[rows]
-
-
-def _save(path, a, header=HEADER):
-    np.savetxt(path, a, delimiter=",", header=header, comments="", fmt="%.6f")
-    return str(path)
-
-
-def _run(capsys, *args):
-    rc = main([str(a) for a in args])
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    return rc, err.strip().splitlines()[-1] if err.strip() else ""
 
 
 @pytest.mark.parametrize("shift, t_shift", [(0.5, 0.0), (0.9, 179.0)])
 def test_a_gyro_table_from_another_part_or_log_is_refused(tmp_path, capsys, shift, t_shift):
     pytest.importorskip("vqf")
-    g = np.loadtxt(shared(BROAD01 + "_gyr.csv"), delimiter=",", skiprows=1)
+    g = _broad(suffix="_gyr.csv")
     other = g.copy()
     other[:, 1:] = np.roll(g[:, 1:], -int(shift * len(g)), axis=0)
     other[:, 0] += t_shift                 # its own clock: 10 % overlap with the data's

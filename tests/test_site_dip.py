@@ -1,30 +1,8 @@
 """A --location the data disagree with (the model's inclination more than 10 deg from the measured dip; a
 southern site on northern data) is refused or said (ecompass.physical.site_dip_reason, hemisphere_warning)."""
-import numpy as np
-import pytest
-
 from ecompass.cli import main
 
-from conftest import shared
-
-BROAD01 = "broad/01_undisturbed_slow_rotation_A"
-HEADER = "t,ax,ay,az,mx,my,mz"
-
-
-def _broad(rows=slice(None)):
-    return np.loadtxt(shared(BROAD01 + ".csv"), delimiter=",", skiprows=1)[rows]
-
-
-def _save(path, a, header=HEADER):
-    np.savetxt(path, a, delimiter=",", header=header, comments="", fmt="%.6f")
-    return str(path)
-
-
-def _run(capsys, *args):
-    rc = main([str(a) for a in args])
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    return rc, err.strip().splitlines()[-1] if err.strip() else ""
+from broad_edits import broad as _broad, run_cli as _run, save as _save
 
 
 def test_a_location_whose_inclination_the_data_disagree_with_is_refused(tmp_path, capsys):

@@ -7,18 +7,16 @@ import pytest
 from ecompass.cli import main
 from ecompass.mag_faults import stuck_rows
 
+from broad_edits import BROAD01, broad, save
 from conftest import shared
-
-BROAD01 = "broad/01_undisturbed_slow_rotation_A"
 
 
 @pytest.fixture(scope="module")
 def stuck(tmp_path_factory):
-    a = np.loadtxt(shared(BROAD01 + ".csv"), delimiter=",", skiprows=1)
+    a = broad()
     a[20000:30000, 4:7] = a[20000, 4:7]             # 35 s of one reading, the sensor turning
     path = tmp_path_factory.mktemp("stuck") / "stuck.csv"
-    np.savetxt(path, a, delimiter=",", header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.6f")
-    return str(path)
+    return save(path, a)
 
 
 def test_the_stuck_rows_are_said_and_get_no_heading(stuck, tmp_path, capsys):

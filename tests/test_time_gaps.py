@@ -6,9 +6,8 @@ import pytest
 from ecompass.cli import main
 from ecompass.recording import time_gaps
 
+from broad_edits import BROAD01, broad, save
 from conftest import shared
-
-BROAD01 = "broad/01_undisturbed_slow_rotation_A"
 
 
 def test_time_gaps_known_answers():
@@ -21,13 +20,12 @@ def test_time_gaps_known_answers():
 
 def test_a_ten_second_gap_with_a_gyro_is_said(tmp_path, capsys):
     pytest.importorskip("vqf")
-    a = np.loadtxt(shared(BROAD01 + ".csv"), delimiter=",", skiprows=1)
-    g = np.loadtxt(shared(BROAD01 + "_gyr.csv"), delimiter=",", skiprows=1)
+    a, g = broad(), broad(suffix="_gyr.csv")
     a[30000:, 0] += 10.0
     g[:, 0] = a[:, 0]
     data, side = tmp_path / "gap.csv", tmp_path / "gap_gyr.csv"
-    np.savetxt(data, a, delimiter=",", header="t,ax,ay,az,mx,my,mz", comments="", fmt="%.6f")
-    np.savetxt(side, g, delimiter=",", header="t,gx,gy,gz", comments="", fmt="%.6f")
+    save(data, a)
+    save(side, g, header="t,gx,gy,gz")
     assert main(["heading", str(data), "--gyro", str(side), "-o", str(tmp_path / "h.csv")]) == 0
     err = capsys.readouterr().err
     note = [x for x in err.splitlines() if x.startswith("note: time: 1 gap")]
