@@ -30,7 +30,8 @@ def test_a_ten_second_gap_with_a_gyro_is_said(tmp_path, capsys):
     err = capsys.readouterr().err
     note = [x for x in err.splitlines() if x.startswith("note: time: 1 gap")]
     assert len(note) == 1 and "the longest 10.0 s before data row 30001" in note[0]
-    assert "split the file at the gap" in note[0]
+    assert "the fused filter restarts after each gap" in note[0]
+    assert any(x.startswith("note: fusion: 1 time gap") and "restarts after each" in x for x in err.splitlines())
     assert main(["heading", shared(BROAD01 + ".csv"), "--gyro", shared(BROAD01 + "_gyr.csv"),
                  "-o", str(tmp_path / "h2.csv")]) == 0
     assert "note: time:" not in capsys.readouterr().err

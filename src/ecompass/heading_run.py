@@ -370,16 +370,17 @@ def _time_step(t: np.ndarray) -> float | None:
 
 
 def _gaps(t: np.ndarray) -> list:
-    """A note on gaps in time: the filter steps over each as one sample, so the turn made in it is not seen."""
+    """A note on gaps in time, naming the longest one's data row (the fused filter restarts after each:
+    :func:`ecompass.fusion.gap_starts`, whose note gives the filter's side)."""
     from .recording import time_gaps
 
     n, at, longest = time_gaps(t)
     if not n:
         return []
     return [f"time: {n} gap{'s' if n > 1 else ''} in the rows, the longest {longest:.1f} s before data row {at + 1} "
-            f"({t[at]:.3f} s): the filter steps over a gap as over one sample, so a turn made in it is not "
-            "integrated, and the heading after it holds the orientation from before until the magnetometer "
-            "corrects it (seconds); split the file at the gap for a fresh start"]
+            f"({t[at]:.3f} s): no rows there, so a turn made in a gap is not integrated; the fused filter "
+            "restarts after each gap (the fusion note) and takes the heading after it from the magnetometer "
+            "afresh"]
 
 
 def _gyro_checked_field(norm, cal, mag, usable, gyro, imu, ts=None, raw_finite=None):
