@@ -49,3 +49,17 @@ def test_a_slower_magnetometer_holding_its_reading_is_not_stuck():
     down = np.tile([0.0, 0.0, 1.0], (500, 1))
     mask, said = stuck_rows(down, np.tile([0.2, 0.0, 0.4], (500, 1)))
     assert not mask.any()
+
+
+def test_calibrate_and_inspect_leave_the_stuck_rows_out(stuck, tmp_path, capsys):
+    # inspect's axis search saw the stuck reading under many tilts and chose y,z,x; calibrate was then refused
+    # with an axis-map reason. The rows are left out, as heading does, and said.
+    assert main(["inspect", stuck]) == 0
+    out = capsys.readouterr().out
+    assert "axes onto accelerometer axes: x,y,z" in out
+    assert "the sensor is stuck there" in out and "the inspection leaves them out" in out
+    cal = tmp_path / "c.json"
+    assert main(["calibrate", stuck, "-o", str(cal)]) == 0
+    cap = capsys.readouterr()
+    assert "mag-axes: detected x,y,z" in cap.out + cap.err and "stuck there" in cap.err
+    assert cal.exists()

@@ -37,6 +37,7 @@ from .errors import UserError
 from .median import median, percentile
 from .heading import heading_deg, horizontal_field, roll_pitch_deg
 from .recording import Recording
+from .mag_faults import stuck_rows
 from .rows import row_norm
 
 #: Largest number of samples the axis search uses (evenly thinned).
@@ -441,6 +442,12 @@ def inspect_recording(rec: Recording, accel_convention: str | None = None, mag_u
     ok &= (np.linalg.norm(acc, axis=1) > 0) & (np.linalg.norm(mag, axis=1) > 0)
     if gyro is not None:
         ok &= np.all(np.isfinite(gyro), axis=1)
+    # Rows where the magnetometer is stuck are not the field: the axis search, the sign and the coverage
+    # would be drawn from one reading seen under many tilts (heading treats them alike, mag_faults).
+    stuck, said = stuck_rows(acc, mag)
+    if said:
+        ok &= ~stuck
+        notes += [f"{w}; the inspection leaves them out" for w in said]
     if ok.sum() < 10:
         raise UserError(f"{rec.source}: fewer than 10 rows with finite accelerometer and magnetometer values")
     t = rec.t[ok]
