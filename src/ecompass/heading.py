@@ -195,7 +195,7 @@ def _compiled_blocks(lib, d, m, out, roll, pitch, z_sign: float) -> None:
     split_rows(n, rows, THREAD_MIN_ROWS)
 
 
-def _blocks(down, mag, with_attitude: bool, frame: str = Frame.Z_DOWN.value):
+def _blocks(down, mag, with_attitude: bool, frame: str = Frame.Z_DOWN.value, out=None):
     d = np.asarray(down, float)
     m = np.asarray(mag, float)
     if d.ndim != 2 or d.shape != m.shape:
@@ -203,9 +203,12 @@ def _blocks(down, mag, with_attitude: bool, frame: str = Frame.Z_DOWN.value):
     if d.shape[-1] != 3 or d.ndim != 2:
         raise ValueError(f"down and mag need 3 components per row, got shape {d.shape}")
     n = len(d)
-    out = np.empty(n)
-    roll = np.empty(n) if with_attitude else None
-    pitch = np.empty(n) if with_attitude else None
+    if out is not None:
+        out, roll, pitch = out
+    else:
+        out = np.empty(n)
+        roll = np.empty(n) if with_attitude else None
+        pitch = np.empty(n) if with_attitude else None
     z_sign = 1.0 if Frame(frame) == Frame.Z_DOWN else -1.0
     lib = compiled.columns()
     if lib is not None and n:
@@ -240,7 +243,7 @@ def heading_deg(down: np.ndarray, mag: np.ndarray) -> np.ndarray:
     return h[0] if scalar else h
 
 
-def attitude_deg(down: np.ndarray, mag: np.ndarray, frame: str = Frame.Z_DOWN.value):
+def attitude_deg(down: np.ndarray, mag: np.ndarray, frame: str = Frame.Z_DOWN.value, out=None):
     """Heading, roll and pitch in one pass (see :func:`heading_deg`, :func:`roll_pitch_deg`).
 
     Parameters
@@ -251,6 +254,8 @@ def attitude_deg(down: np.ndarray, mag: np.ndarray, frame: str = Frame.Z_DOWN.va
         Calibrated field in body axes (Gauss).
     frame : {"z-down", "z-up"}
         Which way body z points when level.
+    out : tuple of 3 numpy.ndarray, shape (N,), optional
+        Contiguous float64 arrays to write heading, roll and pitch into (a caller's reused buffers).
 
     Returns
     -------
@@ -258,7 +263,7 @@ def attitude_deg(down: np.ndarray, mag: np.ndarray, frame: str = Frame.Z_DOWN.va
         Degrees; heading in [0, 360), roll and pitch in [-180, 180]. Roll is
         NaN where gravity is not finite, pitch where it is zero or not finite.
     """
-    return _blocks(down, mag, True, frame)
+    return _blocks(down, mag, True, frame, out)
 
 
 def roll_pitch_deg(down: np.ndarray, frame: str = Frame.Z_DOWN.value):

@@ -131,7 +131,7 @@ def wants_fusion(path: str, fusion: str, gyro_path: str | None, options: dict) -
 def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: str = "ned", mode: str = "offline",
                 gyro=None, gyro_units: str | None = None, gyro_axes: str | None = None,
                 gyro_offset="auto", inclination_deg: float | None = None,
-                references: tuple | None = None, apply_cal: str = "auto") -> HeadingRun:
+                references: tuple | None = None, apply_cal: str = "auto", rows_later: bool = False):
     """Orientation and heading for every row of a normalised recording.
 
     Parameters
@@ -161,6 +161,13 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
         Fused path: ``auto`` applies the calibration in each calibrated span
         only where it makes the field agree better with the gyro
         (:mod:`ecompass.calibration_gyro_check`); ``always`` applies it throughout.
+    rows_later : bool
+        Per-sample path: return a :class:`PerSampleRun` whose rows the caller computes block by block
+        (the fused path always returns a :class:`HeadingRun`).
+
+    Returns
+    -------
+    HeadingRun, or PerSampleRun (``rows_later`` on the per-sample path)
     """
     from .gyro_conventions import resolve_gyro
 
@@ -269,19 +276,14 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                           res.static_heading_deg, earth, res.method, res, ginfo, qs_frac, msgs, res.field_ref_g,
                           res.inclination_ref_deg)
 
-    import dataclasses
+    from .heading_rows import PerSampleRows
 
-    from .pipeline import compute_heading
-
-    # The per-sample kernel and its refusals (field along gravity), on the segment-calibrated field.
-    hr = compute_heading(dataclasses.replace(norm, mag=mag), None)
-    roll, pitch = hr.roll_deg, hr.pitch_deg
-    h = np.where(usable, hr.heading_deg, np.nan)
-    q = quat.from_triad(norm.down, mag, earth)
-    q[~usable] = np.nan
     # Without a calibration the field is the normalised one, whose norms the checks already took.
     m_sizes = RowSizes.of(mag, norm.mag_sizes if cal is None else None)
     norm_m = m_sizes.norms
+    # The per-sample kernel and its refusals (field along gravity), on the segment-calibrated field:
+    # per row, so computed here or block by block while the rows are written (rows_later).
+    rows = PerSampleRows(norm.down, mag, usable, norm.conventions.frame, earth, down_norm, norm_m)
     dips = dip_deg(norm.down / down_norm[:, None], mag)
     if references is not None:
         f0, i0 = references          # a later chunk: the first chunk's, so its own medians are not taken
@@ -307,7 +309,42 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                    if fusion != "off" and not no_vqf else ""))
     msgs.append(_describe_disturbance(norm.t, dist, no_sample=~mag_finite,
                                       held=": those rows have no per-sample heading"))
+    if rows_later:
+        return PerSampleRun(norm.t, dist, rows, earth, qs_frac, msgs, f0, i0)
+    h, roll, pitch, q = rows.all()
     return HeadingRun(norm.t, roll, pitch, h, q, dist, h, earth, "per-sample", None, None, qs_frac, msgs, f0, i0)
+
+
+@dataclass
+class PerSampleRun:
+    """The per-sample heading with its rows still to compute (``run_heading(..., rows_later=True)``).
+
+    Every decision is taken (the refusals, the disturbance references and flags, the notes); the rows'
+    heading, roll, pitch and quaternion come from ``rows`` block by block, the same numbers as
+    :class:`HeadingRun` holds (:class:`ecompass.heading_rows.HeadingBlocks` lays them out as its columns).
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    mag_disturbed : numpy.ndarray of bool, shape (N,)
+    rows : ecompass.heading_rows.PerSampleRows
+    earth : str
+    quasi_static_fraction : float
+    messages : list of str
+    field_ref_g, inclination_ref_deg : float
+        The disturbance test's references (Gauss, degrees).
+    """
+
+    t: np.ndarray
+    mag_disturbed: np.ndarray
+    rows: object
+    earth: str
+    quasi_static_fraction: float
+    messages: list
+    field_ref_g: float
+    inclination_ref_deg: float
+    method: str = "per-sample"
 
 
 #: Rows the site's dip check takes its median over, at most (evenly thinned).

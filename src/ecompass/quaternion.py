@@ -168,7 +168,7 @@ def down_in_body(q: np.ndarray, earth: str) -> np.ndarray:
     return z if earth == "ned" else -z
 
 
-def from_triad(down: np.ndarray, mag: np.ndarray, earth: str = "ned") -> np.ndarray:
+def from_triad(down: np.ndarray, mag: np.ndarray, earth: str = "ned", out: np.ndarray | None = None) -> np.ndarray:
     """Body-to-earth quaternions from gravity and field directions (the static compass).
 
     Parameters
@@ -178,6 +178,8 @@ def from_triad(down: np.ndarray, mag: np.ndarray, earth: str = "ned") -> np.ndar
     mag : numpy.ndarray, shape (N, 3)
         Calibrated field in body axes, any scale (Gauss).
     earth : {"ned", "enu"}
+    out : numpy.ndarray, shape (N, 4), optional
+        A C-contiguous float64 array to write the quaternions into (a caller's reused buffer).
 
     Returns
     -------
@@ -194,7 +196,7 @@ def from_triad(down: np.ndarray, mag: np.ndarray, earth: str = "ned") -> np.ndar
         d_, m_ = (a if a.strides[1] == 8 and a.strides[0] % 8 == 0 else np.ascontiguousarray(a) for a in (d_, m_))
         from .row_threads import split_rows
 
-        q = np.empty((len(d_), 4))
+        q = np.empty((len(d_), 4)) if out is None else out
         da, ds, ma, ms, qa = compiled.address(d_), d_.strides[0], compiled.address(m_), m_.strides[0], compiled.address(q)
         enu = int(earth != "ned")
         split_rows(len(q), lambda a, b: lib.ecompass_triad_quaternion(b - a, da + a * ds, ds // 8, ma + a * ms,
@@ -203,7 +205,10 @@ def from_triad(down: np.ndarray, mag: np.ndarray, earth: str = "ned") -> np.ndar
     n, e, d = level_frame(down, mag)
     rows = (n, e, d) if earth == "ned" else (e, n, -d)
     r = np.stack(rows, axis=1)   # earth-from-body: row i is earth axis i in body coordinates
-    return from_matrix(r)
+    if out is None:
+        return from_matrix(r)
+    out[...] = from_matrix(r)
+    return out
 
 
 def from_matrix(r: np.ndarray) -> np.ndarray:

@@ -20,7 +20,6 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from . import io
 from .errors import UserError
@@ -145,13 +144,14 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
         for rec in chunks:
             yield later_normalise(rec, path, out.rows, inclination_deg=inclination_deg, **fixed)
 
+    from .heading_rows import HeadingBlocks
     from .heading_run import run_heading
-    from .physical import X_VERTICAL_PITCH_DEG
 
     x_up = 0
     refs = None
     later = _LaterChunks(path, cal, cal_path, out, say)
-    with stream_writer(output, inputs, {"mag_disturbed": 0}) as write:
+    writer = stream_writer(output, inputs, {"mag_disturbed": 0})
+    with writer:
         for part in pieces():
             if out.chunks:
                 # Every chunk is checked as the first was: a later one in other units, or from another
@@ -159,23 +159,20 @@ def stream_heading(path: str, output: str, cal=None, cal_path: str = "the calibr
                 later.check(part, out.rows)
             # The disturbance test's references come from the first chunk and are held, like the conventions.
             res = run_heading(part, None, cal, fusion="off" if fusion == "off" else "auto", earth=earth,
-                              inclination_deg=inclination_deg, references=refs)
-            res.time_name = time_name
+                              inclination_deg=inclination_deg, references=refs, rows_later=True)
             refs = (res.field_ref_g, res.inclination_ref_deg)
             if out.chunks == 0 and say is not None:
                 for m in res.messages:
                     say("note: " + m + (" (first chunk)" if several else ""))
-            columns = res.columns()
-            if declination_deg is not None:
-                from .wmm import true_heading_deg
-
-                columns["true_heading_deg"] = true_heading_deg(res.heading_deg, declination_deg)
-            write(columns)
+            # Every decision is taken: the rows are computed block by block while the blocks before
+            # are formatted and written.
+            blocks = HeadingBlocks(res.t, res.rows, res.mag_disturbed, time_name, declination_deg)
+            writer.write_rows(len(res.t), blocks.fill)
             out.rows += len(res.t)
-            out.unusable += res.unusable
+            out.unusable += blocks.unusable
             out.chunks += 1
-            x_up += int(np.count_nonzero(np.abs(res.pitch_deg) > X_VERTICAL_PITCH_DEG))
-            del part, res, columns        # before the next chunk is read
+            x_up += blocks.x_vertical
+            del part, res, blocks         # before the next chunk is read
     later.finish()
     from .physical import x_vertical_warning
 

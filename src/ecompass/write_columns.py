@@ -24,6 +24,9 @@ import numpy as np
 
 #: Rows formatted at a time (about 3 MB of text for the heading table).
 BLOCK_ROWS = 65536
+#: Rows per block of :meth:`stream_writer.write_rows`: the block's inputs, outputs and text stay in a core's
+#: cache (2 MB here) between its computation and its formatting.
+PIPE_ROWS = 16384
 #: Threads formatting the blocks of a table longer than one block (1: in the caller's thread).
 FORMAT_THREADS = min(2, os.cpu_count() or 1)
 #: Default decimals: seconds to the microsecond, angles to 1e-4 deg.
@@ -291,6 +294,51 @@ class stream_writer:
         for block in csv_blocks(columns, self.precision, header=self._header):
             self._f.write(block)
         self._header = False
+
+    def write_rows(self, n: int, fill, rows: int = None) -> None:
+        """Write ``n`` rows that ``fill`` computes block by block, formatting each while the next is computed.
+
+        Parameters
+        ----------
+        n : int
+            Rows.
+        fill : callable
+            ``fill(start, stop, slot)`` returns the columns of rows ``start:stop`` (name -> 1-D array,
+            in output order, the same names every call). The arrays may be the buffers of ``slot``
+            (an int), reused only when that slot is given again: by then its rows are formatted.
+        rows : int, optional
+            Rows per block (default :data:`PIPE_ROWS`).
+
+        Notes
+        -----
+        CSV: block ``k`` is formatted on one of :data:`FORMAT_THREADS` threads (the compiled kernel lets
+        go of the GIL) while ``fill`` computes block ``k + 1`` in the caller's thread; the text is that
+        of :meth:`write` of all the rows at once, since each row is formatted on its own. Parquet: one
+        call ``fill(0, n, 0)``, written as :meth:`write` writes it (one row group).
+        """
+        rows = PIPE_ROWS if rows is None else max(1, int(rows))
+        if is_parquet(self.path) or n <= rows:
+            self.write(fill(0, n, 0))
+            return
+        from collections import deque
+        from concurrent.futures import ThreadPoolExecutor
+
+        slots = FORMAT_THREADS + 1
+        dec = None
+        with ThreadPoolExecutor(FORMAT_THREADS) as pool:
+            ahead = deque()
+            for i, start in enumerate(range(0, n, rows)):
+                if len(ahead) == slots:          # the block that last had this slot is written first
+                    self._f.write(ahead.popleft().result())
+                cols = fill(start, min(n, start + rows), i % slots)
+                if dec is None:
+                    dec = decimals_for(list(cols), self.precision)
+                    if self._header:
+                        self._f.write((",".join(cols) + "\n").encode())
+                        self._header = False
+                ahead.append(pool.submit(format_csv_block, list(cols.values()), dec))
+            while ahead:
+                self._f.write(ahead.popleft().result())
 
     def __exit__(self, exc_type, exc, tb):
         if self._pq is not None:
