@@ -10,7 +10,9 @@ parses a large file's blocks in two threads (:func:`_parsed`), which costs
 less than importing polars. All give identical arrays (tested).
 
 What the parser is not asked to do is done here, block by block, so that
-memory stays bounded by the block size plus the arrays of the columns used:
+memory stays bounded by the block size plus the arrays of the columns used
+(a whole-file read that polars parses, up to :data:`WHOLE_MAX_BYTES`, is
+one call from the path: :func:`_parse_whole_polars`):
 
 * the header is the first line that is neither blank nor a ``#`` comment;
   comment and blank lines may also appear between the rows;
@@ -418,7 +420,52 @@ def _layout_of(path: str) -> _Layout:
         return _read_layout(path, f)
 
 
-def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES, first_bytes: int | None = None):
+#: Files up to this size (bytes) that polars parses are parsed whole, in one call from the path
+#: (:func:`_parse_whole_polars`); larger ones block by block, so that memory stays bounded.
+WHOLE_MAX_BYTES = 1 << 28
+
+
+def _parse_whole_polars(path: str, f, lay: _Layout, size: int) -> dict | None:
+    """The whole file's columns in one polars call from its path, or None where the blocks must decide.
+
+    polars maps the file itself and spreads one call over all its threads: on
+    the bench's 68 MB file this parses as fast as a plain ``pl.read_csv`` of the
+    file, where 16 MB blocks read into Python cost a 68 MB copy and left
+    polars' threads idle between the blocks. The call's options are those of
+    a block (:func:`_parse_polars`), so the numbers are the same. Anything the
+    block path treats apart (a ``#``, a missing value or a short row, a row
+    polars refuses, a byte-order mark before a first row without a header,
+    whitespace separators, no rows) returns None, and the file is read in
+    blocks from the start, with that path's line-number errors.
+    """
+    if lay.engine != "polars" or lay.delim is None or size > WHOLE_MAX_BYTES:
+        return None
+    import mmap
+
+    with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+        # The rows must start at a line start (no BOM before an unnamed first row), and hold no "#".
+        start = m.rfind(b"\n", 0, lay.data_offset) + 1
+        if start != lay.data_offset or start >= size or m.find(b"#", start) >= 0:
+            return None
+    import polars as pl
+
+    keys = list(lay.cols.index)
+    needed = [lay.cols.index[k] for k in keys]
+    names = [f"c{j}" for j in range(lay.ncol)]
+    try:
+        # skip_lines counts line ends only (no quoting), as _read_layout does.
+        df = pl.read_csv(path, has_header=False, skip_lines=lay.data_line - 1, new_columns=names,
+                         schema_overrides={names[j]: pl.Float64 for j in needed}, separator=lay.delim,
+                         quote_char='"', infer_schema=False, null_values=[""], raise_if_empty=False)
+    except Exception:  # polars raises ComputeError, ShapeError ... on a bad row: the blocks name it
+        return None
+    cols = [df.get_column(names[j]) for j in needed]
+    if df.height == 0 or any(c.null_count() for c in cols):
+        return None
+    return {k: [np.asarray(p.to_numpy(), dtype=float) for p in c.get_chunks()] for k, c in zip(keys, cols)}
+
+
+def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES, first_bytes: int | None = None, whole: bool = False):
     """Parse a text table block by block.
 
     Parameters
@@ -429,6 +476,9 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES, first_bytes: int | No
         Bytes read per block.
     first_bytes : int, optional
         Bytes of the first block (a caller that wants only the first rows).
+    whole : bool
+        Parse a file up to :data:`WHOLE_MAX_BYTES` that polars reads in one call, as one block
+        (a caller that keeps every row anyway).
 
     Yields
     ------
@@ -442,6 +492,11 @@ def iter_blocks(path: str, block_bytes: int = BLOCK_BYTES, first_bytes: int | No
         lay = _read_layout(path, f)
         size = os.fstat(f.fileno()).st_size
         lay.engine = engine(size)
+        if whole and first_bytes is None:
+            data = _parse_whole_polars(path, f, lay, size)
+            if data is not None:
+                yield lay, data
+                return
         threads = PARSE_THREADS if lay.engine == "pyarrow" and size - lay.data_offset > THREAD_BLOCK_BYTES else 1
         # A caller that asked for a short first block may want no more: that one is parsed before any other.
         first_alone = first_bytes is not None and first_bytes < block_bytes
@@ -497,10 +552,10 @@ def _parsed(path: str, blocks, lay: _Layout, threads: int, first_alone: bool):
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _iter_data(path: str, block_bytes: int, first_bytes: int | None = None):
+def _iter_data(path: str, block_bytes: int, first_bytes: int | None = None, whole: bool = False):
     """``(layout, data, t0)`` per block, time scaled to seconds, ``t0`` the file's first finite time."""
     lay, t0, held = None, None, []
-    for lay, data in iter_blocks(path, block_bytes, first_bytes):
+    for lay, data in iter_blocks(path, block_bytes, first_bytes, whole):
         if "t" in lay.cols.index:
             if lay.cols.t_scale != 1.0:
                 data["t"] = [v * lay.cols.t_scale for v in data["t"]]
@@ -604,7 +659,8 @@ def read_text_table(path: str, rate: float | None = None, block_bytes: int = BLO
 
     Each block is copied once, straight into the output arrays, which are
     sized from the file size and the first block's bytes per row (and grown
-    if that was short): peak memory is the arrays plus one block.
+    if that was short): peak memory is the arrays plus one block (plus the
+    parsed columns of a file polars reads whole, :data:`WHOLE_MAX_BYTES`).
 
     Parameters
     ----------
@@ -619,7 +675,7 @@ def read_text_table(path: str, rate: float | None = None, block_bytes: int = BLO
 
     lay, t0, out, n = None, None, None, 0
     size = os.path.getsize(path) if os.path.isfile(path) else 0
-    for lay, d, t0 in _iter_data(path, block_bytes):
+    for lay, d, t0 in _iter_data(path, block_bytes, whole=True):
         k = _rows(d)
         if out is None:
             per_row = max(block_bytes if k == 0 else min(block_bytes, size) / max(k, 1), 1.0)
@@ -651,17 +707,36 @@ class _Arrays:
                 grown = np.empty((new,) + v.shape[1:])
                 grown[:at] = v[:at]
                 self.a[name] = grown
+        if k >= FILL_THREAD_ROWS and PARSE_THREADS > 1:
+            # Two halves of the rows side by side: numpy's copy releases the GIL, and most of a fill's
+            # time is the kernel's first touch of the fresh output pages, which two threads share out.
+            import threading
+
+            half = k // 2
+            other = threading.Thread(target=self._put_rows, args=(at, d, 0, half), name="ecompass-fill")
+            other.start()
+            try:
+                self._put_rows(at, d, half, k)
+            finally:
+                other.join()
+            return
+        self._put_rows(at, d, 0, k)
+
+    def _put_rows(self, at: int, d: dict, a: int, b: int) -> None:
+        """Rows ``a:b`` of a block into rows ``at + a``... of the arrays."""
         for name, keys in (("accel", ("ax", "ay", "az")), ("mag", ("mx", "my", "mz")), ("gyro", ("gx", "gy", "gz"))):
             if name in self.a:
                 for j, key in enumerate(keys):
-                    _fill(self.a[name][:, j], at, d[key])
+                    _fill(self.a[name][:, j], at + a, _take(d[key], a, b))
         if "t" in self.a:
-            _fill(self.a["t"], at, d["t"])
+            _fill(self.a["t"], at + a, _take(d["t"], a, b))
 
     def trimmed(self, n: int) -> dict:
         return {name: v[:n] for name, v in self.a.items()}
 
 
+#: Blocks of this many rows or more are copied into the output arrays in two threads (:meth:`_Arrays.put`).
+FILL_THREAD_ROWS = 1 << 18
 #: Output arrays from this size (bytes) get their own anonymous memory map (:func:`_fresh`).
 FRESH_MAP_BYTES = 1 << 22
 
