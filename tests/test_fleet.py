@@ -442,8 +442,8 @@ def test_a_given_client_runs_the_biggest_logs_first_and_stays_open(tmp_path):
 
 def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
     """The client waits up to GATHER_S for more results after the first of a batch, but no longer than it takes
-    the tasks left to complete: here the last one completes on the second look, so there are two sleeps of
-    POLL_S, not GATHER_S / POLL_S of them, and the batch's results come with one gather."""
+    the tasks left to complete: it waits once, on as_completed's condition, for no task left running (not on a
+    clock: no sleep), and the batch's results come with one gather."""
     from ecompass.fleet import engine
 
     class Fut:
@@ -452,19 +452,42 @@ def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
         def __init__(self, key):
             self.key = key
 
-    class Pending:                  # as_completed's count / next_batch / is_empty, on a script
+    class Pending:                  # as_completed's futures / thread_condition / count / next_batch, on a script
         def __init__(self):
-            self.script = [[Fut("a"), Fut("b")], [], [Fut("c")]]
+            self.futures = {Fut("c"): 1}            # still running
+            self.ready = [Fut("a"), Fut("b")]       # completed
+            self.thread_condition = Cond(self)
+
+        def complete_rest(self):                    # what as_completed's IO loop does before it notifies
+            self.ready += list(self.futures)
+            self.futures.clear()
 
         def count(self):
-            return sum(len(b) for b in self.script)
+            return len(self.futures) + len(self.ready)
 
         def is_empty(self):
             return not self.count()
 
         def next_batch(self, block=True):
-            assert block is False or self.script[0], "a blocking wait would hang"
-            return self.script.pop(0) if self.script else []
+            assert block is False or self.ready, "a blocking wait would hang"
+            got, self.ready = self.ready, []
+            return got
+
+    class Cond:
+        def __init__(self, pending):
+            self.pending, self.waits = pending, []
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def wait_for(self, predicate, timeout):
+            self.waits.append((predicate(), timeout))
+            self.pending.complete_rest()
+            assert predicate(), "the wait must end once no task is left running"
+            return True
 
     class Client:
         gathers = []
@@ -473,12 +496,46 @@ def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
             self.gathers.append([f.key for f in futs])
             return [f"rows of {f.key}" for f in futs]
 
-    sleeps = []
-    monkeypatch.setattr(engine.time, "sleep", sleeps.append)
-    client = Client()
-    got = [(f.key, r) for f, r in engine._results(client, Pending(), 60.0)]
+    def no_sleep(s):
+        raise AssertionError(f"slept {s} s: the wait is on the condition, not a clock")
+
+    monkeypatch.setattr(engine.time, "sleep", no_sleep)
+    client, pending = Client(), Pending()
+    got = [(f.key, r) for f, r in engine._results(client, pending, 60.0)]
     assert got == [("a", "rows of a"), ("b", "rows of b"), ("c", "rows of c")]
-    assert sleeps == [engine.POLL_S, engine.POLL_S] and client.gathers == [["a", "b", "c"]]
+    assert pending.thread_condition.waits == [(False, 60.0)] and client.gathers == [["a", "b", "c"]]
+
+
+def test_the_results_wait_wakes_when_the_last_task_completes():
+    """_wait_rest on a real as_completed of a 1-worker cluster, its tasks held by an Event until it waits: it
+    returns once the last task has completed, with every result then taken by next_batch, not at its 3600 s
+    bound (the join's 120 s only keeps a broken wake from hanging the suite)."""
+    import threading
+
+    from distributed import Event, as_completed
+
+    from ecompass.fleet import engine
+
+    def held(event, i):             # defined here: pickled by value, the worker cannot import this module
+        from distributed import Event
+
+        Event(event).wait()
+        return i
+
+    cluster, client = engine.local_cluster(1)
+    try:
+        go = Event(client=client)
+        futs = [client.submit(held, go.name, i, pure=False) for i in range(3)]
+        pending = as_completed(futs)
+        waiter = threading.Thread(target=engine._wait_rest, args=(pending, 3600.0), daemon=True)
+        waiter.start()
+        go.set()
+        waiter.join(120)
+        assert not waiter.is_alive(), "the wait did not wake when the last task completed"
+        assert not pending.futures and sorted(f.result() for f in pending.next_batch(block=False)) == [0, 1, 2]
+    finally:
+        client.close()
+        cluster.close()
 
 
 def test_the_partition_writer_loads_parquet_with_its_first_rows(tmp_path):

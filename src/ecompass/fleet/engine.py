@@ -92,8 +92,6 @@ LOCAL_WORKER_CONFIG = {
 #: (about 7 ms of CPU at load 10; fixed-CPU tasks of 90 ms, alternated: 12.9 -> 9.2 ms of non-task CPU per task).
 GATHER_S = 1.0
 
-#: How often, s, the client looks for more completed tasks while it waits for a batch.
-POLL_S = 0.02
 
 
 def task(path: str, model: str, have=None) -> tuple:
@@ -331,11 +329,8 @@ def _results(client, pending, gather_s: float):
     """
     while not pending.is_empty():
         batch = pending.next_batch(block=True)
-        deadline = time.monotonic() + gather_s
-        # pending.count() is the tasks not yet taken: 0 once every task left has completed and been taken.
-        while pending.count() and time.monotonic() < deadline:
-            time.sleep(min(POLL_S, max(0.0, deadline - time.monotonic())))
-            batch += pending.next_batch(block=False)
+        _wait_rest(pending, gather_s)
+        batch += pending.next_batch(block=False)
         done = [f for f in batch if f.status == "finished"]
         try:
             got = dict(zip([f.key for f in done], client.gather(done)))
@@ -343,6 +338,19 @@ def _results(client, pending, gather_s: float):
             got = {}
         for f in batch:
             yield f, got.pop(f.key) if f.key in got else _outcome(f)
+
+
+def _wait_rest(pending, seconds: float) -> None:
+    """Sleep up to ``seconds``, s, or until every task left has completed, whichever comes first.
+
+    The client thread waits on the condition that ``as_completed`` notifies as each task completes (its
+    ``thread_condition``; ``pending.futures`` holds the tasks not completed yet), so it wakes only when this
+    process is awake anyway, its IO loop handling the completion, and not on a clock of its own: a poll every
+    20 ms (session 6) woke this third process on the 2 cores 50 times a second while the workers ran.
+    """
+    cond = pending.thread_condition
+    with cond:
+        cond.wait_for(lambda: not pending.futures, timeout=seconds)
 
 
 def _outcome(fut):
