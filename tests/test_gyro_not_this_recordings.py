@@ -18,9 +18,13 @@ def test_a_gyro_table_from_another_part_or_log_is_refused(tmp_path, capsys, shif
     out = tmp_path / "h.csv"
     rc, last = _run(capsys, "heading", shared(BROAD01 + ".csv"), "--gyro", side, "-o", out)
     assert rc == 2 and not out.exists()
-    # Half a recording away the rotation's scale already disagrees; 10 % overlap, its axes.
-    assert ("the gyro does not turn as the accelerometer and magnetometer do" in last
-            and "the gyro is not this recording's" in last) or "another sensor's?" in last
+    # Half a recording away the rotation's scale already disagrees. Rolled by 90 % (rows 19.9 s behind but
+    # for the wrapped tenth) the rotation finds the lag (ecompass.gyro_conventions._refuse_shifted_rows).
+    if shift == 0.9:
+        assert "the gyro's rows lag the data's by 19.9" in last and "not on the data's clock" in last
+    else:
+        assert ("the gyro does not turn as the accelerometer and magnetometer do" in last
+                and "the gyro is not this recording's" in last) or "another sensor's?" in last
     # Its own gyro passes.
     rc, _ = _run(capsys, "heading", shared(BROAD01 + ".csv"), "--gyro", shared(BROAD01 + "_gyr.csv"), "-o", out)
     assert rc == 0

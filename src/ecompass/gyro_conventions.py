@@ -47,6 +47,14 @@ MAX_OFFSET_S = 0.25
 #: Offsets smaller than this (seconds, and than two samples) are not applied: on BROAD, with
 #: synchronised sensors, the estimate scatters by about 10 ms.
 SIGNIFICANT_OFFSET_S = 0.02
+#: Lags searched (seconds) when the gyro's rows may be shifted by more than MAX_OFFSET_S (an estimate at
+#: that bound, or a gyro that does not turn as the data do): a table from a logger whose clock started
+#: apart. Only searched then; a shift is taken as found when it brings the median axis angle
+#: (see MAX_AXIS_ANGLE_DEG) within that bound and below LAG_GAIN times the unshifted one. BROAD 01's gyro
+#: moved by 0.3-30 s: 19-86 deg unshifted, 12.3 deg at the lag found (its own gyro: 12.3).
+WIDE_OFFSET_S, LAG_GAIN = 60.0, 0.7
+#: The largest --gyro-offset taken (seconds, :func:`ecompass.pipeline.parse_gyro_offset`).
+GIVEN_OFFSET_MAX_S = 5.0
 
 
 @dataclass
@@ -546,7 +554,14 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
                             f"their rotation matches the gyro mapped by {info.axes_found} ({why}, "
                             f"over {m} windows); pass --gyro-axes {suggest}")
         spread = _median_axis_angle(theta, gint)
+        if spread > MAX_AXIS_ANGLE_DEG and offset not in (None, "auto", "off") and float(offset) != 0.0:
+            # The rows as the given --gyro-offset moves them (the checks above do not depend on a lag of
+            # a few windows; the turn of each window does).
+            th, gi, _ = static_rotations(t, down, mag, shift(t, g, float(offset)), static=static, ts=ts)
+            spread = _median_axis_angle(th, gi) if len(th) >= MIN_WINDOWS else spread
         if spread > MAX_AXIS_ANGLE_DEG:
+            if offset == "auto":
+                _refuse_shifted_rows(t, down, mag, g, static, ts, spread, m, source)
             raise _refusal(source, f"the gyro does not turn as the accelerometer and magnetometer do: over {m} "
                             f"windows the median angle between the rotation they see and the gyro's is "
                             f"{spread:.0f} deg (this recording's own gyro stays within {MAX_AXIS_ANGLE_DEG:.0f}; "
@@ -560,6 +575,9 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
         if offset == "auto":
             if enough:
                 tau = estimate_offset(t, down, mag, g, static=static, ts=ts)
+                if tau is not None and abs(tau) > EDGE * MAX_OFFSET_S:
+                    # At the search's bound: the best lag may lie beyond it (a gyro whose rows are shifted).
+                    _refuse_shifted_rows(t, down, mag, g, static, ts, _median_axis_angle(theta, gint), m, source)
                 info.offset_s = tau
                 info.offset_applied = tau is not None and abs(tau) >= max(SIGNIFICANT_OFFSET_S, 2 * ts)
                 if tau is not None:
@@ -573,6 +591,53 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
         if info.offset_applied:
             g = shift(t, g, info.offset_s)
     return g, info
+
+
+#: An estimated offset beyond this fraction of MAX_OFFSET_S is at the search's bound.
+EDGE = 0.9
+
+
+def _refuse_shifted_rows(t, down, mag, g, static, ts: float, spread: float, m: int, source):
+    """Refuse a gyro whose rows are shifted against the data by more than MAX_OFFSET_S, when the data show it.
+
+    The lag is searched up to WIDE_OFFSET_S (:func:`estimate_offset`) and taken as found only when the
+    gyro moved by it turns as the accelerometer and magnetometer do (the median axis angle, see
+    WIDE_OFFSET_S). Returns (nothing) when no such lag is found: the caller goes on as before.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    down, mag : numpy.ndarray, shape (N, 3)
+        Gravity direction (g) and field (Gauss), body axes.
+    g : numpy.ndarray, shape (N, 3)
+        Gyro, rad/s, body axes.
+    static : _StaticOrientation
+    ts : float
+        Median time step, seconds.
+    spread : float
+        Median axis angle of the rows as they are, degrees.
+    m : int
+        Windows behind ``spread``.
+    source : str or None
+        The data file, for the refusal.
+    """
+    tau = estimate_offset(t, down, mag, g, max_offset_s=WIDE_OFFSET_S, static=static, ts=ts)
+    if tau is None or abs(tau) <= MAX_OFFSET_S + ts:
+        return
+    theta, gint, _ = static_rotations(t, down, mag, shift(t, g, tau), static=static, ts=ts)
+    if len(theta) < MIN_WINDOWS:
+        return
+    moved = _median_axis_angle(theta, gint)
+    if moved > MAX_AXIS_ANGLE_DEG or moved > LAG_GAIN * spread:
+        return
+    raise _refusal(source, f"the gyro's rows {'lag' if tau > 0 else 'lead'} the data's by {abs(tau):.3f} s: "
+                   "moved by that, the gyro turns as the accelerometer and magnetometer do (median axis angle "
+                   f"{moved:.0f} deg, {spread:.0f} deg as they are, over {m} windows; the automatic "
+                   f"--gyro-offset covers +-{MAX_OFFSET_S} s): the gyro table is not on the data's clock "
+                   "(another logger's start?); give a gyro table with the data's rows"
+                   + (f", or --gyro-offset {tau:.3f} (its first or last {abs(tau):.1f} s then hold the gyro's end "
+                      "reading)" if abs(tau) <= GIVEN_OFFSET_MAX_S else ""))
 
 
 def shift(t, x, tau):
@@ -680,7 +745,10 @@ def estimate_offset(t, down, mag, gyro_rad_s, max_offset_s: float = MAX_OFFSET_S
     # around its best point.
     step = max(1, h // 4)
     coarse = range(-kmax, kmax + 1, step)
-    evaluate(coarse)
+    # In blocks of lags: a wide search's lags times windows would not fit in memory at once (each lag's
+    # cost is its own numbers, whatever block it is in).
+    for i in range(0, len(coarse), 512):
+        evaluate(coarse[i:i + 512])
     best = min(coarse, key=cost)
     fine = range(best - step, best + step + 1)
     evaluate(list(fine) + [best - step - 1, best + step + 1])

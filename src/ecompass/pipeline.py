@@ -599,8 +599,10 @@ def parse_gyro_offset(value):
         v = float(value)
     except ValueError:
         raise UserError(f"--gyro-offset {value!r}: give seconds (for example 0.012), auto or off") from None
-    if not np.isfinite(v) or abs(v) > 5.0:
-        raise UserError(f"--gyro-offset {value!r}: give a finite offset within +-5 s")
+    from .gyro_conventions import GIVEN_OFFSET_MAX_S
+
+    if not np.isfinite(v) or abs(v) > GIVEN_OFFSET_MAX_S:
+        raise UserError(f"--gyro-offset {value!r}: give a finite offset within +-{GIVEN_OFFSET_MAX_S:g} s")
     return v
 
 

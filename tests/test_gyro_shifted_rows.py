@@ -1,0 +1,63 @@
+"""A gyro table whose rows are shifted against the data's by more than the automatic --gyro-offset covers
+(0.25 s; a logger whose clock started apart) is refused, naming the shift the rotation shows
+(ecompass.gyro_conventions._refuse_shifted_rows). Shifted by 0.5 s it was fused with exit 0: the offset
+estimate stopped at its bound (-248.5 ms, applied) and the heading was 22 deg RMS (180 max) off."""
+import numpy as np
+import pytest
+
+from broad_edits import BROAD01, broad, run_cli, save
+from conftest import shared
+
+
+def _shifted(tmp_path, seconds, t_too=False):
+    """BROAD 01's gyro with each row holding the rate ``seconds`` later (ends held); ``t_too``: its t column
+    moved alike (one clock, the gyro logger started later)."""
+    g = broad(suffix="_gyr.csv")
+    k = int(round(abs(seconds) / 0.0035))
+    out = g.copy()
+    if seconds > 0:
+        out[:-k, 1:], out[-k:, 1:] = g[k:, 1:], g[-1, 1:]
+    else:
+        out[k:, 1:], out[:k, 1:] = g[:-k, 1:], g[0, 1:]
+    if t_too:
+        out[:, 0] += seconds
+    return save(tmp_path / "shifted_gyr.csv", out, "t,gx,gy,gz")
+
+
+def _heading(path):
+    return np.genfromtxt(path, delimiter=",", names=True)["heading_deg"]
+
+
+@pytest.mark.parametrize("seconds, t_too, said", [(0.5, False, "lead the data's by 0.500 s"),
+                                                  (0.5, True, "lead the data's by 0.500 s"),
+                                                  (-2.0, False, "lag the data's by 1.999 s")])
+def test_shifted_rows_are_refused_with_the_shift(tmp_path, capsys, seconds, t_too, said):
+    pytest.importorskip("vqf")
+    side = _shifted(tmp_path, seconds, t_too)
+    out = tmp_path / "h.csv"
+    rc, last = run_cli(capsys, "heading", shared(BROAD01 + ".csv"), "--gyro", side, "-o", out)
+    assert rc == 2 and not out.exists()
+    assert said in last and "not on the data's clock" in last and "--gyro-offset" in last
+
+
+def test_the_suggested_offset_gives_the_heading_of_the_right_table(tmp_path, capsys):
+    pytest.importorskip("vqf")
+    right, moved = tmp_path / "right.csv", tmp_path / "moved.csv"
+    rc, _ = run_cli(capsys, "heading", shared(BROAD01 + ".csv"), "--gyro", shared(BROAD01 + "_gyr.csv"), "-o", right)
+    assert rc == 0
+    side = _shifted(tmp_path, 0.5)
+    rc, _ = run_cli(capsys, "heading", shared(BROAD01 + ".csv"), "--gyro", side, "--gyro-offset=-0.5", "-o", moved)
+    assert rc == 0
+    d = (_heading(moved) - _heading(right) + 180) % 360 - 180
+    assert np.sqrt(np.nanmean(d ** 2)) < 0.5
+
+
+def test_a_table_whose_clock_only_starts_later_is_paired_by_row(tmp_path, capsys):
+    # Same rows, its t column 5 s on: the rows agree (the rotation shows no lag), so they are used as they are.
+    pytest.importorskip("vqf")
+    g = broad(suffix="_gyr.csv")
+    g[:, 0] += 5.0
+    side = save(tmp_path / "late_gyr.csv", g, "t,gx,gy,gz")
+    out = tmp_path / "h.csv"
+    rc, _ = run_cli(capsys, "heading", shared(BROAD01 + ".csv"), "--gyro", side, "-o", out)
+    assert rc == 0
