@@ -33,6 +33,6 @@ def test_a_mirrored_gyro_map_is_refused_when_the_data_cannot_check(tmp_path, cap
     assert rc == 2 and not out.exists()
     assert f"--gyro-axes {amap} and --accel-axes x,y,z have opposite handedness" in last
     assert "give a --gyro-axes with the accelerometer's handedness" in last
-    # A proper rotation of the axes is not refused here (the data cannot tell it).
+    # A proper rotation of the axes: PX4's small turns decide it (test_gyro_shifted_rows), the bag's do not.
     rc, last, out = _heading(capsys, tmp_path, shared(rel), "--gyro-axes", "y,-x,z")
-    assert rc == 0
+    assert rc == (2 if rel.endswith(".ulg") else 0)

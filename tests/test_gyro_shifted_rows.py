@@ -61,3 +61,26 @@ def test_a_table_whose_clock_only_starts_later_is_paired_by_row(tmp_path, capsys
     out = tmp_path / "h.csv"
     rc, _ = run_cli(capsys, "heading", shared(BROAD01 + ".csv"), "--gyro", side, "-o", out)
     assert rc == 0
+
+
+@pytest.mark.parametrize("amap", ["y,-x,z", "z,y,-x", "-y,-x,-z"])
+def test_a_rotated_gyro_axes_on_a_log_that_turns_little_is_refused(capsys, tmp_path, amap):
+    # PX4's sample turns 15 deg in half a second in 8 windows only; turns of 3 deg or more decide the map.
+    pytest.importorskip("vqf")
+    out = tmp_path / "h.csv"
+    rc, last = run_cli(capsys, "heading", shared("px4/sample.ulg"), f"--gyro-axes={amap}", "-o", out)
+    assert rc == 2 and not out.exists()
+    assert f"--gyro-axes {amap}: the gyro disagrees" in last and "a rotation of the axes" in last
+    assert last.endswith("pass --gyro-axes x,y,z")
+
+
+def test_a_gyro_axes_the_data_cannot_decide_is_said(capsys, tmp_path):
+    # The ROS bag's field is disturbed on most rows: the small turns fit no map clearly.
+    pytest.importorskip("vqf")
+    from ecompass.cli import main
+
+    rc = main(["heading", shared("ros1/phidgets_imu_upside_down.bag"), "--gyro-axes=y,-x,z", "-o",
+               str(tmp_path / "h.csv")])
+    err = capsys.readouterr().err
+    assert rc == 0 and "note: gyro-axes: y,-x,z not checked: the data turn too little to tell" in err
+    assert "make sure --gyro-axes is right" in err

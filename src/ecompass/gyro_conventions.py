@@ -328,6 +328,89 @@ def _unchecked_options(units, format_units, axes_map, accel_axes, enough, m, sou
                             f"{why}; give a --gyro-axes with the accelerometer's handedness")
 
 
+#: Windows (seconds) and the turn (degrees, up to MAX_TURN_DEG) of the axes check on a log that turns
+#: little (:func:`_small_turn_axes`). The PX4 sample: 8 windows of WINDOW_S turn MIN_TURN_DEG, 262 of
+#: these; its gyro's right map scores 2.54 (3 is a perfect fit), the next 1.49; every other proper map of
+#: its gyro is found as such. The ROS bag's field, disturbed on most rows, gives 31 against 31: undecided.
+SMALL_WINDOWS_S, SMALL_TURN_DEG = (0.25, 0.5, 1.0), 3.0
+#: A decided map: its score (the trace of P^T A, 3 for a perfect fit of rad/s) within SMALL_SCORE and
+#: SMALL_MARGIN times the next map's.
+SMALL_SCORE, SMALL_MARGIN = (2.0, 4.5), 1.4
+
+
+def _small_turn_axes(t, g, static, ts: float, axes_map: str, m: int, source) -> str:
+    """Check a given ``--gyro-axes`` with small turns, when too few windows turn MIN_TURN_DEG.
+
+    The rotations over windows of SMALL_WINDOWS_S turning SMALL_TURN_DEG-MAX_TURN_DEG are fitted to the
+    integrated gyro (``theta ≈ gint @ A``) and the signed permutation nearest ``A`` is taken when the fit
+    decides it (SMALL_SCORE, SMALL_MARGIN). A map it contradicts is refused, as with enough windows.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    g : numpy.ndarray, shape (N, 3)
+        Gyro after the map, rad/s.
+    static : _StaticOrientation
+    ts : float
+        Median time step, seconds.
+    axes_map : str
+        The ``--gyro-axes`` given.
+    m : int
+        Windows of WINDOW_S that turn enough (fewer than MIN_WINDOWS).
+    source : str or None
+        The data file, for the refusal.
+
+    Returns
+    -------
+    str
+        The note: checked, or not checkable (naming the option).
+    """
+    n = len(t)
+    cum = _trapezoid_cumsum(np.asarray(t, float), np.asarray(g, float))
+    th, gi = [], []
+    for w in SMALL_WINDOWS_S:
+        lag = max(1, int(round(w / ts))) if ts > 0 else 1
+        a = np.arange(0, max(0, n - lag), max(1, lag // 2))
+        b = a + lag
+        ra, oka = static.at(a)
+        rb, okb = static.at(b)
+        keep = oka & okb
+        theta = relative_rotvec(ra[keep], rb[keep])
+        gint = cum[b[keep]] - cum[a[keep]]
+        turn = np.degrees(np.linalg.norm(theta, axis=1))
+        use = (turn > SMALL_TURN_DEG) & (turn < MAX_TURN_DEG) & (np.linalg.norm(gint, axis=1) > 0)
+        th.append(theta[use])
+        gi.append(gint[use])
+    theta, gint = np.concatenate(th), np.concatenate(gi)
+    unchecked = (f"gyro-axes: {axes_map} not checked: the data turn too little to tell ({m} windows of {WINDOW_S} s "
+                 f"turning {MIN_TURN_DEG:.0f}-{MAX_TURN_DEG:.0f} deg, {len(theta)} of "
+                 f"{SMALL_WINDOWS_S[0]}-{SMALL_WINDOWS_S[-1]} s turning {SMALL_TURN_DEG:.0f} deg or more); "
+                 "make sure --gyro-axes is right")
+    if len(theta) < MIN_WINDOWS:
+        return unchecked
+    a, *_ = np.linalg.lstsq(gint, theta, rcond=None)
+    perms = _perm_stack()
+    traces = np.trace(np.matmul(perms.transpose(0, 2, 1), a.T), axis1=1, axis2=2)
+    order = np.argsort(-traces, kind="stable")
+    score, second, p = float(traces[order[0]]), float(traces[order[1]]), perms[order[0]]
+    if not (SMALL_SCORE[0] <= score <= SMALL_SCORE[1] and score >= SMALL_MARGIN * second):
+        return unchecked
+    found = axes_string(p)
+    if found != "x,y,z":
+        from .conventions import parse_axes
+
+        why = ("a reflection: the gyro's frame has the other handedness" if np.linalg.det(p) < 0
+               else "a rotation of the axes")
+        raise _refusal(source, f"--gyro-axes {axes_map}: the gyro disagrees with the accelerometer and magnetometer: "
+                       f"their rotation matches the gyro mapped by {found} ({why}, over {len(theta)} windows of "
+                       f"{SMALL_WINDOWS_S[0]}-{SMALL_WINDOWS_S[-1]} s turning {SMALL_TURN_DEG:.0f} deg or more); "
+                       f"pass --gyro-axes {axes_string(p @ parse_axes(axes_map))}")
+    return (f"gyro-axes: {axes_map} (checked: the gyro turns as the accelerometer and magnetometer do over "
+            f"{len(theta)} windows of {SMALL_WINDOWS_S[0]}-{SMALL_WINDOWS_S[-1]} s turning "
+            f"{SMALL_TURN_DEG:.0f} deg or more)")
+
+
 def _trapezoid_cumsum(t: np.ndarray, gyro: np.ndarray) -> np.ndarray:
     """The running trapezoidal integral of ``gyro`` (rows of 3, NaN as 0, inf as the largest float) over
     ``t`` (seconds), shape (N, 3), starting at 0; the compiled pass adds in np.cumsum's order."""
@@ -532,6 +615,9 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
     _unchecked_options(units, format_units, axes_map, accel_axes, enough, m, source)
     k = UNITS[info.units]
     g = gyro * k if k != 1.0 else gyro          # x * 1.0 is x: rad/s needs no new copy
+    if not enough and axes_map.replace(" ", "") not in ("x,y,z", "+x,+y,+z"):
+        # A map the user gave, on data that turn too little for the check below: smaller turns decide it.
+        info.messages.append(_small_turn_axes(t, g, static, ts, axes_map, m, source))
 
     if enough:
         a, *_ = np.linalg.lstsq(gint * k, theta, rcond=None)   # theta ≈ gint @ A, A ≈ I when the axes agree
