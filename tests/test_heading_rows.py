@@ -178,3 +178,20 @@ def test_heading_command_blocks_equal_one_block(tmp_path, monkeypatch):
         assert main(["heading", data, "--fusion", "off", "--location", "52.3,4.9", "-o", str(out)]) == 0
         outs.append(out.read_bytes())
     assert outs[0] == outs[1] and outs[0].count(b"\n") > 1000
+
+
+@pytest.mark.parametrize("block", [1, 7, 16384])
+@pytest.mark.parametrize("n", [0, 1, 17, 1000])
+def test_dips_block_by_block_are_the_bits_of_the_whole_arrays(n, block, monkeypatch):
+    from ecompass import fusion
+
+    monkeypatch.setattr(fusion, "DIP_BLOCK", block)
+    t, d, m, usable, dist = inputs(n)
+    d[n // 2:n // 2 + 3] = 0.0                      # zero gravity: 0/0
+    wide = np.full((n, 5), 7.0)
+    wide[:, 1:4] = m                                 # the field as columns of a wider table
+    dn = row_norm(d)
+    with np.errstate(all="ignore"):
+        want = fusion.dip_deg(d / dn[:, None], m)
+    for field in (m, wide[:, 1:4]):
+        assert_bits(fusion.dip_of_rows_deg(d, dn, field), want)

@@ -155,6 +155,50 @@ def dip_deg(down_unit: np.ndarray, mag: np.ndarray) -> np.ndarray:
     return np.degrees(np.arcsin(np.clip(s, -1.0, 1.0)))
 
 
+#: Rows per block of :func:`dip_of_rows_deg`: its work arrays stay in cache.
+DIP_BLOCK = 16384
+
+
+def dip_of_rows_deg(down: np.ndarray, down_norm: np.ndarray, mag: np.ndarray) -> np.ndarray:
+    """``dip_deg(down / down_norm[:, None], mag)``, the same bits, block by block in reused work arrays.
+
+    The same operations on each row as the whole-array expression, without its (N, 3) and (N,)
+    temporaries (each a fresh allocation whose pages the kernel maps on first touch).
+
+    Parameters
+    ----------
+    down : numpy.ndarray, shape (N, 3)
+        Gravity direction, body axes, any scale (g).
+    down_norm : numpy.ndarray, shape (N,)
+        Its row norms (g).
+    mag : numpy.ndarray, shape (N, 3)
+        Field, body axes, any unit.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        Degrees, positive down; NaN where undefined.
+    """
+    n = len(down)
+    out = np.empty(n)
+    k0 = min(n, DIP_BLOCK)
+    u, s, r = np.empty((k0, 3)), np.empty(k0), np.empty(k0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for a in range(0, n, DIP_BLOCK):
+            b = min(n, a + DIP_BLOCK)
+            k = b - a
+            m = mag[a:b]
+            np.divide(down[a:b], down_norm[a:b, None], out=u[:k])
+            np.einsum("ij,ij->i", u[:k], m, out=s[:k])
+            np.einsum("ij,ij->i", m, m, out=r[:k])
+            np.sqrt(r[:k], out=r[:k])
+            np.divide(s[:k], r[:k], out=s[:k])
+            np.clip(s[:k], -1.0, 1.0, out=s[:k])
+            np.arcsin(s[:k], out=s[:k])
+            np.degrees(s[:k], out=out[a:b])
+    return out
+
+
 def sample_time(t: np.ndarray, what: str = "the data") -> float:
     """The sampling interval of ``t`` (median step, seconds); refuses non-increasing time."""
     dt = np.diff(np.asarray(t, float))

@@ -15,7 +15,7 @@ from . import quaternion as quat
 from .conventions import STANDARD_GRAVITY, AccelConvention, AccelUnits, parse_axes
 from .errors import UserError
 from .median import median
-from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, fuse, spans
+from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, dip_of_rows_deg, fuse, spans
 from .normalise import Normalised
 from .rows import RowSizes, row_finite
 from .segment_calibration import calibrated_field
@@ -284,7 +284,7 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
     # The per-sample kernel and its refusals (field along gravity), on the segment-calibrated field:
     # per row, so computed here or block by block while the rows are written (rows_later).
     rows = PerSampleRows(norm.down, mag, usable, norm.conventions.frame, earth, down_norm, norm_m)
-    dips = dip_deg(norm.down / down_norm[:, None], mag)
+    dips = dip_of_rows_deg(norm.down, down_norm, mag)
     if references is not None:
         f0, i0 = references          # a later chunk: the first chunk's, so its own medians are not taken
     else:
