@@ -73,3 +73,22 @@ def test_cli_says_where_it_restarted(tmp_path):
     assert r.returncode == 0, r.stderr
     note = [ln for ln in r.stderr.splitlines() if "time gaps" in ln]
     assert len(note) == 1 and "3 time gaps longer than 5 sample steps" in note[0] and "restarts after each" in note[0]
+
+
+def test_online_the_note_says_the_heading_settles_after_each_restart():
+    # The causal filter starts afresh after a restart: on BROAD 01 cut for 10 s, 3.2 deg RMS off the uncut
+    # run in the first second and 1.3 deg at 20-30 s (ecompass.fusion.ONLINE_SETTLE_S). The note said only
+    # that it restarts.
+    from ecompass.fusion import ONLINE_SETTLE_S
+
+    _, tab, gyr, _, _ = _broad01()
+    keep = np.ones(len(tab), bool)
+    keep[25000:25000 + 2857] = False
+    k = np.flatnonzero(keep)
+    t, down, mag = tab[k, 0], -tab[k, 1:4], tab[k, 4:7]
+    on = fuse(t, down, mag, gyr[k], earth="enu", mode="online")
+    note = [m for m in on.messages if "time gap" in m]
+    assert len(note) == 1 and f"settles over about {ONLINE_SETTLE_S:.0f} s" in note[0]
+    assert f"from {t[25000]:.2f} s to {t[25000] + ONLINE_SETTLE_S:.2f} s" in note[0]
+    off = fuse(t, down, mag, gyr[k], earth="enu")
+    assert not any("settles" in m for m in off.messages)

@@ -258,13 +258,26 @@ def _runs(n: int, starts: np.ndarray) -> list:
     return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
 
-def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float) -> str:
+#: Seconds the causal filter takes to settle after a restart: it accepts a field reference after VQF's
+#: magNewTime (20 s) of turning, then converges with tauMag. BROAD 01 cut for 10 s while turning, against
+#: the uncut run: 3.2 deg RMS (7.7 max) in the first second, 2.1-2.7 deg to 20 s, 1.3 deg at 20-30 s,
+#: 0.7 deg (as the uncut run's own noise) from 30 s. Offline, the backward pass leaves 1.3 deg in the
+#: first second and 0.2 deg after 10 s.
+ONLINE_SETTLE_S = 30.0
+
+
+def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline") -> str:
     dt = t[starts] - t[starts - 1]
     k = int(np.argmax(dt))
+    settle = "" if mode != "online" else (
+        f"; online, the heading after each restart starts afresh from the magnetometer and settles over about "
+        f"{ONLINE_SETTLE_S:.0f} s: expect it up to 2-4 deg (8 at worst) further off there, as from "
+        f"{t[starts[0]]:.2f} s to {t[starts[0]] + ONLINE_SETTLE_S:.2f} s (--filter-mode offline filters each run "
+        "backward too)")
     return (f"fusion: {len(starts)} time gap{'s' if len(starts) > 1 else ''} longer than {GAP_STEPS:.0f} sample steps "
             f"({1000 * GAP_STEPS * ts:.0f} ms; the longest {dt[k]:.3f} s, after {t[starts[k] - 1]:.2f} s): the filter "
             "restarts after each (it steps by the median interval, so across a gap it would not turn the gyro for the "
-            "time without rows; offline, each run is filtered forward and backward on its own)")
+            "time without rows; offline, each run is filtered forward and backward on its own)" + settle)
 
 
 #: Rows per block of the per-row outputs: each temporary stays in cache (and below the allocator's
@@ -458,7 +471,7 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
 
     starts = gap_starts(t_f, ts)
     if starts.size:
-        messages.append(_gap_note(t_f, starts, ts))
+        messages.append(_gap_note(t_f, starts, ts, mode))
     pieces = []
     for s in _runs(len(t_f), starts):
         # The filter steps by the median interval: across a gap it would not turn the gyro for the time
