@@ -28,6 +28,7 @@ from . import __version__
 from .atomic import write_text
 from .conventions import AccelConvention, AccelUnits, Conventions, Frame, MagUnits, parse_axes, parse_scale
 from .errors import UserError
+from .physical import MAX_ALIGNMENT_DEG
 
 FORMAT = "ecompass-calibration"
 VERSION = 1
@@ -131,6 +132,27 @@ MATRIX_GAIN = (1e-6, 1e6)
 #: Largest |offset| accepted, Gauss: Earth's field is below 0.7 G and a sensor that saturates at
 #: ±16-50 G cannot have a larger hard iron; far past this, exports do not even compile (1e308 -> inf).
 MAX_OFFSET_GAUSS = 100.0
+#: Largest rotation in ``M`` (degrees, its polar factor): soft iron is symmetric, and the fitted alignment
+#: of the magnetometer to the accelerometer is refused above :data:`ecompass.physical.MAX_ALIGNMENT_DEG`.
+#: A matrix edited by hand into a 90 deg turn gave headings 95 deg RMS off on half of BROAD 01's rows, unflagged.
+MAX_ROTATION_DEG = MAX_ALIGNMENT_DEG
+
+
+def rotation_deg(m: np.ndarray) -> float:
+    """The angle (degrees) of the rotation ``U V^T`` in ``m = U S V^T`` (the polar factor of ``m``).
+
+    Parameters
+    ----------
+    m : numpy.ndarray, shape (3, 3)
+        A calibration matrix with a positive determinant, dimensionless.
+    """
+    u, _, vt = np.linalg.svd(m)
+    r = u @ vt
+    # atan2 of sin and cos of the angle: exact near 0 deg, where arccos of the trace is not.
+    sin = 0.5 * np.linalg.norm([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    return float(np.degrees(np.arctan2(sin, 0.5 * (np.trace(r) - 1.0))))
+
+
 #: Nesting and size beyond which a calibration file is refused before it is parsed further.
 MAX_DEPTH = 32
 MAX_BYTES = 16 * 1024 * 1024
@@ -189,6 +211,13 @@ def _need(d, key, path, kind):
             raise UserError(f"{path}: field '{key}' has a negative determinant: it mirrors the field and "
                             "would give headings of 360 - h; re-run ecompass calibrate (and check the axis "
                             "maps with ecompass inspect)")
+        turn = rotation_deg(arr)
+        if turn > MAX_ROTATION_DEG:
+            raise UserError(f"{path}: field '{key}' turns the field by {turn:.1f} deg (the rotation in it; "
+                            f"soft iron stretches without turning, and a mounting turns by {MAX_ROTATION_DEG:.0f} "
+                            "deg at most): every heading would turn with it; the matrix is edited or from another "
+                            "convention (transposed, or an axis map folded in); re-run ecompass calibrate, with "
+                            "--mag-axes for the axes")
         return arr
     return v
 
@@ -332,6 +361,12 @@ def loads(text: str, path: str = "<calibration>") -> Calibration:
     try:
         d = json.loads(text, parse_constant=_refuse_constant, parse_int=_bounded_int)
     except json.JSONDecodeError as e:
+        head = text[:400]
+        if "ecompass calibration exported for" in head or "CAL_MAG" in head:
+            # An export is another tool's form of the numbers (its units, axes and equation): not read back.
+            raise UserError(f"{path}: a calibration written by ecompass export for another tool, not the "
+                            "calibration JSON; give the .json file it was exported from (ecompass calibrate "
+                            "-o FILE.json)") from None
         raise UserError(f"{path}: line {e.lineno}: not valid JSON ({e.msg}); "
                         "re-create it with ecompass calibrate") from None
     except ValueError as e:
