@@ -2,6 +2,8 @@
 sample, so a turn made in it is not integrated; it was fused without a word."""
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ecompass.cli import main
 from ecompass.recording import time_gaps
@@ -35,3 +37,25 @@ def test_a_ten_second_gap_with_a_gyro_is_said(tmp_path, capsys):
     assert main(["heading", shared(BROAD01 + ".csv"), "--gyro", shared(BROAD01 + "_gyr.csv"),
                  "-o", str(tmp_path / "h2.csv")]) == 0
     assert "note: time:" not in capsys.readouterr().err
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(200, 3000), st.floats(0.001, 0.05), st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 30.0)),
+                                                                  max_size=5), st.integers(0, 2**31 - 1))
+def test_one_detector_gives_the_note_and_the_restarts(n, step, cuts, seed):
+    # ecompass.recording.gaps: the time note's gaps and the fused filter's restarts from one pass; every gap
+    # the note says is one the filter restarts after (the note says so), as the wrappers give them.
+    from ecompass.fusion import gap_starts, sample_time
+    from ecompass.recording import gaps
+
+    rng = np.random.default_rng(seed)
+    d = step * (1 + 0.05 * rng.uniform(-1, 1, n - 1))
+    for where, extra in cuts:
+        d[int(where * (n - 2))] += extra
+    t = np.r_[0.0, np.cumsum(d)]
+    ts = sample_time(t)
+    g = gaps(t, ts)
+    assert (g.count, g.at, g.longest) == time_gaps(t)
+    assert np.array_equal(g.restarts, gap_starts(t, ts))
+    note = np.flatnonzero(np.diff(t) > max(50 * np.median(np.diff(t)[::max(1, (n - 1) // 10000)]), 1.0)) + 1
+    assert len(note) == g.count and set(note) <= set(g.restarts)

@@ -27,6 +27,7 @@ from .errors import UserError
 from .heading import heading_deg as static_heading_deg
 from .heading import roll_pitch_deg
 from .median import median
+from .recording import GAP_STEPS, gaps  # noqa: F401 (GAP_STEPS: fusion's restart bar)
 from .rows import row_finite
 
 #: A magnetometer sample is disturbed when ``|m|`` is this fraction away from the
@@ -238,18 +239,10 @@ def _specific_force(down: np.ndarray) -> np.ndarray:
     return out
 
 
-#: A step between two rows longer than this many median steps is a gap (dropped rows): the filter, which
-#: steps by the median interval, restarts after it. On BROAD 01 with 0.1, 0.5 or 2 s cut out at 50, 100 and
-#: 150 s, stepping over the gaps gave 1.9, 5.9 and 6.1 deg heading RMS over the movement (offline; online
-#: 2.3, 9.4, 3.8) and restarting 1.2 (online 1.4-1.6), the uncut recording 1.2 (online 1.1).
-GAP_STEPS = 5.0
-
-
 def gap_starts(t: np.ndarray, ts: float) -> np.ndarray:
-    """Rows that follow a gap: more than :data:`GAP_STEPS` times ``ts`` (seconds) after the row before."""
-    if len(t) < 2 or not ts > 0:
-        return np.zeros(0, np.intp)
-    return np.flatnonzero(np.diff(t) > GAP_STEPS * ts) + 1
+    """Rows that follow a gap: more than :data:`GAP_STEPS` times ``ts`` (seconds) after the row before
+    (the restarts of :func:`ecompass.recording.gaps`, the one gap detector)."""
+    return gaps(t, ts).restarts
 
 
 def _runs(n: int, starts: np.ndarray) -> list:

@@ -160,12 +160,79 @@ def time_repeats(t: np.ndarray) -> tuple[int, int | None]:
     return int(same.size), (int(idx[same[0] + 1]) if same.size else None)
 
 
-def time_gaps(t: np.ndarray, factor: float = 50.0, min_s: float = 1.0) -> tuple[int, int | None, float]:
-    """Steps longer than ``factor`` median steps and ``min_s`` seconds: their count, the longest one's
-    index (the row after it) and its length, seconds.
+#: A step between two rows longer than this many median steps is a gap (dropped rows): the filter, which
+#: steps by the median interval, restarts after it. On BROAD 01 with 0.1, 0.5 or 2 s cut out at 50, 100 and
+#: 150 s, stepping over the gaps gave 1.9, 5.9 and 6.1 deg heading RMS over the movement (offline; online
+#: 2.3, 9.4, 3.8) and restarting 1.2 (online 1.4-1.6), the uncut recording 1.2 (online 1.1).
+GAP_STEPS = 5.0
 
-    The median step is taken over an evenly thinned tenth of the steps at most 10^4 (a gap's bar need not
-    be exact), and a step next to a NaN time is no gap.
+
+@dataclass(frozen=True)
+class TimeGaps:
+    """The gaps in a time column (:func:`gaps`): the ones said in the time note, and the filter's restarts.
+
+    Attributes
+    ----------
+    count : int
+        Steps longer than the note's bar (``factor`` median steps and ``min_s`` seconds).
+    at : int or None
+        The row after the longest of them.
+    longest : float
+        Its length, seconds (0 without one).
+    restarts : numpy.ndarray of int
+        Rows that follow a step longer than :data:`GAP_STEPS` times ``ts`` (empty without ``ts``).
+    """
+    count: int
+    at: int | None
+    longest: float
+    restarts: np.ndarray
+
+
+def gaps(t: np.ndarray, ts: float | None = None, factor: float = 50.0, min_s: float = 1.0) -> TimeGaps:
+    """The gaps in ``t``, from one pass over its steps: those the time note says and the filter's restarts.
+
+    A note gap is a step longer than ``factor`` median steps and ``min_s`` seconds; the median step is
+    taken over an evenly thinned tenth of the steps at most 10^4 (a gap's bar need not be exact), and a
+    step next to a NaN time is no gap. A restart follows every step longer than :data:`GAP_STEPS` times
+    ``ts``, the filter's own step (:func:`ecompass.fusion.sample_time`).
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Sample times, seconds.
+    ts : float, optional
+        The filter's time step, seconds; without it there are no restarts.
+    factor : float
+        Median steps a note gap is longer than.
+    min_s : float
+        Seconds a note gap is longer than.
+    """
+    t = np.asarray(t, float)
+    none = np.zeros(0, np.intp)
+    if len(t) < 2:
+        return TimeGaps(0, None, 0.0, none)
+    d = np.diff(t)
+    restarts = np.flatnonzero(d > GAP_STEPS * ts) + 1 if ts is not None and ts > 0 else none
+    sample = d[::max(1, len(d) // 10000)]
+    pos = sample[sample > 0]
+    if not pos.size:
+        return TimeGaps(0, None, 0.0, restarts)
+    bar = max(factor * float(np.median(pos)), min_s)
+    if ts is not None and ts > 0 and bar >= GAP_STEPS * ts:
+        # The note's gaps are among the restarts: look only at those steps (a pass over all saved).
+        cand = restarts - 1
+        big = cand[d[cand] > bar]
+    else:
+        with np.errstate(invalid="ignore"):
+            big = np.flatnonzero(d > bar)
+    if not big.size:
+        return TimeGaps(0, None, 0.0, restarts)
+    k = int(big[np.argmax(d[big])])            # the first of the longest, as argmax over all steps
+    return TimeGaps(int(big.size), k + 1, float(d[k]), restarts)
+
+
+def time_gaps(t: np.ndarray, factor: float = 50.0, min_s: float = 1.0) -> tuple[int, int | None, float]:
+    """The time note's gaps of :func:`gaps`: their count, the longest one's row after it and its length, s.
 
     Parameters
     ----------
@@ -176,17 +243,5 @@ def time_gaps(t: np.ndarray, factor: float = 50.0, min_s: float = 1.0) -> tuple[
     min_s : float
         Seconds a gap is longer than.
     """
-    t = np.asarray(t, float)
-    if len(t) < 2:
-        return 0, None, 0.0
-    d = np.diff(t)
-    sample = d[::max(1, len(d) // 10000)]
-    pos = sample[sample > 0]
-    if not pos.size:
-        return 0, None, 0.0
-    with np.errstate(invalid="ignore"):
-        big = d > max(factor * float(np.median(pos)), min_s)
-    if not big.any():
-        return 0, None, 0.0
-    k = int(np.argmax(np.where(big, d, -np.inf)))
-    return int(big.sum()), k + 1, float(d[k])
+    g = gaps(t, None, factor, min_s)
+    return g.count, g.at, g.longest
