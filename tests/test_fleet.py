@@ -442,8 +442,8 @@ def test_a_given_client_runs_the_biggest_logs_first_and_stays_open(tmp_path):
 
 def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
     """The client waits up to GATHER_S for more results after the first of a batch, but no longer than it takes
-    the tasks left to complete: it waits once, on as_completed's condition, for no task left running (not on a
-    clock: no sleep), and the batch's results come with one gather."""
+    the tasks left to complete: it waits once, on the event set when no task is left running (not on a clock:
+    no sleep), and the batch's results come with one gather."""
     from ecompass.fleet import engine
 
     class Fut:
@@ -452,15 +452,10 @@ def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
         def __init__(self, key):
             self.key = key
 
-    class Pending:                  # as_completed's futures / thread_condition / count / next_batch, on a script
+    class Pending:                  # as_completed's futures / count / next_batch / is_empty, on a script
         def __init__(self):
             self.futures = {Fut("c"): 1}            # still running
             self.ready = [Fut("a"), Fut("b")]       # completed
-            self.thread_condition = Cond(self)
-
-        def complete_rest(self):                    # what as_completed's IO loop does before it notifies
-            self.ready += list(self.futures)
-            self.futures.clear()
 
         def count(self):
             return len(self.futures) + len(self.ready)
@@ -473,20 +468,14 @@ def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
             got, self.ready = self.ready, []
             return got
 
-    class Cond:
+    class NoneRunning:              # the event: the last task completes while the client waits on it
         def __init__(self, pending):
             self.pending, self.waits = pending, []
 
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-
-        def wait_for(self, predicate, timeout):
-            self.waits.append((predicate(), timeout))
-            self.pending.complete_rest()
-            assert predicate(), "the wait must end once no task is left running"
+        def wait(self, timeout):
+            self.waits.append((len(self.pending.futures), timeout))
+            self.pending.ready += list(self.pending.futures)
+            self.pending.futures.clear()
             return True
 
     class Client:
@@ -497,21 +486,20 @@ def test_a_results_batch_ends_when_every_task_left_has_completed(monkeypatch):
             return [f"rows of {f.key}" for f in futs]
 
     def no_sleep(s):
-        raise AssertionError(f"slept {s} s: the wait is on the condition, not a clock")
+        raise AssertionError(f"slept {s} s: the wait is on the event, not a clock")
 
     monkeypatch.setattr(engine.time, "sleep", no_sleep)
     client, pending = Client(), Pending()
-    got = [(f.key, r) for f, r in engine._results(client, pending, 60.0)]
+    event = NoneRunning(pending)
+    got = [(f.key, r) for f, r in engine._results(client, pending, 60.0, none_running=event)]
     assert got == [("a", "rows of a"), ("b", "rows of b"), ("c", "rows of c")]
-    assert pending.thread_condition.waits == [(False, 60.0)] and client.gathers == [["a", "b", "c"]]
+    assert event.waits == [(1, 60.0)] and client.gathers == [["a", "b", "c"]]
 
 
-def test_the_results_wait_wakes_when_the_last_task_completes():
-    """_wait_rest on a real as_completed of a 1-worker cluster, its tasks held by an Event until it waits: it
-    returns once the last task has completed, with every result then taken by next_batch, not at its 3600 s
-    bound (the join's 120 s only keeps a broken wake from hanging the suite)."""
-    import threading
-
+def test_the_none_running_event_is_set_when_the_last_task_completes():
+    """_none_running on a real as_completed of a 1-worker cluster, its tasks held by a Dask Event: not set while
+    they are held, set once the last has completed (the 120 s only keeps a broken event from hanging the
+    suite), with every result then taken by next_batch."""
     from distributed import Event, as_completed
 
     from ecompass.fleet import engine
@@ -527,11 +515,10 @@ def test_the_results_wait_wakes_when_the_last_task_completes():
         go = Event(client=client)
         futs = [client.submit(held, go.name, i, pure=False) for i in range(3)]
         pending = as_completed(futs)
-        waiter = threading.Thread(target=engine._wait_rest, args=(pending, 3600.0), daemon=True)
-        waiter.start()
+        none_running = engine._none_running(client, pending)
+        assert not none_running.wait(0.2), "set while every task was still held"
         go.set()
-        waiter.join(120)
-        assert not waiter.is_alive(), "the wait did not wake when the last task completed"
+        assert none_running.wait(120), "not set when the last task completed"
         assert not pending.futures and sorted(f.result() for f in pending.next_batch(block=False)) == [0, 1, 2]
     finally:
         client.close()

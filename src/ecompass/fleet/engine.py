@@ -310,7 +310,7 @@ def run_fleet(paths, out: str, scheduler: str | None = None, workers: int | None
     return run
 
 
-def _results(client, pending, gather_s: float):
+def _results(client, pending, gather_s: float, none_running=None):
     """Each task's future and its result (or its exception) as it completes, the results fetched in batches.
 
     Parameters
@@ -321,15 +321,19 @@ def _results(client, pending, gather_s: float):
     gather_s : float
         After the first task of a batch completes, the results of all the tasks completed within this many
         seconds (or until every task left has completed) are fetched at once, s.
+    none_running : threading.Event, optional
+        Set once no task is left running (default: :func:`_none_running` of ``pending``).
 
     Yields
     ------
     tuple
         ``(future, result)``; ``result`` is the exception of a task that raised or was lost with its worker.
     """
+    if none_running is None:
+        none_running = _none_running(client, pending)
     while not pending.is_empty():
         batch = pending.next_batch(block=True)
-        _wait_rest(pending, gather_s)
+        none_running.wait(gather_s)
         batch += pending.next_batch(block=False)
         done = [f for f in batch if f.status == "finished"]
         try:
@@ -340,17 +344,26 @@ def _results(client, pending, gather_s: float):
             yield f, got.pop(f.key) if f.key in got else _outcome(f)
 
 
-def _wait_rest(pending, seconds: float) -> None:
-    """Sleep up to ``seconds``, s, or until every task left has completed, whichever comes first.
+def _none_running(client, pending):
+    """An event that the client's IO loop sets once no task of ``pending`` is left running.
 
-    The client thread waits on the condition that ``as_completed`` notifies as each task completes (its
-    ``thread_condition``; ``pending.futures`` holds the tasks not completed yet), so it wakes only when this
-    process is awake anyway, its IO loop handling the completion, and not on a clock of its own: a poll every
-    20 ms (session 6) woke this third process on the 2 cores 50 times a second while the workers ran.
+    The client thread sleeps out a batch's wait on it (up to GATHER_S, s) and wakes once, when the last task
+    completes; the IO loop, which handles each completion anyway, checks after each one (``as_completed``
+    notifies its asyncio ``condition``; ``pending.futures`` holds the tasks not completed yet). Session 6's
+    poll every 20 ms woke this third process on the 2 cores 50 times a second; a wait on ``as_completed``'s
+    thread condition (the first try in session 7) woke the client thread at every completion.
     """
-    cond = pending.thread_condition
-    with cond:
-        cond.wait_for(lambda: not pending.futures, timeout=seconds)
+    import threading
+
+    event = threading.Event()
+
+    async def watch():
+        async with pending.condition:
+            await pending.condition.wait_for(lambda: not pending.futures)
+        event.set()
+
+    client.loop.add_callback(watch)
+    return event
 
 
 def _outcome(fut):
