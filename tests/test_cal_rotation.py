@@ -59,3 +59,19 @@ def test_an_export_given_as_the_calibration_is_named(cal, tmp_path, capsys):
         assert rc == 0
         rc, last = run_cli(capsys, "heading", shared(BROAD01 + ".csv"), "--cal", exported, "-o", tmp_path / "h.csv")
         assert rc == 2 and "written by ecompass export for another tool" in last and ".json file it was exported" in last
+
+
+@pytest.mark.parametrize("units", [{"offset": "ut", "field_strength": "gauss", "matrix": "dimensionless"},
+                                   {"offset": "gauss", "field_strength": "uT", "matrix": "dimensionless"},
+                                   "gauss"])
+def test_units_other_than_the_ones_read_are_refused(cal, tmp_path, capsys, units):
+    # The offset is read in Gauss whatever 'units' says: a file stating uT was used as Gauss, unsaid.
+    d = json.loads(cal.read_text())
+    d["units"] = units
+    edited = tmp_path / "units.json"
+    edited.write_text(json.dumps(d))
+    rc, last = run_cli(capsys, "heading", shared(BROAD01 + ".csv"), "--cal", edited, "-o", tmp_path / "h.csv")
+    assert rc == 2 and str(edited) in last and "units" in last
+    d["units"] = {"offset": "Gauss", "field_strength": "gauss", "matrix": "dimensionless"}
+    edited.write_text(json.dumps(d))
+    assert calfile.load(str(edited)).offset.shape == (3,)

@@ -248,6 +248,25 @@ def _optional_number(d, key, path, default, integer=False):
     return int(v) if integer else float(v)
 
 
+#: The units a calibration file states for its numbers (``units``): the ones they are read in.
+STATED_UNITS = {"offset": "gauss", "field_strength": "gauss", "matrix": "dimensionless"}
+
+
+def _stated_units(units, path: str) -> None:
+    """Refuse a ``units`` field that states other units than the numbers are read in (an edited file, or
+    one written by another tool in uT): the offset would be read as Gauss all the same."""
+    if units is None:
+        return
+    if not isinstance(units, dict):
+        raise UserError(f"{path}: field 'units' must be an object such as {json.dumps(STATED_UNITS)}")
+    for key, want in STATED_UNITS.items():
+        got = units.get(key, want)
+        if not isinstance(got, str) or got.strip().lower() != want:
+            raise UserError(f"{path}: units.{key} = {json.dumps(got)[:40]}, but a calibration file holds "
+                            f"{key.replace('_', ' ')} in {want} and it is read so; convert the numbers "
+                            "(1 uT = 0.01 G) and state gauss, or re-create the file with ecompass calibrate")
+
+
 def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
     """Validate a parsed calibration file and build a :class:`Calibration`."""
     if not isinstance(d, dict) or d.get("format") != FORMAT:
@@ -256,6 +275,7 @@ def from_dict(d: dict, path: str = "<calibration>") -> Calibration:
     if not isinstance(ver, int) or ver > VERSION or ver < 1:
         raise UserError(f"{path}: calibration file version {ver!r} is not supported by this ecompass "
                         f"(supports 1..{VERSION}); upgrade ecompass or re-create the file")
+    _stated_units(d.get("units"), path)
     offset = _need(d, "offset", path, "vec3")
     matrix = _need(d, "matrix", path, "mat3")
     model = _need(d, "model", path, None)
