@@ -59,3 +59,22 @@ def test_one_detector_gives_the_note_and_the_restarts(n, step, cuts, seed):
     assert np.array_equal(g.restarts, gap_starts(t, ts))
     note = np.flatnonzero(np.diff(t) > max(50 * np.median(np.diff(t)[::max(1, (n - 1) // 10000)]), 1.0)) + 1
     assert len(note) == g.count and set(note) <= set(g.restarts)
+
+
+def test_a_magnetometer_pause_with_the_imu_going_on_is_not_said_to_restart(tmp_path, capsys):
+    # A DataFlash log of PX4's sample with 3 s of MAG messages left out: the IMU rows go on, the filter
+    # runs on them and does not restart, and the time note said it did.
+    pytest.importorskip("vqf")
+    pytest.importorskip("pymavlink")
+    from dataflash_writer import px4_sample_as_dataflash
+
+    w, *_ = px4_sample_as_dataflash(shared("px4/sample.ulg"))
+    t0 = next(v[0] for name, v in w.messages if name == "IMU") / 1e6
+    w.messages = [(name, v) for name, v in w.messages if not (name == "MAG" and 30.0 <= v[0] / 1e6 - t0 < 33.0)]
+    log = w.save(str(tmp_path / "magdrop.bin"))
+    assert main(["heading", log, "-o", str(tmp_path / "h.csv")]) == 0
+    err = capsys.readouterr().err
+    note = [x for x in err.splitlines() if x.startswith("note: time:")]
+    assert len(note) == 1 and "gap in the magnetometer's rows, the longest 3.0 s" in note[0]
+    assert "the IMU rows go on across it" in note[0] and "does not restart" in note[0]
+    assert not any("longest 3.0" in x for x in err.splitlines() if x.startswith("note: fusion:"))

@@ -217,7 +217,8 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                             "time, split it where two recordings were joined, or give --fusion off for the "
                             "per-sample heading")
         msgs += _repeated_times(norm.t, getattr(rec, "source", "the data"))
-        msgs += _gaps(norm.t)
+        imu_rows = getattr(rec, "imu", None)
+        msgs += _gaps(norm.t, imu_rows.t if imu_rows is not None and imu_rows.gyro is not None else None)
         ts = _time_step(norm.t)
         amap = gyro_axes or norm.conventions.accel_axes
         pg = parse_axes(amap, "--gyro-axes")
@@ -406,14 +407,28 @@ def _time_step(t: np.ndarray) -> float | None:
     return ts if ts > 0 else None
 
 
-def _gaps(t: np.ndarray) -> list:
+def _gaps(t: np.ndarray, t_imu: np.ndarray | None = None) -> list:
     """A note on gaps in time, naming the longest one's data row (the fused filter restarts after each:
-    :func:`ecompass.fusion.gap_starts`, whose note gives the filter's side)."""
+    :func:`ecompass.fusion.gap_starts`, whose note gives the filter's side).
+
+    With the IMU at its own rate (``t_imu``, seconds) the filter runs on the IMU's rows: a gap in the
+    data (magnetometer) rows that they do not share is a magnetometer pause, with no restart, and is said
+    so. A PX4 sample with 3 s of magnetometer messages left out was said to restart, and it did not.
+    """
     from .recording import time_gaps
 
     n, at, longest = time_gaps(t)
     if not n:
         return []
+    if t_imu is not None and len(t_imu) > 1:
+        lo, hi = np.searchsorted(t_imu, [t[at - 1], t[at]])
+        inside = t_imu[max(0, lo - 1):min(len(t_imu), hi + 1)]
+        # The IMU's longest step across the data rows' longest gap: under half of it, the IMU went on.
+        if inside.size < 2 or float(np.max(np.diff(inside))) < 0.5 * longest:
+            return [f"time: {n} gap{'s' if n > 1 else ''} in the magnetometer's rows, the longest {longest:.1f} s "
+                    f"before data row {at + 1} ({t[at]:.3f} s): the IMU rows go on across it, so the fused filter "
+                    "turns with the gyro there and does not restart; the heading through it is the gyro's alone "
+                    "(its drift is corrected when the magnetometer is back)"]
     return [f"time: {n} gap{'s' if n > 1 else ''} in the rows, the longest {longest:.1f} s before data row {at + 1} "
             f"({t[at]:.3f} s): no rows there, so a turn made in a gap is not integrated; the fused filter "
             "restarts after each gap (the fusion note) and takes the heading after it from the magnetometer "
