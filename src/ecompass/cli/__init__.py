@@ -73,6 +73,26 @@ def axis_values_attached(argv: list[str]) -> list[str]:
     return out
 
 
+#: Commands whose process ends by ``os._exit`` once :func:`main` has returned, its outputs written, closed
+#: and flushed: the interpreter's teardown (every module's objects freed one by one) took 40-55 ms of CPU
+#: after a 10^6-row ``heading``, 8-11 ms with this exit (alternated, load 6). Only for commands that leave
+#: nothing to atexit handlers (no cluster, no pool still running).
+QUICK_EXIT = {"heading"}
+
+
+def entry() -> None:
+    """The ``ecompass`` program (console script and ``python -m ecompass``): :func:`main`, then the exit."""
+    status = main()
+    if sys.argv[1:2] and sys.argv[1] in QUICK_EXIT:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except OSError:
+            sys.exit(status)        # the interpreter words a failed flush, as without the quick exit
+        os._exit(status)
+    sys.exit(status)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     argv = axis_values_attached(list(sys.argv[1:] if argv is None else argv))
