@@ -330,6 +330,9 @@ def calibrate(norm: Normalised, model: str = "auto", field_strength: float | Non
         if inclination_deg is not None and res.model not in ("2d", "note-2d"):
             _inclination_disagrees(norm, rows, res, inclination_deg, model, field_strength, align)
         raise
+    if inclination_deg is not None and res.model not in ("2d", "note-2d"):
+        _prior_dip_disagrees(norm, q.get("dip_deg"), inclination_deg, reference_field_g is not None,
+                             int(q.get("static_samples") or len(rows)))
     if file_parts:
         from .motion_needed import motions_for_field
 
@@ -392,6 +395,28 @@ def usable_or_refused(cal: Calibration) -> None:
         raise CalibrationRefused("the fit does not give a usable calibration",
                                  [reason + "; the samples do not determine this model: record more "
                                   "varied motion, or choose a simpler --model"]) from None
+
+
+def _prior_dip_disagrees(norm: Normalised, dip, inclination_deg: float, from_site: bool, samples: int) -> None:
+    """Refuse a fit whose dip is far (:data:`ecompass.physical.SITE_DIP_TOLERANCE_DEG`) from the site's
+    inclination (``--location``, as heading refuses it), or from an ``--inclination`` whose sign chose the
+    accelerometer's: BROAD 01 with --inclination -20 or --location 0,-30 was fitted with the sign flipped,
+    dip -69 deg, and written with exit 0; every heading with it was mirrored (142 deg RMS off)."""
+    from .fit import CalibrationRefused
+    from .physical import SITE_DIP_TOLERANCE_DEG, site_dip_reason
+
+    if dip is None or not np.isfinite(dip) or abs(dip - inclination_deg) <= SITE_DIP_TOLERANCE_DEG:
+        return
+    if from_site:
+        raise CalibrationRefused("the site given disagrees with the data (nothing is fitted away)",
+                                 [site_dip_reason(dip, inclination_deg, samples)])
+    if "accel_convention" in norm.conventions.detected:
+        raise CalibrationRefused(
+            "the inclination given disagrees with the data (nothing is fitted away)",
+            [f"--inclination {inclination_deg:+.1f} deg, but the field dips {dip:+.1f} deg with the accelerometer "
+             f"sign ({norm.conventions.accel_convention}) detected to fit the sign of --inclination: "
+             f"{abs(dip - inclination_deg):.0f} deg apart, where steel or a building moves it by a few; if the "
+             "sign is wrong every heading is mirrored: check --inclination, or give --accel-convention"])
 
 
 def _inclination_disagrees(norm: Normalised, rows: np.ndarray, res, inclination_deg: float, model: str,
