@@ -52,7 +52,11 @@ def calibrations(draw, symmetric=True):
     rng = np.random.default_rng(seed)
     m = spd(rng) * draw(st.floats(0.5, 2.0))
     if not symmetric:
-        m = Rotation.from_rotvec(rng.normal(size=3) * 0.05).as_matrix() @ m
+        # A turn a calibration file may hold: calfile refuses one past MAX_ROTATION_DEG.
+        v = rng.normal(size=3) * 0.05
+        cap = np.radians(calfile.MAX_ROTATION_DEG) * 0.9
+        v *= min(1.0, cap / max(np.linalg.norm(v), 1e-300))
+        m = Rotation.from_rotvec(v).as_matrix() @ m
     offset = rng.normal(size=3) * draw(st.sampled_from([0.0, 0.05, 0.5, 3.0]))
     return make_cal(m, offset, draw(st.sampled_from(AXES)), draw(st.sampled_from(["gauss", "ut", "nt"])))
 
