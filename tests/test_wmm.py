@@ -141,6 +141,25 @@ def test_outside_the_validity_dates_the_model_is_extrapolated_and_warns(when):
     assert ("after" if when > "2030" else "before") in info.warnings[0]
 
 
+def test_the_validity_warning_starts_on_the_models_first_invalid_day(capsys):
+    # WMM-2025: valid 2024-11-13 to 2029-12-31 (decimal years 2024.866 <= y < 2030.0).
+    name, first, end, first_s, last_s = wmm.validity()
+    assert (first_s, last_s, end) == ("2024-11-13", "2029-12-31", 2030.0)
+    assert wmm.field_at(52.2, 0.12, 0.0, "2029-12-31").warnings == []
+    assert wmm.field_at(52.2, 0.12, 0.0, "2024-11-13").warnings == []
+    after = wmm.field_at(52.2, 0.12, 0.0, "2030-01-01").warnings
+    before = wmm.field_at(52.2, 0.12, 0.0, "2024-11-12").warnings
+    assert len(after) == 1 and after[0].startswith("2030-01-01 is 1 day after the validity of WMM-2025")
+    assert len(before) == 1 and before[0].startswith("2024-11-12 is 1 day before the validity of WMM-2025")
+    assert "2 days after" in wmm.field_at(52.2, 0.12, 0.0, "2030-01-02").warnings[0]
+    # The last day the code extrapolates to warns; the day after is refused, as before.
+    assert "10.0 years after" in wmm.field_at(52.2, 0.12, 0.0, "2040-01-01").warnings[0]
+    with pytest.raises(UserError, match="more than 10 years"):
+        wmm.field_at(52.2, 0.12, 0.0, "2040-01-02")
+    assert main(["field", "52,0", "--date", "2030-01-01"]) == 0
+    assert "warning:" in capsys.readouterr().err
+
+
 def test_blackout_zone_and_altitude_warnings():
     # Near the north magnetic pole the horizontal field is a few hundred nT.
     assert any("blackout" in w for w in wmm.field_at(86.5, 160.0, 0.0, "2026-01-01").warnings)

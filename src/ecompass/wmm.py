@@ -272,11 +272,16 @@ def field_at(lat: float, lon: float, alt_km: float = 0.0, date: _date | float | 
     edge = min(max(dyear, first), end - 1e-6)
     (x, y, z), (dx, dy, dz) = _evaluate(lat, lon, alt_km, edge)
     years = dyear - edge
-    if abs(years) > 1e-5:
-        x, y, z = x + dx * years, y + dy * years, z + dz * years
-        side = "after" if years > 0 else "before"
+    x, y, z = x + dx * years, y + dy * years, z + dz * years
+    # Valid means first <= dyear < end (validity()); the 1e-6 step back from
+    # `end` must not hide the first invalid day, so the test is on the dates.
+    if dyear < first or dyear >= end:
+        side = "after" if dyear >= end else "before"
+        days = (date - _date.fromisoformat(last_s)).days if dyear >= end \
+            else (_date.fromisoformat(first_s) - date).days
+        span = f"{days} day{'s' if days != 1 else ''}" if days < 366 else f"{abs(years):.1f} years"
         notes.append(
-            f"{date.isoformat()} is {abs(years):.1f} years {side} the validity of {name} "
+            f"{date.isoformat()} is {span} {side} the validity of {name} "
             f"({first_s} to {last_s}); the field was extrapolated with the model's secular variation and "
             "its error grows with every year (typically 0.1 deg of declination per year or more); "
             + ("install a newer wmm-calculator when NOAA releases the next model"
