@@ -3,7 +3,7 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from ecompass import compiled
 from ecompass.fit import geometric as G, rows_kernel
@@ -64,6 +64,7 @@ def test_the_fit_kernel_is_built():
 
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), s1=st.floats(1e-4, 1e-1), sa=st.floats(1e-4, 1e-1))
+@example(seed=1121, s1=0.0625, sa=0.0625)   # a dip row with asin's argument 1 - 4.4e-7 (see below)
 def test_same_residuals_and_jacobian_as_numpy(seed, s1, sa):
     prob, rng = _problem(seed)
     rows1 = np.flatnonzero(rng.random(len(prob.mag)) < 0.9)
@@ -78,10 +79,17 @@ def test_same_residuals_and_jacobian_as_numpy(seed, s1, sa):
         # term, which may cancel to 1e-13 of the column); the others sum nine terms
         # of dM/dp (by differences for 2d), which cancel down to 1e-11 of the column.
         err = np.abs(j - jn) / (np.abs(jn).max(axis=0) + 1e-300)
-        assert err.max() < (1e-11 if spec.model != "2d" and not spec.align else 1e-9), (spec.name(), err.max(axis=0))
+        a1, a2 = G.residual_parts(p, spec, prob)
+        tol = np.full(len(r), 1e-11 if spec.model != "2d" and not spec.align else 1e-9)
+        if spec.model != "2d":
+            # A dip row's derivative carries 1/sqrt(1 - x^2) (x = asin's argument), whose rounding
+            # is eps / (1 - x^2) relative: near a dip of 90 deg the two codes' orders of operations
+            # part by more than 1e-11 (1.3e-10 at 1 - x^2 = 8.7e-7), so such rows get 1e-4 / (1 - x^2).
+            x = np.sin(a2[rows2] + p[-1])
+            tol[len(rows1):] *= np.maximum(1.0, 1e-4 / np.maximum(1.0 - x * x, 1e-300))
+        assert np.all(err.max(axis=1) < tol), (spec.name(), err.max(axis=0))
         r_only = G._scaled_rows(p, spec, G._Rows(prob, rows1, rows2), s1, sa)
         np.testing.assert_array_equal(r_only, r)
-        a1, a2 = G.residual_parts(p, spec, prob)
         b1, b2 = _numpy(G.residual_parts, p, spec, prob)
         np.testing.assert_allclose(a1, b1, rtol=1e-12, atol=1e-14)
         np.testing.assert_array_equal(np.isnan(a2), np.isnan(b2))
