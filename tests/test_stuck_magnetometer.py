@@ -63,3 +63,29 @@ def test_calibrate_and_inspect_leave_the_stuck_rows_out(stuck, tmp_path, capsys)
     cap = capsys.readouterr()
     assert "mag-axes: detected x,y,z" in cap.out + cap.err and "stuck there" in cap.err
     assert cal.exists()
+
+
+def test_live_thinning_takes_a_stuck_reading_once():
+    # live replaying this edit stopped at "excellent" before the stuck span; were the repeated readings
+    # fresh samples to its buffer, they would fill it with one field direction under many tilts. The
+    # thinning keeps a reading only at a chord's distance from every kept one, so a repeat (distance 0)
+    # adds nothing: the buffer after the 10 000 stuck rows is the buffer after their first row.
+    from ecompass.live.engine import Engine
+
+    a = broad(slice(0, 30000))
+    a[20000:30000, 4:7] = a[20000, 4:7]
+    gyro = np.full((len(a), 3), np.nan)
+
+    def fed(n):
+        eng = Engine()
+        for lo in range(0, n, 100):        # batches as a device delivers them
+            s = slice(lo, min(n, lo + 100))
+            eng.add(a[s, 0], a[s, 1:4], gyro[s], a[s, 4:7])
+        return eng
+
+    stuck, before = fed(30000), fed(20001)
+    assert stuck.received == 30000 and stuck.buffer.offered == 30000
+    assert stuck.buffer.kept == before.buffer.kept and stuck.buffer.n == before.buffer.n
+    for x, y in zip(stuck.buffer.arrays(), before.buffer.arrays()):
+        np.testing.assert_array_equal(x, y)
+    assert np.count_nonzero(np.all(stuck.buffer.mag[:stuck.buffer.n] == a[20000, 4:7], axis=1)) <= 1
