@@ -1,5 +1,5 @@
 """A table that polars parses is read whole, in one call from its path: the bits, errors and fall-backs of
-the block path; and the output copied in two threads gives the bits of one."""
+the block path."""
 from __future__ import annotations
 
 import numpy as np
@@ -130,16 +130,3 @@ def test_the_shared_recordings_read_whole_as_in_blocks(monkeypatch):
         with monkeypatch.context() as m:
             _blocks_only(m, 1 << 16)
             assert _arrays(io.read(shared(rel))) == _arrays(whole)
-
-
-@pytest.mark.parametrize("gyro", [False, True])
-def test_the_output_copied_in_two_threads_gives_the_bits_of_one(tmp_path, monkeypatch, gyro):
-    path = _write(tmp_path, n=3001, gyro=gyro)
-    for engine in ("polars", "pyarrow"):
-        use_csv_engine(monkeypatch, engine)
-        got = []
-        for rows, threads in ((1 << 62, 1), (1, 2), (1000, 2)):
-            monkeypatch.setattr(text_table, "FILL_THREAD_ROWS", rows)
-            monkeypatch.setattr(text_table, "PARSE_THREADS", threads)
-            got.append(_arrays(io.read(path, block_bytes=50_000)))
-        assert got[0] == got[1] == got[2]

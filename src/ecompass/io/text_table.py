@@ -707,36 +707,17 @@ class _Arrays:
                 grown = np.empty((new,) + v.shape[1:])
                 grown[:at] = v[:at]
                 self.a[name] = grown
-        if k >= FILL_THREAD_ROWS and PARSE_THREADS > 1:
-            # Two halves of the rows side by side: numpy's copy releases the GIL, and most of a fill's
-            # time is the kernel's first touch of the fresh output pages, which two threads share out.
-            import threading
-
-            half = k // 2
-            other = threading.Thread(target=self._put_rows, args=(at, d, 0, half), name="ecompass-fill")
-            other.start()
-            try:
-                self._put_rows(at, d, half, k)
-            finally:
-                other.join()
-            return
-        self._put_rows(at, d, 0, k)
-
-    def _put_rows(self, at: int, d: dict, a: int, b: int) -> None:
-        """Rows ``a:b`` of a block into rows ``at + a``... of the arrays."""
         for name, keys in (("accel", ("ax", "ay", "az")), ("mag", ("mx", "my", "mz")), ("gyro", ("gx", "gy", "gz"))):
             if name in self.a:
                 for j, key in enumerate(keys):
-                    _fill(self.a[name][:, j], at + a, _take(d[key], a, b))
+                    _fill(self.a[name][:, j], at, d[key])
         if "t" in self.a:
-            _fill(self.a["t"], at + a, _take(d["t"], a, b))
+            _fill(self.a["t"], at, d["t"])
 
     def trimmed(self, n: int) -> dict:
         return {name: v[:n] for name, v in self.a.items()}
 
 
-#: Blocks of this many rows or more are copied into the output arrays in two threads (:meth:`_Arrays.put`).
-FILL_THREAD_ROWS = 1 << 18
 #: Output arrays from this size (bytes) get their own anonymous memory map (:func:`_fresh`).
 FRESH_MAP_BYTES = 1 << 22
 
