@@ -84,3 +84,34 @@ def test_a_gyro_axes_the_data_cannot_decide_is_said(capsys, tmp_path):
     err = capsys.readouterr().err
     assert rc == 0 and "note: gyro-axes: y,-x,z not checked: the data turn too little to tell" in err
     assert "make sure --gyro-axes is right" in err
+
+
+def test_held_rows_message_names_the_rows_past_the_tables_end():
+    from ecompass.gyro_conventions import _held_rows_message
+
+    t = np.arange(10) * 0.1
+    late = _held_rows_message(t, 0.25)           # t + 0.25 > 0.9: rows at 0.7, 0.8, 0.9 s
+    assert "the last 3 rows (0.7-0.9 s)" in late and "held" in late
+    early = _held_rows_message(t, -0.25)         # t - 0.25 < 0: rows at 0, 0.1, 0.2 s
+    assert "the first 3 rows (0.0-0.2 s)" in early
+    assert "the last row (0.9-0.9 s) falls past" in _held_rows_message(t, 0.05)      # only 0.9 + 0.05 > 0.9
+    assert _held_rows_message(t, 0.0) == ""
+    assert _held_rows_message(np.array([]), 0.5) == ""
+
+
+def test_a_given_offset_says_which_rows_hold_the_gyros_end(tmp_path, capsys):
+    # --gyro-offset -0.5 moves the table 0.5 s: the first 0.5 s of rows have no reading of their own and hold
+    # the gyro's first one; that is said, with the span, not left unflagged and unsaid.
+    pytest.importorskip("vqf")
+    from ecompass.cli import main
+
+    side = _shifted(tmp_path, 0.5)
+    assert main(["heading", shared(BROAD01 + ".csv"), "--gyro", str(side), "--gyro-offset=-0.5",
+                 "-o", str(tmp_path / "h.csv")]) == 0
+    err = capsys.readouterr().err
+    note = [line for line in err.splitlines() if "fall past the gyro table's first reading" in line]
+    assert len(note) == 1 and "gyro time offset -0.500 s: the first 143 rows (0.0-0.5 s)" in note[0]
+    # The recording with its own table and the automatic offset (+4 ms, not applied) says nothing of it.
+    assert main(["heading", shared(BROAD01 + ".csv"), "--gyro", shared(BROAD01 + "_gyr.csv"),
+                 "-o", str(tmp_path / "r.csv")]) == 0
+    assert "fall past the gyro table" not in capsys.readouterr().err

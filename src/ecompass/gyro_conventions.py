@@ -676,7 +676,39 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
             info.offset_applied = info.offset_s != 0.0
         if info.offset_applied:
             g = shift(t, g, info.offset_s)
+            held = _held_rows_message(t, info.offset_s)
+            if held:
+                info.messages.append(held)
     return g, info
+
+
+def _held_rows_message(t, tau: float) -> str:
+    """The note on the rows that a time offset moves past the gyro table's end, or "" if there are none.
+
+    :func:`shift` holds the gyro's first (``tau < 0``) or last (``tau > 0``) reading over them: a held rate
+    is right only while the sensor turns steadily, so the heading there is not the fused one; the note names
+    the span (seconds from the first row) so that the user can trim it.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds.
+    tau : float
+        The applied offset, seconds (positive: the gyro lags).
+    """
+    t = np.asarray(t, float)
+    if len(t) == 0 or not np.isfinite(tau) or tau == 0.0:
+        return ""
+    out = t + tau > t[-1] if tau > 0 else t + tau < t[0]
+    k = int(np.count_nonzero(out))
+    if k == 0:
+        return ""
+    span = t[out] - t[0]
+    end = "last" if tau > 0 else "first"
+    rows, fall = (f"{k} rows", "fall") if k > 1 else ("row", "falls")
+    return (f"gyro time offset {tau:+.3f} s: the {end} {rows} ({span.min():.1f}-{span.max():.1f} s) {fall} past "
+            f"the gyro table's {end} reading, which is held there; the fused heading in that span is right only "
+            "while the sensor is still or turns steadily (trim those rows to leave it out)")
 
 
 #: An estimated offset beyond this fraction of MAX_OFFSET_S is at the search's bound.
