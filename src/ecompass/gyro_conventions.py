@@ -147,7 +147,8 @@ class _StaticOrientation:
         return r, ok
 
 
-def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None, ts: float | None = None):
+def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None, ts: float | None = None,
+                     min_turn_deg: float = MIN_TURN_DEG):
     """Pairs (static rotation vector, integrated gyro) over windows, body axes.
 
     Parameters
@@ -166,6 +167,9 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
         The static orientation of ``down`` and ``mag``, when the caller has it already.
     ts : float, optional
         The median time step of ``t`` (seconds), when the caller has it already.
+    min_turn_deg : float
+        Windows whose static rotation turns less than this (degrees) are left out (and more than
+        :data:`MAX_TURN_DEG`).
 
     Returns
     -------
@@ -195,7 +199,7 @@ def static_rotations(t, down, mag, gyro, window_s: float = WINDOW_S, static=None
     cum = _trapezoid_cumsum(t, np.asarray(gyro, float))
     gint = cum[b] - cum[a]
     turn = np.degrees(np.linalg.norm(theta, axis=1))
-    turning = (turn > MIN_TURN_DEG) & (turn < MAX_TURN_DEG)
+    turning = (turn > min_turn_deg) & (turn < MAX_TURN_DEG)
     keep = turning & (np.linalg.norm(gint, axis=1) > 0)
     return theta[keep], gint[keep], int(np.count_nonzero(turning))
 
@@ -366,23 +370,9 @@ def _small_turn_axes(t, g, static, ts: float, axes_map: str, m: int, source) -> 
     str
         The note: checked, or not checkable (naming the option).
     """
-    n = len(t)
-    cum = _trapezoid_cumsum(np.asarray(t, float), np.asarray(g, float))
-    th, gi = [], []
-    for w in SMALL_WINDOWS_S:
-        lag = max(1, int(round(w / ts))) if ts > 0 else 1
-        a = np.arange(0, max(0, n - lag), max(1, lag // 2))
-        b = a + lag
-        ra, oka = static.at(a)
-        rb, okb = static.at(b)
-        keep = oka & okb
-        theta = relative_rotvec(ra[keep], rb[keep])
-        gint = cum[b[keep]] - cum[a[keep]]
-        turn = np.degrees(np.linalg.norm(theta, axis=1))
-        use = (turn > SMALL_TURN_DEG) & (turn < MAX_TURN_DEG) & (np.linalg.norm(gint, axis=1) > 0)
-        th.append(theta[use])
-        gi.append(gint[use])
-    theta, gint = np.concatenate(th), np.concatenate(gi)
+    pairs = [static_rotations(t, None, None, g, window_s=w, static=static, ts=ts, min_turn_deg=SMALL_TURN_DEG)
+             for w in SMALL_WINDOWS_S]
+    theta, gint = np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs])
     unchecked = (f"gyro-axes: {axes_map} not checked: the data turn too little to tell ({m} windows of {WINDOW_S} s "
                  f"turning {MIN_TURN_DEG:.0f}-{MAX_TURN_DEG:.0f} deg, {len(theta)} of "
                  f"{SMALL_WINDOWS_S[0]}-{SMALL_WINDOWS_S[-1]} s turning {SMALL_TURN_DEG:.0f} deg or more); "
