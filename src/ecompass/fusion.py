@@ -224,7 +224,6 @@ def _clean(x: np.ndarray, finite: np.ndarray | None = None) -> np.ndarray:
     return np.ascontiguousarray(x)
 
 
-_DEG = 180.0 / np.pi
 def _specific_force(down: np.ndarray) -> np.ndarray:
     """``_clean(-down * STANDARD_GRAVITY)`` (m/s^2, rows with a non-finite value zeroed), in one C pass
     where it is built: ``x * -G`` is ``-x * G`` to the bit, and a block mean of one row divides by 1."""
@@ -273,6 +272,7 @@ def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline
             "time without rows; offline, each run is filtered forward and backward on its own)" + settle)
 
 
+_DEG = 180.0 / np.pi
 #: Rows per block of the per-row outputs: each temporary stays in cache (and below the allocator's
 #: mmap threshold) instead of being a fresh array of the whole recording.
 BLOCK_ROWS = 8192
