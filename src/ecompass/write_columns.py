@@ -185,15 +185,32 @@ def csv_blocks(columns: dict, precision: dict | None = None, header: bool = True
         for i in starts:
             yield format_csv_block([a[i:i + BLOCK_ROWS] for a in arrs], dec)
         return
+    yield from _formatted(([a[i:i + BLOCK_ROWS] for a in arrs] for i in starts), dec)
+
+
+def _formatted(blocks, dec: list):
+    """The CSV text of each block of ``blocks`` (lists of column arrays), in order, formatted on
+    :data:`FORMAT_THREADS` threads ahead of the caller.
+
+    The compiled kernel runs without the GIL: while the caller writes a block's text, the next
+    FORMAT_THREADS blocks are formatted. A block is taken from ``blocks`` only once the one
+    FORMAT_THREADS + 1 places before it is formatted, so a source that refills FORMAT_THREADS + 1
+    buffers in turn (:meth:`stream_writer.write_rows`) never overwrites one still being read.
+
+    Parameters
+    ----------
+    blocks : iterable of list of numpy.ndarray
+        Each block's columns, in output order.
+    dec : list of int
+        Decimals per column.
+    """
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
-    # The compiled kernel runs without the GIL: blocks are formatted on FORMAT_THREADS threads while the
-    # caller writes the ones before, in order; at most FORMAT_THREADS + 1 blocks are held.
     with ThreadPoolExecutor(FORMAT_THREADS) as pool:
         ahead = deque()
-        for i in starts:
-            ahead.append(pool.submit(format_csv_block, [a[i:i + BLOCK_ROWS] for a in arrs], dec))
+        for arrs in blocks:
+            ahead.append(pool.submit(format_csv_block, arrs, dec))
             if len(ahead) > FORMAT_THREADS:
                 yield ahead.popleft().result()
         while ahead:
@@ -320,25 +337,19 @@ class stream_writer:
         if is_parquet(self.path) or n <= rows:
             self.write(fill(0, n, 0))
             return
-        from collections import deque
-        from concurrent.futures import ThreadPoolExecutor
+        first = fill(0, rows, 0)
+        dec = decimals_for(list(first), self.precision)
+        if self._header:
+            self._f.write((",".join(first) + "\n").encode())
+            self._header = False
+        slots = FORMAT_THREADS + 1           # _formatted takes a block only once the slot's last one is done
 
-        slots = FORMAT_THREADS + 1
-        dec = None
-        with ThreadPoolExecutor(FORMAT_THREADS) as pool:
-            ahead = deque()
-            for i, start in enumerate(range(0, n, rows)):
-                if len(ahead) == slots:          # the block that last had this slot is written first
-                    self._f.write(ahead.popleft().result())
-                cols = fill(start, min(n, start + rows), i % slots)
-                if dec is None:
-                    dec = decimals_for(list(cols), self.precision)
-                    if self._header:
-                        self._f.write((",".join(cols) + "\n").encode())
-                        self._header = False
-                ahead.append(pool.submit(format_csv_block, list(cols.values()), dec))
-            while ahead:
-                self._f.write(ahead.popleft().result())
+        def blocks():
+            yield list(first.values())
+            for i, start in enumerate(range(rows, n, rows), 1):
+                yield list(fill(start, min(n, start + rows), i % slots).values())
+        for text in _formatted(blocks(), dec):
+            self._f.write(text)
 
     def __exit__(self, exc_type, exc, tb):
         if self._pq is not None:
