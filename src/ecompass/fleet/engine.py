@@ -93,7 +93,6 @@ LOCAL_WORKER_CONFIG = {
 GATHER_S = 1.0
 
 
-
 def task(path: str, model: str, have=None) -> tuple:
     """One log: its content hash, then its rows stamped with the time they were made (runs on a worker).
 
