@@ -380,8 +380,7 @@ def _small_turn_axes(t, g, static, ts: float, axes_map: str, m: int, source) -> 
     if len(theta) < MIN_WINDOWS:
         return unchecked
     a, *_ = np.linalg.lstsq(gint, theta, rcond=None)
-    perms = _perm_stack()
-    traces = np.trace(np.matmul(perms.transpose(0, 2, 1), a.T), axis1=1, axis2=2)
+    perms, traces = _perm_scores(a)
     order = np.argsort(-traces, kind="stable")
     score, second, p = float(traces[order[0]]), float(traces[order[1]]), perms[order[0]]
     if not (SMALL_SCORE[0] <= score <= SMALL_SCORE[1] and score >= SMALL_MARGIN * second):
@@ -464,6 +463,17 @@ def _perm_stack() -> np.ndarray:
     if _PERMS is None:
         _PERMS = np.stack(list(_signed_perms()))
     return _PERMS
+
+
+def _perm_scores(a: np.ndarray):
+    """The 48 signed permutations and the score of each against a fitted map ``a`` (``theta ≈ gint @ a``):
+    the trace of ``P^T A`` with ``A = a.T``, 3 for a perfect fit of rad/s.
+
+    Every entry of ``P^T A`` is one entry of ``A`` times +-1 plus two zero products, so the stacked
+    product's traces are the values of one product at a time.
+    """
+    perms = _perm_stack()
+    return perms, np.trace(np.matmul(perms.transpose(0, 2, 1), a.T), axis1=1, axis2=2)
 
 
 def axes_string(p: np.ndarray) -> str:
@@ -611,10 +621,7 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
 
     if enough:
         a, *_ = np.linalg.lstsq(gint * k, theta, rcond=None)   # theta ≈ gint @ A, A ≈ I when the axes agree
-        # Every entry of p.T @ a.T is one entry of a times +-1 plus two zero products, so the stacked
-        # product and its traces are the values of one product at a time (the former loop).
-        perms = _perm_stack()
-        traces = np.trace(np.matmul(perms.transpose(0, 2, 1), a.T), axis1=1, axis2=2)
+        perms, traces = _perm_scores(a)
         scores = [(float(v), p) for v, p in zip(traces, perms)]
         score, p = max(scores, key=lambda sp: sp[0])
         info.axes_found = axes_string(p)
