@@ -76,9 +76,8 @@ def test_cli_says_where_it_restarted(tmp_path):
 
 
 def test_online_the_note_says_the_heading_settles_after_each_restart():
-    # The causal filter starts afresh after a restart: on BROAD 01 cut for 10 s, 3.2 deg RMS off the uncut
-    # run in the first second and 1.3 deg at 20-30 s (ecompass.fusion.ONLINE_SETTLE_S). The note said only
-    # that it restarts.
+    # The causal filter starts afresh after a restart and settles over ecompass.fusion.ONLINE_SETTLE_S (20 s,
+    # measured on BROAD there). The note said only that it restarts.
     from ecompass.fusion import ONLINE_SETTLE_S
 
     _, tab, gyr, _, _ = _broad01()
@@ -92,3 +91,105 @@ def test_online_the_note_says_the_heading_settles_after_each_restart():
     assert f"from {t[25000]:.2f} s to {t[25000] + ONLINE_SETTLE_S:.2f} s" in note[0]
     off = fuse(t, down, mag, gyr[k], earth="enu")
     assert not any("settles" in m for m in off.messages)
+
+
+def _online_errors(k):
+    """BROAD 01's rows ``k`` fused online: the result, its heading error and the uncut online run's on the same rows
+    (degrees, the reference's own offset removed), the times, the movement mask of those rows and the uncut run's
+    RMS over the whole recording's movement (1.08 deg)."""
+    base, tab, gyr, ref, _ = _broad01()
+    movement = np.loadtxt(base + "_truth.csv", delimiter=",", skiprows=1)[:, 9] > 0
+    t, down, mag = tab[:, 0], -tab[:, 1:4], tab[:, 4:7]
+    full = fuse(t, down, mag, gyr, earth="enu", mode="online")
+    e_full = _heading_errors(full.q, ref)
+    off = np.degrees(np.angle(np.nanmean(np.exp(1j * np.radians(e_full)))))
+    cut = fuse(t[k], down[k], mag[k], gyr[k], earth="enu", mode="online")
+    e_cut = _heading_errors(cut.q, ref[k])
+    e_full = wrap180(e_full - off)
+    normal = float(np.sqrt(np.nanmean(e_full[movement] ** 2)))
+    return cut, wrap180(e_cut - off), e_full[k], t[k], movement[k], normal
+
+
+def _rms(e):
+    return float(np.sqrt(np.nanmean(e ** 2)))
+
+
+def test_online_rows_settling_after_a_restart_are_flagged():
+    # A 2 s gap at 100 s: the fresh filter after it is 1.96 deg RMS off over its 20 s of settling rows, where the
+    # uncut run is 0.55 deg on the same rows; the rows after them are 0.67 deg (the uncut run's movement: 1.08).
+    # VQF's own rejection (mag_disturbed) covers a quarter of the settling rows; they carried no flag before.
+    from ecompass.fusion import ONLINE_SETTLE_S
+
+    t_all = _broad01()[1][:, 0]
+    k = np.flatnonzero(~((t_all >= 100.0) & (t_all < 102.0)))
+    cut, e, e_uncut, t, movement, normal = _online_errors(k)
+    restart = t[np.searchsorted(t, 102.0)]
+    want = (t < t[0] + ONLINE_SETTLE_S) | ((t >= restart) & (t < restart + ONLINE_SETTLE_S))
+    assert np.array_equal(cut.settling, want)
+    after = cut.settling & (t >= restart)
+    assert _rms(e[after]) > 1.5 and _rms(e[after]) > 2.0 * _rms(e_uncut[after])
+    later = ~cut.settling & (t >= restart) & movement
+    assert _rms(e[later]) < normal
+    assert cut.mag_disturbed[after].mean() < 0.5          # the new flag is not the disturbance flag again
+
+
+def test_online_start_of_a_recording_that_starts_moving_is_flagged_alike():
+    # The filter at a recording's start is the same fresh filter as after a restart: BROAD 01 from 100 s (turning)
+    # is 3.00 deg RMS off in its first 10 s and 2.29 over its first 20 s (flagged), where the uncut run (settled
+    # over the first 40 s, at rest and flagged mag_disturbed by VQF's rejection there) is 0.54 and 0.55; the rows
+    # after them are 0.60 deg off, within the uncut run's 1.08 over the movement.
+    from ecompass.fusion import ONLINE_SETTLE_S
+
+    k = np.flatnonzero(_broad01()[1][:, 0] >= 100.0)
+    cut, e, e_uncut, t, movement, normal = _online_errors(k)
+    assert np.array_equal(cut.settling, t < t[0] + ONLINE_SETTLE_S)
+    first = t < t[0] + 10.0
+    assert _rms(e[first]) > 2.0 and _rms(e[first]) > 3.0 * _rms(e_uncut[first])
+    assert _rms(e[cut.settling]) > 3.0 * _rms(e_uncut[cut.settling])
+    assert _rms(e[~cut.settling & movement]) < normal
+
+
+def test_offline_has_no_settling_rows():
+    _, tab, gyr, _, _ = _broad01()
+    res = fuse(tab[:5000, 0], -tab[:5000, 1:4], tab[:5000, 4:7], gyr[:5000], earth="enu")
+    assert res.settling is None
+
+
+def test_settling_rows_follow_the_filters_own_rows():
+    # Output rows at 10 Hz, the filter's (an IMU's) at 100 Hz with a restart at 5.0 s: a 2 s settling span.
+    from ecompass.fusion import settling_rows
+
+    t = np.arange(0.0, 10.0, 0.1)
+    t_imu = np.concatenate([np.arange(0.0, 4.0, 0.01), np.arange(5.0, 10.0, 0.01)])
+    starts = np.array([400])
+    got = settling_rows(t, t_imu, starts, settle_s=2.0)
+    assert np.array_equal(got, (t < 2.0 - 1e-9) | ((t >= 5.0 - 1e-9) & (t < 7.0 - 1e-9)))
+    assert settling_rows(t, t_imu, np.array([], int), settle_s=2.0).sum() == 20
+    assert settling_rows(np.array([-1.0, 0.5]), t_imu, starts, settle_s=0.1).tolist() == [True, False]
+
+
+def test_cli_online_writes_the_settling_bit(tmp_path):
+    # The gap at 50-52 s as the command line sees it: heading_flags is 1 on the settling rows and 0 elsewhere,
+    # the note names its spans; offline the column is not written (the uncut recording's output is unchanged).
+    base, tab, gyr, _, keep = _broad01()
+    head = open(base + ".csv").readline().strip()
+    k = np.flatnonzero(~((tab[:, 0] >= 50.0) & (tab[:, 0] < 52.0)))
+    data, gpath = tmp_path / "cut.csv", tmp_path / "cut_gyr.csv"
+    np.savetxt(data, tab[k], delimiter=",", header=head, comments="", fmt="%.6f")
+    np.savetxt(gpath, np.column_stack([tab[k, 0], gyr[k]]), delimiter=",", header="t,gx,gy,gz", comments="",
+               fmt="%.6f")
+    out = tmp_path / "h.csv"
+    r = subprocess.run([sys.executable, "-m", "ecompass", "heading", str(data), "--gyro", str(gpath),
+                        "--filter-mode", "online", "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    h = np.genfromtxt(out, delimiter=",", names=True)
+    t = tab[k, 0]
+    restart = t[np.searchsorted(t, 52.0)]
+    want = (t < 20.0) | ((t >= restart) & (t < restart + 20.0))
+    assert np.array_equal(h["heading_flags"] == 1, want) and set(np.unique(h["heading_flags"])) == {0.0, 1.0}
+    note = [ln for ln in r.stderr.splitlines() if ln.startswith("note: heading_flags")]
+    assert len(note) == 1 and "(0.0-20.0 s, 52.0-72.0 s)" in note[0]
+    r = subprocess.run([sys.executable, "-m", "ecompass", "heading", str(data), "--gyro", str(gpath),
+                        "-o", str(tmp_path / "off.csv")], capture_output=True, text=True)
+    assert r.returncode == 0 and "heading_flags" not in open(tmp_path / "off.csv").readline()
+    assert "heading_flags" not in r.stderr

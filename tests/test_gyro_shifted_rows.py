@@ -111,7 +111,36 @@ def test_a_given_offset_says_which_rows_hold_the_gyros_end(tmp_path, capsys):
     err = capsys.readouterr().err
     note = [line for line in err.splitlines() if "fall past the gyro table's first reading" in line]
     assert len(note) == 1 and "gyro time offset -0.500 s: the first 143 rows (0.0-0.5 s)" in note[0]
+    # ... and those rows, and only those, carry heading_flags bit 2 (the gyro's end reading held).
+    flags = np.genfromtxt(tmp_path / "h.csv", delimiter=",", names=True)["heading_flags"]
+    assert np.array_equal(np.flatnonzero(flags), np.arange(143)) and set(flags[:143]) == {2.0}
+    assert "heading_flags (a bit field" in err and "2: no gyro reading of its own" in err and "143 rows (0.0-0.5 s)" in err
     # The recording with its own table and the automatic offset (+4 ms, not applied) says nothing of it.
     assert main(["heading", shared(BROAD01 + ".csv"), "--gyro", shared(BROAD01 + "_gyr.csv"),
                  "-o", str(tmp_path / "r.csv")]) == 0
-    assert "fall past the gyro table" not in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "fall past the gyro table" not in err and "heading_flags" not in err
+    assert "heading_flags" not in open(tmp_path / "r.csv").readline()
+
+
+def test_held_rows_are_the_noted_ones():
+    from ecompass.gyro_conventions import held_rows
+
+    t = np.arange(10) * 0.1
+    assert held_rows(t, 0.25).tolist() == [False] * 7 + [True] * 3
+    assert held_rows(t, -0.25).tolist() == [True] * 3 + [False] * 7
+    assert not held_rows(t, 0.0).any() and held_rows(np.array([]), 0.5).size == 0
+
+
+def test_online_and_held_bits_add(tmp_path, capsys):
+    # --filter-mode online with the same offset: the first 143 rows are settling and held (3), up to 20 s settling (1).
+    pytest.importorskip("vqf")
+    from ecompass.cli import main
+
+    side = _shifted(tmp_path, 0.5)
+    assert main(["heading", shared(BROAD01 + ".csv"), "--gyro", str(side), "--gyro-offset=-0.5", "--filter-mode",
+                 "online", "-o", str(tmp_path / "h.csv")]) == 0
+    capsys.readouterr()
+    h = np.genfromtxt(tmp_path / "h.csv", delimiter=",", names=True)
+    want = np.where(h["t"] < 20.0, 1, 0) | np.where(np.arange(len(h)) < 143, 2, 0)
+    assert np.array_equal(h["heading_flags"], want)

@@ -83,6 +83,9 @@ class FusionResult:
     gyro_bias : numpy.ndarray, shape (N, 3)
         VQF's gyro bias estimate, rad/s.
     messages : list of str
+    settling : numpy.ndarray of bool, shape (N,), or None
+        Online: rows less than :data:`ONLINE_SETTLE_S` after the filter's start or a restart after a
+        gap (:func:`settling_rows`); None offline.
     """
 
     t: np.ndarray
@@ -103,6 +106,7 @@ class FusionResult:
     gyro_bias: np.ndarray
     references: dict = field(default_factory=dict)
     messages: list = field(default_factory=list)
+    settling: np.ndarray | None = None
 
     @property
     def unusable(self) -> int:
@@ -250,12 +254,43 @@ def _runs(n: int, starts: np.ndarray) -> list:
     return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
 
 
-#: Seconds the causal filter takes to settle after a restart: it accepts a field reference after VQF's
-#: magNewTime (20 s) of turning, then converges with tauMag. BROAD 01 cut for 10 s while turning, against
-#: the uncut run: 3.2 deg RMS (7.7 max) in the first second, 2.1-2.7 deg to 20 s, 1.3 deg at 20-30 s,
-#: 0.7 deg (as the uncut run's own noise) from 30 s. Offline, the backward pass leaves 1.3 deg in the
-#: first second and 0.2 deg after 10 s.
-ONLINE_SETTLE_S = 30.0
+#: Seconds the causal filter takes to settle after it starts (the recording's start, or a restart after a
+#: gap: a fresh filter either way). Measured on BROAD with the online filter started afresh every 2.5 s
+#: from 40 s (01: 36 starts, field as recorded; 32: 23, its segment calibration) against the uncut run
+#: and the optical reference, RMS over the starts in 2 s bins: 4.0 / 9.9 deg in the first 2 s (worst start
+#: 7.2 / 22.5), 1.53 / 2.47 at 8-10 s, 1.09 / 1.50 at 14-16 s, then 0.78-1.04 / 1.01-1.18 from 16 s to 40 s,
+#: within 1.5 times the uncut run's RMS over the movement (1.08 / 0.81 deg) from 8 s (01) and 16 s (32)
+#: on. Rounded up to 20 s for the 2 s bins and the two trials. VQF's own rejection (mag_disturbed) covers
+#: only the first 4-6 s of it (until it accepts a field reference).
+ONLINE_SETTLE_S = 20.0
+
+
+def settling_rows(t: np.ndarray, t_filter: np.ndarray, starts: np.ndarray,
+                  settle_s: float = ONLINE_SETTLE_S) -> np.ndarray:
+    """Rows of ``t`` less than ``settle_s`` after the start of the filter run they fall in.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Times of the output rows, seconds (sorted).
+    t_filter : numpy.ndarray, shape (M,)
+        Times of the rows the filter ran on (the same as ``t``, or the IMU's), seconds.
+    starts : numpy.ndarray of int
+        Rows of ``t_filter`` where the filter restarts (:func:`gap_starts`); it also starts at row 0.
+    settle_s : float
+        Seconds.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (N,)
+    """
+    t = np.asarray(t, float)
+    if len(t_filter) == 0:
+        return np.zeros(len(t), bool)
+    r0 = np.asarray(t_filter, float)[np.concatenate([[0], np.asarray(starts, np.intp)])]
+    k = np.searchsorted(r0, t, side="right") - 1
+    # A row before the filter's first one (none in practice) has had no time to settle either.
+    return (k < 0) | (t - r0[np.maximum(k, 0)] < settle_s)
 
 
 def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline") -> str:
@@ -263,9 +298,9 @@ def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline
     k = int(np.argmax(dt))
     settle = "" if mode != "online" else (
         f"; online, the heading after each restart starts afresh from the magnetometer and settles over about "
-        f"{ONLINE_SETTLE_S:.0f} s: expect it up to 2-4 deg (8 at worst) further off there, as from "
-        f"{t[starts[0]]:.2f} s to {t[starts[0]] + ONLINE_SETTLE_S:.2f} s (--filter-mode offline filters each run "
-        "backward too)")
+        f"{ONLINE_SETTLE_S:.0f} s: on BROAD 4-10 deg RMS off in the first 2 s (22 at worst) and 1.5-2.5 deg at "
+        f"8-10 s, as from {t[starts[0]]:.2f} s to {t[starts[0]] + ONLINE_SETTLE_S:.2f} s; heading_flags marks "
+        "those rows (--filter-mode offline filters each run backward too)")
     return (f"fusion: {len(starts)} time gap{'s' if len(starts) > 1 else ''} longer than {GAP_STEPS:.0f} sample steps "
             f"({1000 * GAP_STEPS * ts:.0f} ms; the longest {dt[k]:.3f} s, after {t[starts[k] - 1]:.2f} s): the filter "
             "restarts after each (it steps by the median interval, so across a gap it would not turn the gyro for the "
@@ -515,8 +550,9 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     disturbed = own | dist | ~usable
 
     static = static_heading_deg(down, mag)
+    settling = settling_rows(t, t_f, starts) if mode == "online" else None
     return FusionResult(t, roll, pitch, head, q, disturbed, own, dist, usable, static, f_ref, i_ref, earth,
-                        "vqf-" + mode, 1.0 / ts, bias, refs, messages)
+                        "vqf-" + mode, 1.0 / ts, bias, refs, messages, settling)
 
 
 class OnlineFusion:

@@ -77,6 +77,9 @@ class GyroConventions:
     windows : int
         Windows compared.
     messages : list of str
+    held : numpy.ndarray of bool, shape (N,), or None
+        Rows that an applied offset moves past the gyro table's first or last reading, which
+        :func:`shift` holds there (:func:`held_rows`); None when no offset is applied.
     """
 
     units: str
@@ -87,6 +90,7 @@ class GyroConventions:
     offset_applied: bool = False
     windows: int = 0
     messages: list = field(default_factory=list)
+    held: np.ndarray | None = None
 
 
 def _rotvec(r: np.ndarray) -> np.ndarray:
@@ -673,13 +677,35 @@ def resolve_gyro(t, down, mag, gyro, units: str | None = "auto", axes_map: str =
             info.offset_applied = info.offset_s != 0.0
         if info.offset_applied:
             g = shift(t, g, info.offset_s)
-            held = _held_rows_message(t, info.offset_s)
+            info.held = held_rows(t, info.offset_s)
+            held = _held_rows_message(t, info.offset_s, info.held)
             if held:
                 info.messages.append(held)
     return g, info
 
 
-def _held_rows_message(t, tau: float) -> str:
+def held_rows(t, tau: float) -> np.ndarray:
+    """Rows whose time moved by ``tau`` falls before the first or after the last row's (seconds): where
+    :func:`shift` holds the gyro's end reading (``tau > 0``: the last rows; ``tau < 0``: the first).
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        Seconds, in time order.
+    tau : float
+        The applied offset, seconds (positive: the gyro lags).
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (N,)
+    """
+    t = np.asarray(t, float)
+    if len(t) == 0 or not np.isfinite(tau) or tau == 0.0:
+        return np.zeros(len(t), bool)
+    return t + tau > t[-1] if tau > 0 else t + tau < t[0]
+
+
+def _held_rows_message(t, tau: float, out=None) -> str:
     """The note on the rows that a time offset moves past the gyro table's end, or "" if there are none.
 
     :func:`shift` holds the gyro's first (``tau < 0``) or last (``tau > 0``) reading over them: a held rate
@@ -692,11 +718,13 @@ def _held_rows_message(t, tau: float) -> str:
         Seconds.
     tau : float
         The applied offset, seconds (positive: the gyro lags).
+    out : numpy.ndarray of bool, shape (N,), optional
+        :func:`held_rows` of ``t`` and ``tau``, when the caller has it.
     """
     t = np.asarray(t, float)
     if len(t) == 0 or not np.isfinite(tau) or tau == 0.0:
         return ""
-    out = t + tau > t[-1] if tau > 0 else t + tau < t[0]
+    out = held_rows(t, tau) if out is None else out
     k = int(np.count_nonzero(out))
     if k == 0:
         return ""
@@ -705,7 +733,8 @@ def _held_rows_message(t, tau: float) -> str:
     rows, fall = (f"{k} rows", "fall") if k > 1 else ("row", "falls")
     return (f"gyro time offset {tau:+.3f} s: the {end} {rows} ({span.min():.1f}-{span.max():.1f} s) {fall} past "
             f"the gyro table's {end} reading, which is held there; the fused heading in that span is right only "
-            "while the sensor is still or turns steadily (trim those rows to leave it out)")
+            "while the sensor is still or turns steadily (heading_flags marks those rows; trim them to leave "
+            "them out)")
 
 
 #: An estimated offset beyond this fraction of MAX_OFFSET_S is at the search's bound.

@@ -23,6 +23,12 @@ from .segment_calibration import calibrated_field
 from .names import FUSION_CHOICES  # noqa: E402 (the command line reads it without loading numpy)
 #: |a| further than this from 1 g (g) is not quasi-static: the accelerometer's tilt is wrong there.
 QUASI_STATIC_TOL_G = 0.05
+#: Bits of the fused heading's ``heading_flags`` column (README, "Output columns"): the online filter is
+#: still settling after its start or a restart after a gap (:data:`ecompass.fusion.ONLINE_SETTLE_S`) ...
+FLAG_SETTLING = 1
+#: ... the row has no gyro reading of its own: an applied --gyro-offset moved it past the gyro table's
+#: first or last reading, which is held there (:func:`ecompass.gyro_conventions.held_rows`).
+FLAG_GYRO_HELD = 2
 
 
 @dataclass
@@ -46,6 +52,9 @@ class HeadingRun:
     quasi_static_fraction : float
         Share of samples with ``|a|`` within :data:`QUASI_STATIC_TOL_G` of 1 g.
     messages : list of str
+    flags : numpy.ndarray of uint8, shape (N,), or None
+        The fused heading's ``heading_flags`` bits (:data:`FLAG_SETTLING`, :data:`FLAG_GYRO_HELD`) when
+        some row has one; the column is written only then.
     """
 
     t: np.ndarray
@@ -64,6 +73,7 @@ class HeadingRun:
     field_ref_g: float = float("nan")
     inclination_ref_deg: float = float("nan")
     time_name: str = "t"
+    flags: np.ndarray | None = None
 
     @property
     def unusable(self) -> int:
@@ -74,9 +84,49 @@ class HeadingRun:
         return spans(self.t, self.mag_disturbed)
 
     def columns(self) -> dict:
-        return {self.time_name: self.t, "roll_deg": self.roll_deg, "pitch_deg": self.pitch_deg,
+        cols = {self.time_name: self.t, "roll_deg": self.roll_deg, "pitch_deg": self.pitch_deg,
                 "heading_deg": self.heading_deg, "qw": self.q[:, 0], "qx": self.q[:, 1],
                 "qy": self.q[:, 2], "qz": self.q[:, 3], "mag_disturbed": self.mag_disturbed.astype(float)}
+        if self.flags is not None:
+            cols["heading_flags"] = self.flags.astype(float)      # written as integers, as mag_disturbed
+        return cols
+
+
+def heading_flags(n: int, settling=None, held=None):
+    """The ``heading_flags`` bits of ``n`` fused rows, or None when no row has one (no column then).
+
+    Parameters
+    ----------
+    n : int
+        Rows.
+    settling, held : numpy.ndarray of bool, shape (n,), optional
+        Rows still settling (:data:`FLAG_SETTLING`) and rows on a held gyro reading (:data:`FLAG_GYRO_HELD`).
+
+    Returns
+    -------
+    numpy.ndarray of uint8, shape (n,), or None
+    """
+    flags = np.zeros(n, np.uint8)
+    for bit, rows in ((FLAG_SETTLING, settling), (FLAG_GYRO_HELD, held)):
+        if rows is not None:
+            flags[rows] |= bit
+    return flags if flags.any() else None
+
+
+def _flags_note(t, flags) -> str:
+    """What ``heading_flags`` marks, with each bit's rows and spans (seconds)."""
+    parts = []
+    for bit, what in ((FLAG_SETTLING, "the online filter still settling after its start or a restart"),
+                      (FLAG_GYRO_HELD, "no gyro reading of its own (the table's end reading held)")):
+        on = (flags & bit) != 0
+        k = int(np.count_nonzero(on))
+        if k:
+            sp = spans(t, on, merge_gap_s=0.0)
+            shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:4]) + (f" and {len(sp) - 4} more" if len(sp) > 4
+                                                                         else "")
+            parts.append(f"{bit}: {what}, {k} rows ({shown})")
+    return ("heading_flags (a bit field; 0 where the fused heading is as good as the rest): " + "; ".join(parts)
+            + "; treat flagged rows as less right than the notes say of the recording")
 
 
 def fusion_available() -> bool:
@@ -273,9 +323,12 @@ def run_heading(norm: Normalised, rec, cal=None, fusion: str = "auto", earth: st
                       f"({res.references['field']}), dip more than {DIP_TOLERANCE_DEG:.0f} deg from "
                       f"{res.inclination_ref_deg:.1f} deg ({res.references['inclination']}), or VQF's rejection: "
                       f"{100 * np.mean(res.vqf_disturbed):.1f} %)")
+        flags = heading_flags(len(res.t), res.settling, ginfo.held)
+        if flags is not None:
+            msgs.append(_flags_note(res.t, flags))
         return HeadingRun(res.t, res.roll_deg, res.pitch_deg, res.heading_deg, res.q, res.mag_disturbed,
                           res.static_heading_deg, earth, res.method, res, ginfo, qs_frac, msgs, res.field_ref_g,
-                          res.inclination_ref_deg)
+                          res.inclination_ref_deg, flags=flags)
 
     from .heading_rows import PerSampleRows
 

@@ -18,7 +18,9 @@ def register(sub) -> None:
                        description="Write t, roll_deg, pitch_deg, heading_deg (compass heading of body +x, "
                                    "degrees clockwise from magnetic north, [0, 360)), qw, qx, qy, qz (body-to-earth "
                                    "quaternion, Hamilton, scalar first) and mag_disturbed (0/1) for every row. "
-                                   "With a gyro the orientation is fused (VQF); without one it is per sample.")
+                                   "With a gyro the orientation is fused (VQF); without one it is per sample. "
+                                   "A fused heading with rows less right than the rest (the online filter "
+                                   "settling, a held gyro reading) also gets heading_flags (bits 1, 2).")
     p.add_argument("file", help="data file")
     p.add_argument("--cal", metavar="CAL.json", help="calibration file (without it the field is used as it is)")
     p.add_argument("-o", "--output", default="-", metavar="OUT.csv",
@@ -104,7 +106,8 @@ def _fused(args, cal, opts, incl, decl):
     columns = res.columns()
     if decl is not None:
         columns["true_heading_deg"] = wmm.true_heading_deg(res.heading_deg, decl)
-    with stream_writer(args.output, (args.file, args.cal, args.gyro), {"mag_disturbed": 0}) as write:
+    precision = {"mag_disturbed": 0, "heading_flags": 0}           # integers
+    with stream_writer(args.output, (args.file, args.cal, args.gyro), precision) as write:
         write(columns)
     say(f"{len(res.t)} rows, {res.unusable} unusable (NaN)" +
         ("" if args.output == "-" else f"; wrote {args.output}"))
