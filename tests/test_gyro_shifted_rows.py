@@ -52,15 +52,46 @@ def test_the_suggested_offset_gives_the_heading_of_the_right_table(tmp_path, cap
     assert np.sqrt(np.nanmean(d ** 2)) < 0.5
 
 
-def test_a_table_whose_clock_only_starts_later_is_paired_by_row(tmp_path, capsys):
-    # Same rows, its t column 5 s on: the rows agree (the rotation shows no lag), so they are used as they are.
+@pytest.mark.parametrize("seconds", [5.0, -5.0])
+def test_a_table_whose_clock_only_starts_apart_is_paired_by_row_and_said(tmp_path, capsys, seconds):
+    # Same rows, its t column 5 s on (or back): both tables count from their own first row, so the rows are paired
+    # one to one on the data's times; the rotation shows no lag, so the heading is the right table's to the byte.
+    # That was done with no word; the note names the clock used and the offset dropped.
     pytest.importorskip("vqf")
+    from ecompass.cli import main
+
+    right = tmp_path / "right.csv"
+    assert main(["heading", shared(BROAD01 + ".csv"), "--gyro", shared(BROAD01 + "_gyr.csv"), "-o", str(right)]) == 0
+    assert "t column starts" not in capsys.readouterr().err          # BROAD's own table: the same clock, no note
     g = broad(suffix="_gyr.csv")
-    g[:, 0] += 5.0
-    side = save(tmp_path / "late_gyr.csv", g, "t,gx,gy,gz")
+    g[:, 0] += seconds
+    side = save(tmp_path / "apart_gyr.csv", g, "t,gx,gy,gz")
     out = tmp_path / "h.csv"
-    rc, _ = run_cli(capsys, "heading", shared(BROAD01 + ".csv"), "--gyro", side, "-o", out)
-    assert rc == 0
+    assert main(["heading", shared(BROAD01 + ".csv"), "--gyro", side, "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    note = [ln for ln in err.splitlines() if "t column starts" in ln]
+    assert len(note) == 1 and f"starts {seconds:+.3f} s from the data file's ({seconds:.3f} s against 0.000 s" in note[0]
+    assert "paired one to one on the data file's times" in note[0]
+    assert f"{abs(seconds):.3f} s {'later' if seconds > 0 else 'earlier'}" in note[0]
+    assert out.read_bytes() == right.read_bytes()
+
+
+def test_the_clock_note_takes_the_data_files_own_origin(tmp_path, capsys):
+    # A data file whose t starts at 1000 s and a gyro table with the same times: one clock, no note.
+    pytest.importorskip("vqf")
+    from ecompass.cli import main
+
+    a, g = broad(slice(0, 20000)), broad(slice(0, 20000), "_gyr.csv")
+    a[:, 0] += 1000.0
+    g[:, 0] += 1000.0
+    data = save(tmp_path / "late.csv", a)
+    side = save(tmp_path / "late_gyr.csv", g, "t,gx,gy,gz")
+    assert main(["heading", data, "--gyro", side, "-o", str(tmp_path / "h.csv")]) == 0
+    assert "t column starts" not in capsys.readouterr().err
+    g[:, 0] -= 1000.0
+    side = save(tmp_path / "zero_gyr.csv", g, "t,gx,gy,gz")
+    assert main(["heading", data, "--gyro", side, "-o", str(tmp_path / "h2.csv")]) == 0
+    assert "starts -1000.000 s from the data file's (0.000 s against 1000.000 s" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("amap", ["y,-x,z", "z,y,-x", "-y,-x,-z"])

@@ -596,8 +596,14 @@ def sidecar_gyro(rec, path: str | None, fusion: str = "auto", say=None):
         tu = rec.info.get("time_units")
         from .io.time_units import SECONDS_PER
 
-        return read_gyro_sidecar(path, rec.t, rec.has_time,
-                                 None if tu is None else (tu["unit"], SECONDS_PER[tu["unit"]]))
+        notes = []
+        gyro = read_gyro_sidecar(path, rec.t, rec.has_time,
+                                 None if tu is None else (tu["unit"], SECONDS_PER[tu["unit"]]),
+                                 t0_data=rec.info.get("t0_s"), notes=notes)
+        if say is not None:
+            for m in notes:
+                say("note: " + m)
+        return gyro
     if rec.gyro is None and say is not None and fusion != "off" and rec.source:
         side = find_sidecar(rec.source)
         if side:

@@ -222,6 +222,7 @@ def build(path: str, fmt: str, cols: Columns, data: dict, t0: float | None, rate
             raise UserError(f"{path}: --rate {rate_hz:g}: the file has a time column "
                             f"({cols.names['t']!r}); drop --rate")
         t = data["t"] - t0
+        info["t0_s"] = float(t0)     # the time column's origin (``t`` counts from it), as the logs' readers give it
     elif rate_hz is not None:
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise UserError(f"{path}: --rate {rate_hz}: give the sample rate in Hz, a positive number")

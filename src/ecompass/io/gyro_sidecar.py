@@ -26,7 +26,8 @@ def find_sidecar(path: str) -> str | None:
 
 
 def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: bool = True,
-                      time_unit: tuple[str, float] | None = None):
+                      time_unit: tuple[str, float] | None = None, t0_data: float | None = None,
+                      notes: list | None = None):
     """Read a gyro sidecar table and check it lines up with the data rows.
 
     Parameters
@@ -41,6 +42,11 @@ def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: boo
         The unit the data's bare time column was read in and its seconds per unit (``("ms", 1e-3)``):
         a bare ``t`` in the sidecar is read in the same unit (one logger wrote both). A sidecar column
         whose name states a unit (``t_ms``) is read in that one.
+    t0_data : float, optional
+        The data file's first time on its own clock, seconds (``Recording.info["t0_s"]``).
+    notes : list, optional
+        Gets a note when the sidecar's ``t`` starts apart from the data's (its rows are still paired
+        one to one, on the data's clock: the note says so, with the offset).
 
     Returns
     -------
@@ -91,7 +97,8 @@ def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: boo
             if t_scale is not None:
                 unit, per = f"its name's unit ({cols['t']!r})", t_scale
             tg = table.column(cols["t"]).to_numpy(zero_copy_only=False).astype(float) * per
-            tg = tg - tg[np.isfinite(tg)][0]
+            tg0 = tg[np.isfinite(tg)][0]
+            tg = tg - tg0
             step = np.median(np.diff(t_data)) if n > 1 else 0.0
             worst = np.nanmax(np.abs(tg - t_data)) if n else 0.0
             if worst > max(0.5 * step, 1e-6):
@@ -99,7 +106,24 @@ def read_gyro_sidecar(path: str, t_data: np.ndarray | None = None, has_time: boo
                 raise UserError(f"--gyro {path}: row {k + 2}: t = {tg[k]:.6f} s (read as {unit}), but the data "
                                 f"row has {t_data[k]:.6f} s; the two files disagree on time"
                                 + _unit_hint(tg, t_data) + ", give the matching gyro table")
+            if t0_data is not None and notes is not None and abs(tg0 - t0_data) > max(0.5 * step, 1e-6):
+                notes.append(_clock_note(path, tg0, t0_data, unit))
     return gyro
+
+
+def _clock_note(path: str, tg0: float, t0: float, unit: str) -> str:
+    """The note on a sidecar whose times step with the data's but start ``tg0 - t0`` seconds apart.
+
+    Both tables count from their own first row, so the rows are paired one to one and the data file's
+    times are used: right when the two were stamped by two clocks (a logger's own), wrong when one clock
+    stamped both and the gyro's rows really are that much later. The rotation tells which (the gyro-axes
+    check, the time-offset estimate and the shifted-rows refusal of :mod:`ecompass.gyro_conventions`).
+    """
+    return (f"--gyro {path}: its t column starts {tg0 - t0:+.3f} s from the data file's ({tg0:.3f} s against "
+            f"{t0:.3f} s, read as {unit}) and steps with it row by row, so the rows are paired one to one on the "
+            f"data file's times and that offset is dropped; if one clock stamped both, the gyro's rows are "
+            f"{abs(tg0 - t0):.3f} s {'later' if tg0 > t0 else 'earlier'} than the data's, and the gyro checks below "
+            "(its axes, its time offset) refuse a gyro that does not turn with the data")
 
 
 def _unit_hint(tg: np.ndarray, t_data: np.ndarray) -> str:

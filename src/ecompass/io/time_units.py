@@ -134,6 +134,8 @@ def apply(rec, factor: float, note: str | None):
     """``rec`` with its times in seconds (in place) and the note among its reader warnings."""
     if factor != 1.0:
         rec.t = rec.t * factor
+        if "t0_s" in rec.info:
+            rec.info["t0_s"] = rec.info["t0_s"] * factor     # the origin is on the same clock
     if note:
         rec.info["warnings"] = [note] + list(rec.info.get("warnings", []))
     return rec
