@@ -699,3 +699,23 @@ def test_local_cluster_workers_freeze_their_heap():
     finally:
         client.close()
         cluster.close()
+
+
+def test_the_progress_bar_shows_the_counts_of_the_log_just_done():
+    """Each redraw of the bar carries the counts that include the log it steps over (it used to show the log
+    before's: "1/2 ... checked 0, remaining 2")."""
+    import io
+
+    from tqdm import tqdm
+
+    from ecompass.fleet import engine
+
+    buf = io.StringIO()
+    run = engine.FleetRun(logs=2)
+    bar = tqdm(total=2, unit="log", file=buf, mininterval=0, miniters=1)
+    for k, failed in ((1, 0), (2, 1)):
+        run.processed = k
+        engine._tick(bar, failed, run)
+        shown = buf.getvalue().split("\r")[-1]
+        assert f"{k}/2" in shown and f"checked {k}, unreadable {failed}, skipped 0, remaining {2 - k}" in shown, shown
+    bar.close()

@@ -376,9 +376,11 @@ def _outcome(fut):
 def _tick(bar, failed, run) -> None:
     if bar is None:
         return
-    bar.update(1)
+    # The counts first, then the step that redraws the bar: the other way round, each redraw showed the counts
+    # of the log before (at 1 of 2 logs: "checked 0 ... remaining 2").
     bar.set_postfix_str(f"checked {run.processed}, unreadable {failed}, skipped {run.skipped}, "
-                        f"remaining {bar.total - bar.n}", refresh=False)
+                        f"remaining {bar.total - bar.n - 1}", refresh=False)
+    bar.update(1)
 
 
 def _hash_here(path: str) -> str:
