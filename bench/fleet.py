@@ -2,7 +2,8 @@
 
 Usage: ``python bench/fleet.py [--logs N] [--samples N] [--repeat N]`` (run it with ``nice -n 19`` on a
 shared machine). Writes a generated fleet (``tests/fleet_logs.py``: ULog and DataFlash, 20
-vehicles, the test fleet's mix of faults) into a temporary folder, then
+vehicles, the test fleet's mix of faults; 200 logs by default, the tests' fleet: a run's fixed part,
+printed below, is then under 1 % of it, as in a fleet of thousands) into a temporary folder, then
 
 1. checks every log serially in this process (one BLAS thread, as a worker has),
    with the per-log cost split into read, calibrate and report;
@@ -13,12 +14,15 @@ vehicles, the test fleet's mix of faults) into a temporary folder, then
    Dask's defaults (profiler on, ``MALLOC_TRIM_THRESHOLD_`` set), start-up not included; ``run_fleet`` is
    given the bench's own client (``client=``), so the clock covers what a user's run covers after
    start-up, with one client as in ``ecompass fleet``, not a second one beside it;
-4. prints the speedups (target: 1.7x on 2 cores), the CPU seconds per log of every run
+4. prints the speedups (target: 1.7x on 2 cores), each engine run's share of the two plain processes' speedup
+   in the same repeat (what the machine allowed then), the run's fixed part (from the call to the first
+   task's start, and from the last task's end to the return), the CPU seconds per log of every run
    (workers, split into the task thread and the rest, and this process) and the
    projection to 10^4 and 10^6 logs in worker-hours;
 5. with ``--repeat N``, runs 1-3 N times in turn (serial, plain, engine, defaults, serial, ...),
    each speedup against the serial run of its own repeat, and prints their best, median and
-   worst: one run then shows whether the target holds or was one good moment.
+   worst, and in how many repeats the target was met: one run then shows whether the target holds or was one
+   good moment (3 by default).
 
 Every run checks one log before its clock starts (in each process and on each worker), so
 none pays the first imports. The machine's load average is printed beside every run: on a
@@ -38,6 +42,7 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
+from datetime import timezone  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -114,14 +119,33 @@ def on_cluster(logdir: Path, out: Path, first: str, tuned: bool) -> dict:
     try:
         blas = client.run(warm, first)
         w0, m0 = client.run(cpu_split), time.process_time()
+        t0 = time.time()
         res = run_fleet([str(logdir)], str(out), client=client, progress=False)
+        t1 = time.time()
         w1, m1 = client.run(cpu_split), time.process_time()
     finally:
         client.close()
         cluster.close()
-    return {"res": res, "start_s": start_s, "blas": blas,
+    head, tail = fixed_part(str(out), t0, t1)
+    return {"res": res, "start_s": start_s, "blas": blas, "head_s": head, "tail_s": tail,
             "worker_cpu": sum(w1[w]["all"] - w0[w]["all"] for w in w1),
             "task_cpu": sum(w1[w]["task"] - w0[w]["task"] for w in w1), "client_cpu": m1 - m0}
+
+
+def fixed_part(out: str, t0: float, t1: float) -> tuple:
+    """The run's head and tail, s: from ``t0`` (the call) to the first task's start, from the last task's end to
+    ``t1`` (the return). From the rows: a log's task ends at its newest ``processed_utc`` and starts its rows'
+    ``seconds`` before (the content hash, under 1 ms here, not included)."""
+    from datetime import datetime
+
+    from ecompass.fleet.store import read_fleet
+
+    spans = {}
+    for r in read_fleet(out).to_pylist():
+        end = datetime.strptime(r["processed_utc"], "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc).timestamp()
+        e, d = spans.get(r["file"], (0.0, 0.0))
+        spans[r["file"]] = (max(e, end), d + (r["seconds"] or 0.0))
+    return min(e - d for e, d in spans.values()) - t0, t1 - max(e for e, _ in spans.values())
 
 
 def load() -> str:
@@ -130,9 +154,9 @@ def load() -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--logs", type=int, default=40, help="logs in the generated fleet (default 40)")
+    ap.add_argument("--logs", type=int, default=200, help="logs in the generated fleet (default 200)")
     ap.add_argument("--samples", type=int, default=300, help="magnetometer samples per log (default 300, 30 s)")
-    ap.add_argument("--repeat", type=int, default=1, help="repeats of all four runs, alternated (default 1); with "
+    ap.add_argument("--repeat", type=int, default=3, help="repeats of all four runs, alternated (default 3); with "
                     "more than one, the best, median and worst speedups are printed")
     ap.add_argument("--_serial", help=argparse.SUPPRESS)         # a child of two_processes: JSON list of logs
     args = ap.parse_args(argv)
@@ -204,13 +228,21 @@ def main(argv=None) -> int:
                   f"workers' other threads {(r['worker_cpu'] - r['task_cpu']) / done:.3f} s + this process (client, "
                   f"scheduler) {r['client_cpu'] / done:.3f} s; on 2 otherwise idle cores at most "
                   f"{2 * per_serial / per:.2f}x")
+            print(f"{tag}{name}: {serial['wall'] / r['res'].seconds / (serial['wall'] / pair['wall']):.2f} of the two "
+                  f"plain processes' speedup; fixed part {1e3 * r['head_s']:.0f} ms to the first task's start + "
+                  f"{1e3 * r['tail_s']:.0f} ms from the last task's end = "
+                  f"{100 * (r['head_s'] + r['tail_s']) / r['res'].seconds:.1f} % of the run")
     if len(reps) > 1:
         print(f"\nspread over {len(reps)} repeats (each against the serial run of its own repeat):")
         for name in (pair_name, engine, defaults):
             got = sorted(rep["serial"]["wall"] / (rep["pair"]["wall"] if name == pair_name else
                                                   rep["runs"][name]["res"].seconds) for rep in reps)
             print(f"  {name}: best {got[-1]:.2f}x, median {float(np.median(got)):.2f}x, worst {got[0]:.2f}x "
-                  f"({', '.join(f'{g:.2f}x' for g in got)})")
+                  f"({', '.join(f'{g:.2f}x' for g in got)}); 1.7x or more in {sum(g >= 1.7 for g in got)} of "
+                  f"{len(got)}")
+        share = sorted(rep["pair"]["wall"] / rep["runs"][engine]["res"].seconds for rep in reps)
+        print(f"  {engine}, as a share of the two plain processes' speedup in the same repeat: median "
+              f"{float(np.median(share)):.2f} ({share[0]:.2f}-{share[-1]:.2f})")
 
     parts = {k: [v for rep in reps for v in rep["serial"]["parts"][k]] for k in reps[0]["serial"]["parts"]}
     per = {k: float(np.mean(v)) for k, v in parts.items()}
