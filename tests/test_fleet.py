@@ -719,3 +719,40 @@ def test_the_progress_bar_shows_the_counts_of_the_log_just_done():
         shown = buf.getvalue().split("\r")[-1]
         assert f"{k}/2" in shown and f"checked {k}, unreadable {failed}, skipped 0, remaining {2 - k}" in shown, shown
     bar.close()
+
+
+def test_fleet_on_the_real_px4_log_and_ros_bag(shared_data, tmp_path):
+    """The real ULog and ROS1 bag of ../shared/data through the command: each a row with DATA.md's facts, and the
+    bag's fresh calibration the one ``ecompass calibrate`` fits on the same file."""
+    import hashlib
+
+    from ecompass.fleet.store import read_fleet
+
+    ulg, bag = shared_data("px4/sample.ulg"), shared_data("ros1/phidgets_imu_upside_down.bag")
+    out, cal = tmp_path / "fleet.parquet", tmp_path / "bag.json"
+    assert main(["fleet", ulg, bag, "--out", str(out), "--workers", "1", "--no-progress"]) == 0
+    rows = {r["format"]: r for r in read_fleet(str(out)).to_pylist()}
+    assert sorted(rows) == ["rosbag", "ulog"] and len(read_fleet(str(out))) == 2
+    for r, path in ((rows["ulog"], ulg), (rows["rosbag"], bag)):
+        with open(path, "rb") as f:
+            assert r["hash"] == hashlib.sha256(f.read()).hexdigest()
+        assert r["verdict"] in ("ok", "warn"), r["reasons"]
+        # Neither log has a GPS fix with a date: no WMM comparison, and said so.
+        assert r["wmm_field_g"] is None and any("no GPS fix" in n for n in r["notes"]), r["notes"]
+        assert r["gyro_windows"] > 30 and np.isfinite(r["gyro_heading_deg"])
+    px4 = rows["ulog"]
+    # DATA.md: 69 s; PX4 had applied offsets of (0.0282, -0.2002, -0.1369) G, which the row reads from CAL_MAG0_*.
+    assert px4["duration_s"] == pytest.approx(69.0, abs=0.5)
+    got = [px4[f"onboard_offset_{a}_mg"] for a in "xyz"]
+    assert got == pytest.approx([28.2, -200.2, -136.9], abs=0.1)
+    # The heading covers about 28 deg: no calibration, and the row says it is the coverage.
+    assert px4["cal_model"] is None and "turn through at least 90 deg" in px4["cal_refused"]
+    ros = rows["rosbag"]
+    assert ros["duration_s"] == pytest.approx(13964 / 250.0, rel=0.01)          # 13964 messages at 250 Hz
+    assert main(["calibrate", bag, "-o", str(cal)]) == 0
+    fitted = json.loads(cal.read_text())
+    assert ros["cal_model"] == fitted["model"] == "2d"
+    assert [ros[f"cal_offset_{a}_mg"] for a in "xyz"] == pytest.approx([1e3 * v for v in fitted["offset"]], abs=1e-6)
+    assert ros["cal_field_g"] == pytest.approx(fitted["field_strength"], rel=1e-9)
+    # DATA.md: the raw horizontal circle's centre is at about (0.060, 0.204) G (an ellipse here, so within 25 mG).
+    assert ros["cal_offset_x_mg"] == pytest.approx(60, abs=25) and ros["cal_offset_y_mg"] == pytest.approx(204, abs=25)
