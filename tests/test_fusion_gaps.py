@@ -2,12 +2,15 @@
 
 VQF steps by the median interval, so across a gap it integrates one step of gyro for the whole time
 without rows. On BROAD 01 with 2 s cut out, that left the offline heading 9-15 deg off in the seconds after
-each gap; restarted after it, the heading is as good as on the uncut recording.
+each gap; restarted after it, the heading is as good as on the uncut recording. A gap up to
+ecompass.fusion.BRIDGE_MAX_S (0.07 s) is bridged instead: the filter steps on through it at its own rate with
+the gyro rate interpolated, closer to the uncut heading than a restart (bench/fusion_gaps.py).
 """
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from conftest import shared
 from ecompass import fuse
@@ -193,3 +196,102 @@ def test_cli_online_writes_the_settling_bit(tmp_path):
                         "-o", str(tmp_path / "off.csv")], capture_output=True, text=True)
     assert r.returncode == 0 and "heading_flags" not in open(tmp_path / "off.csv").readline()
     assert "heading_flags" not in r.stderr
+
+
+# Bridging (ecompass.fusion.BRIDGE_MAX_S, bench/fusion_gaps.py): a gap up to 0.07 s is stepped through at the
+# filter's own rate with the gyro rate interpolated across it, so its rotation is integrated and the attitude kept.
+SHORT_AT = (50.0, 72.0, 94.0, 116.0, 138.0)
+
+
+def _short_cut(length):
+    base, tab, gyr, ref, _ = _broad01()
+    keep = np.ones(len(tab), bool)
+    for p in SHORT_AT:
+        keep &= ~((tab[:, 0] >= p) & (tab[:, 0] < p + length))
+    return tab, gyr, ref, np.flatnonzero(keep)
+
+
+def _after_rms(t, e, length, window):
+    after = np.zeros(len(t), bool)
+    for p in SHORT_AT:
+        after |= (t >= p + length) & (t < p + length + window)
+    return _rms(e[after])
+
+
+def test_bridge_integrates_the_gaps_rotation():
+    from ecompass.fusion import bridge
+
+    t = np.concatenate([np.arange(10) * 0.01, 0.163 + np.arange(5) * 0.01])    # a 0.073 s gap before row 10
+    rate = np.tile([0.0, 0.0, 2.0], (15, 1))
+    acc, mag = np.ones((15, 3)), np.full((15, 3), 0.3)
+    g, a, m, real = bridge(t, 0.01, np.array([10]), rate, acc, mag, interp_mag=True)
+    assert len(g) == 15 + 6 and list(real[:10]) == list(range(10)) and real[10] == 16
+    # The filter integrates each row's rate over one step: across the gap (6 virtual steps and row 10's own)
+    # that is the gap's 0.073 s of 2 rad/s.
+    assert np.sum(g[10:17, 2]) * 0.01 == pytest.approx(2.0 * 0.073, rel=1e-12)
+    assert np.all(a[10:16] == 0.0) and np.allclose(m[10:16], 0.3)
+    _, _, m0, _ = bridge(t, 0.01, np.array([10]), rate, acc, mag)
+    assert np.all(m0[10:16] == 0.0)                  # the causal filter skips a zero field
+
+
+@pytest.mark.parametrize("mode, window, uncut, restarted",
+                         [("offline", 10.0, 1.23, 1.58), ("online", 20.0, 1.06, 1.99)])
+def test_broad_01_short_gaps_are_bridged_close_to_the_uncut_heading(mode, window, uncut, restarted):
+    # 50 ms cut out at five places in the movement: bridged, the heading over the rows after each gap is within
+    # 0.05 deg of the uncut run's on the same rows (offline 1.21 against 1.23, online 1.10 against 1.06);
+    # restarted (the behaviour before, bridge_s=0) it was 1.58 / 1.99 deg.
+    tab, gyr, ref, k = _short_cut(0.05)
+    t, down, mag = tab[:, 0], -tab[:, 1:4], tab[:, 4:7]
+    full = fuse(t, down, mag, gyr, earth="enu", mode=mode)
+    e_full = _heading_errors(full.q, ref)
+    off = np.degrees(np.angle(np.nanmean(np.exp(1j * np.radians(e_full)))))
+    got = {}
+    for bridge_s in (None, 0.0):
+        kw = {} if bridge_s is None else {"bridge_s": bridge_s}
+        r = fuse(t[k], down[k], mag[k], gyr[k], earth="enu", mode=mode, **kw)
+        got[bridge_s] = (r, _after_rms(t[k], wrap180(_heading_errors(r.q, ref[k]) - off), 0.05, window))
+    e_uncut = _after_rms(t[k], wrap180(e_full[k] - off), 0.05, window)
+    assert e_uncut == pytest.approx(uncut, abs=0.01)
+    bridged, restarted_now = got[None][1], got[0.0][1]
+    assert abs(bridged - e_uncut) < 0.1
+    assert restarted_now == pytest.approx(restarted, abs=0.05) and restarted_now > bridged + 0.3
+    note = [m for m in got[None][0].messages if "time gap" in m]
+    assert len(note) == 1 and "5 time gaps" in note[0] and "bridged" in note[0] and "restarts" not in note[0]
+    assert "after 94.00 s (0.053 s)" in note[0]
+    if mode == "online":
+        assert np.array_equal(got[None][0].settling, t[k] < t[0] + 20.0)        # only the start settles
+
+
+def test_a_gap_longer_than_the_bridge_limit_still_restarts():
+    # 0.1 s: bridged, the online heading was worse than restarted on BROAD 01 (2.28 against 1.78 deg over the 20 s
+    # after each gap), so it restarts and its rows settle; 50 ms gaps in the same recording are bridged.
+    from ecompass.fusion import BRIDGE_MAX_S
+
+    _, tab, gyr, _, _ = _broad01()
+    t_all = tab[:, 0]
+    keep = ~((t_all >= 60.0) & (t_all < 60.1)) & ~((t_all >= 90.0) & (t_all < 90.05))
+    k = np.flatnonzero(keep)
+    t = t_all[k]
+    on = fuse(t, -tab[k, 1:4], tab[k, 4:7], gyr[k], earth="enu", mode="online")
+    notes = [m for m in on.messages if "time gap" in m]
+    assert BRIDGE_MAX_S == 0.07 and len(notes) == 2
+    assert "1 time gap longer than 5 sample steps" in notes[0] and "bridged, after 90.00 s (0.053 s)" in notes[0]
+    assert "1 time gap longer than 0.07 s (after 60.00 s (0.105 s))" in notes[1] and "restarts after each" in notes[1]
+    restart = t[np.searchsorted(t, 60.1)]
+    assert np.array_equal(on.settling, (t < t[0] + 20.0) | ((t >= restart) & (t < restart + 20.0)))
+
+
+def test_px4_online_flags_only_its_start(tmp_path):
+    # sample.ulg's IMU has six gaps of 25-65 ms: each restarted the filter, and 69 % of the online rows were flagged
+    # settling; bridged, only the first 20 s are (29 %), and the note names the gaps.
+    out = tmp_path / "h.csv"
+    r = subprocess.run([sys.executable, "-m", "ecompass", "heading", shared("px4/sample.ulg"),
+                        "--filter-mode", "online",
+                        "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    h = np.genfromtxt(out, delimiter=",", names=True)
+    flagged = h["heading_flags"] == 1
+    assert 0.25 < flagged.mean() < 0.33 and np.array_equal(flagged, h["t"] < 19.95)
+    note = [ln for ln in r.stderr.splitlines() if "time gap" in ln]
+    assert len(note) == 1 and "6 time gaps" in note[0] and "bridged" in note[0] and "after 41.19 s (0.065 s)" in note[0]
+    assert "restarts" not in note[0]

@@ -248,6 +248,84 @@ def gap_starts(t: np.ndarray, ts: float) -> np.ndarray:
     return gaps(t, ts).restarts
 
 
+#: Longest time gap, seconds, the filter is carried across (:func:`bridge`) instead of restarted after.
+#: Measured on BROAD (``bench/fusion_gaps.py``: gaps cut at 4-5 places 22 s apart in the movement, 01 on the
+#: field as recorded, 32 on its segment calibration), heading RMS over the 10 s (offline) / 20 s (online)
+#: after each gap, restart -> bridge (uncut on the same rows): offline 01 1.58 -> 1.22 (1.23) at 0.02 s,
+#: 1.58 -> 1.21 at 0.05, 1.57 -> 1.27 at 0.07, 1.55 -> 1.42 at 0.1, 1.58 -> 2.42 at 0.25; offline 32 1.82 ->
+#: 0.67 (0.67) at 0.02 s, 1.88 -> 0.71 at 0.07, 1.85 -> 1.49 at 0.25, 1.94 -> 3.31 at 0.5; online 01 2.25 ->
+#: 1.05 (1.06) at 0.02 s, 2.20 -> 1.41 at 0.07, 2.06 -> 1.77 at 0.08, 1.87 -> 2.10 at 0.09; online 32 6.70 ->
+#: 0.78 (0.77) at 0.02 s, 7.73 -> 0.71 at 0.07, 7.21 -> 4.25 at 0.5, 4.34 -> 14.68 at 1 s. Bridging is as good
+#: or better up to 0.08 s in all four (online 01 the first to lose, at 0.09 s); at 0.08 s its rows online on
+#: 01 are 1.64 times the uncut run's movement RMS (1.08 deg), past the 1.5 that ONLINE_SETTLE_S is measured
+#: against, at 0.07 s 1.31 times: so 0.07 s, and a bridged gap's rows are not flagged settling.
+BRIDGE_MAX_S = 0.07
+
+
+def bridge(t: np.ndarray, ts: float, after: np.ndarray, gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray,
+           interp_mag: bool = False):
+    """The filter's rows with virtual rows at its own step ``ts`` filled into the gaps before rows ``after``.
+
+    A gap of ``dt`` seconds before row ``i`` gets ``round(dt / ts) - 1`` virtual rows: the gyro rate on them
+    is interpolated linearly between rows ``i - 1`` and ``i`` and scaled so the virtual steps span
+    ``dt - ts`` (row ``i``'s own step the last ``ts``), so the filter integrates the gap's rotation (as
+    well as two readings tell it: the error grows with the gap, hence :data:`BRIDGE_MAX_S`). The
+    accelerometer is zero there (VQF's updates skip a zero sample; ``offlineVQF``'s low-pass of the
+    inertial acceleration takes it as a zero, a shorter vector in the same direction); the magnetometer
+    too (``interp_mag`` False: the causal filter skips it) or interpolated between the rows either side
+    (``interp_mag``: ``offlineVQF`` reads every row's field, and a zero one would pull the heading to the
+    gyro's).
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        The filter's row times, seconds.
+    ts : float
+        Its step, seconds.
+    after : numpy.ndarray of int
+        Rows that follow a gap to bridge (sorted).
+    gyr, acc, mag : numpy.ndarray, shape (N, 3)
+        rad/s, m/s^2, Gauss.
+    interp_mag : bool
+
+    Returns
+    -------
+    gyr, acc, mag : numpy.ndarray, shape (M, 3)
+        With the virtual rows.
+    real : numpy.ndarray of int, shape (N,)
+        Where each row went.
+    """
+    after = np.asarray(after, np.intp)
+    dt = t[after] - t[after - 1]
+    nv = np.maximum(np.rint(dt / ts).astype(np.intp) - 1, 1)
+    # Row i moves down by the virtual rows of every bridged gap at or before it.
+    shift = np.zeros(len(t) + 1, np.intp)
+    np.add.at(shift, after, nv)
+    real = np.arange(len(t)) + np.cumsum(shift[:-1])
+    m = len(t) + int(nv.sum())
+    virt = np.ones(m, bool)
+    virt[real] = False
+    vi = np.flatnonzero(virt)
+    # Each virtual row's gap and its place in it, j = 1..nv.
+    g = np.repeat(np.arange(len(after)), nv)
+    j = vi - real[after - 1][g]
+    frac = (j / (nv + 1.0)[g])[:, None]
+    a, b = after[g] - 1, after[g]
+    scale = ((dt - ts) / (nv * ts))[g][:, None]
+    out = []
+    for x, fill in ((gyr, "gyro"), (acc, "zero"), (mag, "interp" if interp_mag else "zero")):
+        y = np.empty((m, 3))
+        y[real] = x
+        if fill == "zero":
+            y[vi] = 0.0
+        else:
+            y[vi] = x[a] + frac * (x[b] - x[a])
+            if fill == "gyro":
+                y[vi] *= scale
+        out.append(y)
+    return out[0], out[1], out[2], real
+
+
 def _runs(n: int, starts: np.ndarray) -> list:
     """Slices of the runs of rows between the gaps (``starts``: the rows after each gap)."""
     edges = [0, *(int(i) for i in starts), n]
@@ -293,7 +371,26 @@ def settling_rows(t: np.ndarray, t_filter: np.ndarray, starts: np.ndarray,
     return (k < 0) | (t - r0[np.maximum(k, 0)] < settle_s)
 
 
-def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline") -> str:
+def _gap_list(t: np.ndarray, rows: np.ndarray, most: int = 8) -> str:
+    """``after 12.34 s (0.065 s), ...``: where the gaps before ``rows`` start and how long they are."""
+    dt = t[rows] - t[rows - 1]
+    items = [f"after {t[i - 1]:.2f} s ({d:.3f} s)" for i, d in zip(rows[:most], dt[:most])]
+    return ", ".join(items) + (f" and {len(rows) - most} more" if len(rows) > most else "")
+
+
+def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline",
+              bridged: np.ndarray | None = None, bridge_s: float = BRIDGE_MAX_S) -> list:
+    """The notes on the gaps: those bridged (``bridged``, rows after each) and those restarted after (``starts``)."""
+    notes = []
+    if bridged is not None and bridged.size:
+        notes.append(
+            f"fusion: {len(bridged)} time gap{'s' if len(bridged) > 1 else ''} longer than {GAP_STEPS:.0f} sample "
+            f"steps ({1000 * GAP_STEPS * ts:.0f} ms) and at most {bridge_s:g} s bridged, {_gap_list(t, bridged)}: the "
+            "filter steps on through each at its own rate with the gyro rate interpolated across it (no accelerometer "
+            "or magnetometer there), so the gap's rotation is integrated and the heading goes on (BROAD with gaps "
+            "cut: as close to the uncut heading as a restart or closer, up to this length)")
+    if not starts.size:
+        return notes
     dt = t[starts] - t[starts - 1]
     k = int(np.argmax(dt))
     settle = "" if mode != "online" else (
@@ -301,10 +398,16 @@ def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline
         f"{ONLINE_SETTLE_S:.0f} s: on BROAD 4-10 deg RMS off in the first 2 s (22 at worst) and 1.5-2.5 deg at "
         f"8-10 s, as from {t[starts[0]]:.2f} s to {t[starts[0]] + ONLINE_SETTLE_S:.2f} s; heading_flags marks "
         "those rows (--filter-mode offline filters each run backward too)")
-    return (f"fusion: {len(starts)} time gap{'s' if len(starts) > 1 else ''} longer than {GAP_STEPS:.0f} sample steps "
-            f"({1000 * GAP_STEPS * ts:.0f} ms; the longest {dt[k]:.3f} s, after {t[starts[k] - 1]:.2f} s): the filter "
-            "restarts after each (it steps by the median interval, so across a gap it would not turn the gyro for the "
-            "time without rows; offline, each run is filtered forward and backward on its own)" + settle)
+    if notes:
+        longer = (f"{len(starts)} time gap{'s' if len(starts) > 1 else ''} longer than {bridge_s:g} s "
+                  f"({_gap_list(t, starts)})")
+    else:
+        longer = (f"{len(starts)} time gap{'s' if len(starts) > 1 else ''} longer than {GAP_STEPS:.0f} sample steps "
+                  f"({1000 * GAP_STEPS * ts:.0f} ms; the longest {dt[k]:.3f} s, after {t[starts[k] - 1]:.2f} s)")
+    notes.append(f"fusion: {longer}: the filter restarts after each (it steps by the median interval, so across a "
+                 "gap it would not turn the gyro for the time without rows; offline, each run is filtered forward "
+                 "and backward on its own)" + settle)
+    return notes
 
 
 _DEG = 180.0 / np.pi
@@ -397,7 +500,8 @@ def _attitude_compiled(k_args, k_finish, q_enu, mag, earth, frame, q, roll, pitc
 def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame: str = "z-down",
          field_strength: float | None = None, inclination_deg: float | None = None,
          mag_usable=None, imu=None, params: dict | None = None,
-         inclination_source: str = "given", time_step: float | None = None) -> FusionResult:
+         inclination_source: str = "given", time_step: float | None = None,
+         bridge_s: float = BRIDGE_MAX_S) -> FusionResult:
     """Fuse gyro, accelerometer and calibrated magnetometer with VQF.
 
     Parameters
@@ -438,6 +542,9 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         VQF parameters to override (``tauMag`` is in seconds of magnetometer time).
     time_step : float, optional
         :func:`sample_time` of ``t`` (seconds), when the caller has it already.
+    bridge_s : float
+        Longest time gap (seconds) the filter is carried across with the gyro (:func:`bridge`); it
+        restarts after longer ones (0: after every gap).
 
     Returns
     -------
@@ -498,13 +605,19 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     mag_f = _clean(mag_f, mag_finite)
 
     starts = gap_starts(t_f, ts)
+    real = None
     if starts.size:
-        messages.append(_gap_note(t_f, starts, ts, mode))
+        dt_gap = t_f[starts] - t_f[starts - 1]
+        bridged, starts = starts[dt_gap <= bridge_s], starts[dt_gap > bridge_s]
+        messages.extend(_gap_note(t_f, starts, ts, mode, bridged, bridge_s))
+        if bridged.size:
+            gyr_f, acc_f, mag_f, real = bridge(t_f, ts, bridged, gyr_f, acc_f, mag_f, interp_mag=mode == "offline")
+    run_starts = starts if real is None else real[starts]
     pieces = []
-    for s in _runs(len(t_f), starts):
+    for s in _runs(len(gyr_f), run_starts):
         # The filter steps by the median interval: across a gap it would not turn the gyro for the time
-        # without rows, so each run between gaps is filtered on its own.
-        g_s, a_s, m_s = (x[s] if starts.size else x for x in (gyr_f, acc_f, mag_f))
+        # without rows, so each run between the gaps too long to bridge is filtered on its own.
+        g_s, a_s, m_s = (x[s] if run_starts.size else x for x in (gyr_f, acc_f, mag_f))
         if mode == "offline":
             pieces.append(vqf.offlineVQF(g_s, a_s, m_s, ts, params))
         else:
@@ -518,6 +631,9 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
         q_enu = np.concatenate([p["quat9D"] for p in pieces])
         dist_f = np.concatenate([np.asarray(p["magDistDetected"], bool) for p in pieces])
         bias_f = np.concatenate([np.asarray(p["bias"], float) for p in pieces])
+    if real is not None:
+        # Only the recorded rows: the virtual ones carried the filter across the bridged gaps.
+        q_enu, dist_f, bias_f = np.asarray(q_enu)[real], dist_f[real], bias_f[real]
     if imu is not None:
         q_enu = quat.interpolate(t_f, q_enu, t)
         idx = np.clip(np.searchsorted(t_f, t, side="left"), 0, len(t_f) - 1)

@@ -161,7 +161,9 @@ def time_repeats(t: np.ndarray) -> tuple[int, int | None]:
 
 
 #: A step between two rows longer than this many median steps is a gap (dropped rows): the filter, which
-#: steps by the median interval, restarts after it. On BROAD 01 with 0.1, 0.5 or 2 s cut out at 50, 100 and
+#: steps by the median interval, is bridged across it up to ``ecompass.fusion.BRIDGE_MAX_S`` (stepped on
+#: at its own rate with the gyro interpolated, the gap's rotation integrated) and restarts after a longer
+#: one. Bridging is not stepping over. On BROAD 01 with 0.1, 0.5 or 2 s cut out at 50, 100 and
 #: 150 s, stepping over the gaps gave 1.9, 5.9 and 6.1 deg heading RMS over the movement (offline; online
 #: 2.3, 9.4, 3.8) and restarting 1.2 (online 1.4-1.6), the uncut recording 1.2 (online 1.1).
 GAP_STEPS = 5.0
