@@ -127,3 +127,76 @@ def test_a_fused_run_draws_both_headings_and_its_own_flags():
     names = [t.name for t in fig.panels[0].traces]
     assert names == ["per-sample (accelerometer + magnetometer)", "heading (vqf-offline)"]
     assert fig.panels[0].spans == [(float(norm.t[100]), float(norm.t[199]), "#ff7f0e", "magnetometer disturbed")]
+
+
+def test_heading_flags_are_drawn_and_nothing_else_changes():
+    # BROAD 01 fused online: its first 20 s carry heading_flags 1. The figures with the flags are those without
+    # them plus the purple bands (heading, error over time), their notes and the caption's last sentence.
+    pytest.importorskip("vqf")
+    from dataclasses import replace
+
+    from ecompass.figures.plotly_json import to_plotly
+    from ecompass.heading_run import heading_of_file
+
+    base = shared("broad/01_undisturbed_slow_rotation_A.csv")[:-len(".csv")]
+    run, norm, _ = heading_of_file(base + ".csv", gyro_path=base + "_gyr.csv", mode="online")
+    ref = load_reference(base + "_truth.csv", base + ".csv", run.t)
+    v = from_result(run, norm, reference=ref)
+    t = np.genfromtxt(base + ".csv", delimiter=",", skip_header=1, usecols=0)
+    assert v.flags is not None and np.array_equal(v.flags, np.where(t < 20.0, 1, 0))
+    flagged, plain = heading_figures(v), heading_figures(replace(v, flags=None))
+    assert [f.name for f in flagged] == [f.name for f in plain] == ["heading", "attitude", "error"]
+    band = [(float(t[0]), float(t[t < 20.0][-1]), "#9467bd", "heading_flags 1: filter settling")]
+    for f, g in zip(flagged, plain):
+        new = [s for s in f.panels[0].spans if s not in g.panels[0].spans]
+        assert new == (band if f.name in ("heading", "error") else [])
+        assert [s for s in f.panels[0].spans if s[2] != "#9467bd"] == g.panels[0].spans
+        # drawn alike but for the bands and their legend entry
+        pf, pg = to_plotly(f), to_plotly(g)
+        pf["data"] = [d for d in pf["data"] if not str(d.get("name")).startswith("heading_flags")]
+        pf["layout"]["shapes"] = [s for s in pf["layout"]["shapes"] if s.get("fillcolor") != "#9467bd"]
+        assert json.dumps(pf, sort_keys=True) == json.dumps(pg, sort_keys=True)
+        if f.name != "attitude":
+            assert len(to_plotly(f)["data"]) == len(pg["data"]) + 1
+        extra = f.caption[len(g.caption):]
+        assert f.caption.startswith(g.caption) and extra == ("" if f.name == "attitude" else
+                                                            " Purple bands mark heading_flags 1 (filter settling): "
+                                                            "rows whose fused heading may be less right than "
+                                                            "the rest.")
+        assert [n for n in f.notes if "heading_flags" not in n] == g.notes
+    assert [n for n in flagged[0].notes if "heading_flags" in n] == [
+        f"heading_flags 1: {int((t < 20).sum())} rows, {100 * np.mean(t < 20):.1f} % of the samples, 1 span "
+        f"(0.0-20.0 s): the online filter still settling (first 20 s after its start or a restart after a time gap)"]
+    assert not any("heading_flags" in n for f in plain for n in [f.caption, *f.notes])
+    # the error note: the flagged rows' RMS against the offset of all compared rows
+    e = ((v.heading_deg - v.reference_deg + 180) % 360) - 180
+    stats = heading_error(v.heading_deg, v.reference_deg, v.gate)
+    on = v.gate & np.isfinite(e) & (t < 20)
+    rms = np.sqrt(np.mean((((e[on] - stats.offset) + 180) % 360 - 180) ** 2))
+    assert f"heading_flags 1 (filter settling): {on.sum()} compared samples, RMS {rms:.2f} deg" in flagged[2].notes[-1]
+
+
+def test_gyro_held_rows_get_their_own_band():
+    from types import SimpleNamespace
+
+    norm, _ = pipeline.load_normalised(demo_path(), accel_convention="specific-force", mag_units="gauss",
+                                       accel_units="g", frame="z-up")
+    n = len(norm.t)
+    flags = np.zeros(n, np.uint8)
+    flags[:50] = 3                   # settling and held
+    flags[50:300] = 1
+    flags[n - 10:] = 2
+    per = pipeline.compute_heading(norm, None)
+    run = SimpleNamespace(t=norm.t, heading_deg=per.heading_deg, roll_deg=per.roll_deg, pitch_deg=per.pitch_deg,
+                          method="vqf-online", static_heading_deg=per.heading_deg,
+                          mag_disturbed=np.zeros(n, bool), flags=flags)
+    fig = heading_figures(from_result(run, norm))[0]
+    t = [float(x) for x in norm.t]
+    assert fig.panels[0].spans == [(t[0], t[299], "#9467bd", "heading_flags 1: filter settling"),
+                                   (t[0], t[49], "#17becf", "heading_flags 2: gyro held"),
+                                   (t[n - 10], t[n - 1], "#17becf", "heading_flags 2: gyro held")]
+    assert fig.caption.endswith("Purple bands mark heading_flags 1 (filter settling); cyan bands mark "
+                                "heading_flags 2 (gyro held): rows whose fused heading may be less right than "
+                                "the rest.")
+    assert [n_.split(",")[0] for n_ in fig.notes[1:]] == ["heading_flags 1: 300 rows", "heading_flags 2: 60 rows"]
+    assert "2 spans" in fig.notes[2]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import re
 
+import numpy as np
 import pytest
 
 from browser import chromium_path, open_page
@@ -71,3 +72,43 @@ def test_harness_catches_external_requests_and_console_errors(tmp_path):
         b.page.wait_for_load_state("load")
         assert any("example.invalid" in u for u in b.external_requests)
         assert "boom" in b.console_errors
+
+
+def _bands(path) -> dict:
+    """Per drawn figure: the purple (heading_flags 1) bands' [x0, x1] and the legend names, as the browser has them."""
+    with open_page(path) as b:
+        b.page.wait_for_selector("body[data-rendered]")
+        got = b.page.evaluate("""() => Object.fromEntries([...document.querySelectorAll('div.plot')].map(d => [d.id,
+            {bands: (d.layout.shapes || []).filter(s => s.fillcolor === '#9467bd').map(s => [s.x0, s.x1]),
+             legend: [...d.querySelectorAll('g.legend text.legendtext')].map(e => e.textContent)}]))""")
+        assert b.console_errors == [] and b.external_requests == []
+    return got
+
+
+def test_broad01_online_report_marks_the_settling_span(tmp_path, capsys):
+    # --filter-mode online: the first 20 s (heading_flags 1) are a purple band with its legend entry on the
+    # heading and error figures, and the page's text counts the rows; offline (no flags) none of it is there.
+    chromium_path()
+    pytest.importorskip("vqf")
+    base = shared("broad/01_undisturbed_slow_rotation_A.csv")[:-len(".csv")]
+    args = ["heading", base + ".csv", "--gyro", base + "_gyr.csv", "--reference", base + "_truth.csv"]
+    on, off = tmp_path / "on.html", tmp_path / "off.html"
+    assert main([*args, "-o", str(tmp_path / "on.csv"), "--filter-mode", "online", "--report", str(on)]) == 0
+    assert main([*args, "-o", str(tmp_path / "off.csv"), "--report", str(off)]) == 0
+    capsys.readouterr()
+    _check_page(on, "report-broad01-online", ["heading", "attitude", "error"])
+    t = np.genfromtxt(base + ".csv", delimiter=",", skip_header=1, usecols=0)
+    k = int((t < 20.0).sum())
+    got = _bands(on)
+    for name in ("plot-heading", "plot-error"):
+        assert got[name]["bands"] == [[0.0, pytest.approx(float(t[k - 1]))]]
+        assert "heading_flags 1: filter settling" in got[name]["legend"]
+        assert "magnetometer disturbed" in got[name]["legend"]
+    assert got["plot-attitude"]["bands"] == [] and "heading_flags 1: filter settling" not in \
+        got["plot-attitude"]["legend"]
+    html = on.read_text(encoding="utf-8")
+    assert f"heading: heading_flags 1: {k} rows, {100 * k / len(t):.1f} % of the samples, 1 span (0.0-20.0 s)" in html
+    _check_page(off, "report-broad01-offline", ["heading", "attitude", "error"])
+    got = _bands(off)
+    assert all(g["bands"] == [] and not any("heading_flags" in n for n in g["legend"]) for g in got.values())
+    assert "heading_flags" not in off.read_text(encoding="utf-8")

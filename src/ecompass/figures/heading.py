@@ -1,7 +1,8 @@
 """The figures of a heading run, each with its one-line caption.
 
 Heading, roll and pitch over time (fused and per-sample when the run fused a
-gyro), the spans where the magnetometer was flagged as disturbed, and, with
+gyro), the spans where the magnetometer was flagged as disturbed, the spans
+of a fused run's ``heading_flags`` rows (:mod:`ecompass.heading_run`), and, with
 a reference, the error over time and its histogram under the same gating as
 :mod:`ecompass.evaluate` (quasi-static samples, body +x within
 :data:`MAX_X_ELEVATION_DEG` of level).
@@ -13,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..evaluate import heading_error, quasi_static, wrap180
+from ..fusion import ONLINE_SETTLE_S
+from ..heading_run import FLAG_GYRO_HELD, FLAG_SETTLING
 from . import data as fd
 from .model import Figure, Panel, Trace
 
@@ -21,6 +24,15 @@ MAX_X_ELEVATION_DEG = 40.0
 MAX_POINTS = 20000
 DISTURBED_COLOUR = "#ff7f0e"
 REFERENCE_COLOUR = "#2ca02c"
+#: The ``heading_flags`` bits drawn as bands: (bit, colour, its name in the caption, short name (legend:
+#: "heading_flags BIT: NAME"), what the bit means in the notes).
+FLAG_BANDS = (
+    (FLAG_SETTLING, "#9467bd", "purple", "filter settling",
+     f"the online filter still settling (first {ONLINE_SETTLE_S:.0f} s after its start or a restart after a "
+     "time gap)"),
+    (FLAG_GYRO_HELD, "#17becf", "cyan", "gyro held",
+     "no gyro reading of its own (the gyro table's end reading held after an applied --gyro-offset)"),
+)
 
 
 def x_elevation_deg(down: np.ndarray) -> np.ndarray:
@@ -61,6 +73,8 @@ class HeadingView:
     gate : numpy.ndarray of bool
         Rows compared with the reference (:func:`comparison_gate`).
     source : str
+    flags : numpy.ndarray of uint8 or None
+        A fused run's ``heading_flags`` bits (:data:`FLAG_BANDS`); None when no row has one.
     """
 
     t: np.ndarray
@@ -75,14 +89,16 @@ class HeadingView:
     reference_source: str = ""
     gate: np.ndarray | None = None
     source: str = ""
+    flags: np.ndarray | None = None
 
 
 def from_result(res, norm, cal=None, reference=None, source: str = "") -> HeadingView:
     """The view of a heading result (:class:`ecompass.pipeline.HeadingResult` or a fused run).
 
-    A fused run carries ``static_heading_deg`` (per-sample heading) and
-    ``mag_disturbed``; without them, and with a calibration, samples are
-    flagged as disturbed by the calibration's own rejection test on ``|m_cal|``.
+    A fused run carries ``static_heading_deg`` (per-sample heading),
+    ``mag_disturbed`` and ``flags`` (``heading_flags``, when a row has a
+    bit); without the first two, and with a calibration, samples are flagged
+    as disturbed by the calibration's own rejection test on ``|m_cal|``.
 
     Parameters
     ----------
@@ -95,6 +111,7 @@ def from_result(res, norm, cal=None, reference=None, source: str = "") -> Headin
     method = getattr(res, "method", "per-sample")
     per = getattr(res, "static_heading_deg", None)
     dist = getattr(res, "mag_disturbed", None)
+    flags = getattr(res, "flags", None)
     how = "flagged by the fusion (|m| and dip against the reference field, and the filter's own test)"
     if dist is None and cal is not None:
         from .calibration import _rejected_by_field
@@ -111,7 +128,8 @@ def from_result(res, norm, cal=None, reference=None, source: str = "") -> Headin
                        None if dist is None else np.asarray(dist, bool), how,
                        None if reference is None else reference.heading_deg,
                        "" if reference is None else reference.source,
-                       comparison_gate(norm.down, norm.gyro), source)
+                       comparison_gate(norm.down, norm.gyro), source,
+                       None if flags is None else np.asarray(flags, np.uint8))
 
 
 def _idx(n: int) -> np.ndarray:
@@ -125,6 +143,36 @@ def _disturbed_spans(v: HeadingView, p: Panel) -> int:
     for a, b in sp[:500]:
         p.spans.append((a, b, DISTURBED_COLOUR, "magnetometer disturbed"))
     return len(sp)
+
+
+def _flag_spans(v: HeadingView, p: Panel) -> list:
+    """Bands of the ``heading_flags`` rows, one colour per bit; returns the notes' lines (none without flags)."""
+    if v.flags is None:
+        return []
+    notes = []
+    for bit, colour, _, short, what in FLAG_BANDS:
+        on = (v.flags & bit) != 0
+        k = int(np.count_nonzero(on))
+        if not k:
+            continue
+        sp = fd.spans(v.t, on)
+        for a, b in sp[:500]:
+            p.spans.append((a, b, colour, f"heading_flags {bit}: {short}"))
+        shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:4]) + (f" and {len(sp) - 4} more" if len(sp) > 4
+                                                                     else "")
+        notes.append(f"heading_flags {bit}: {k} rows, {100 * k / len(v.flags):.1f} % of the samples, "
+                     f"{len(sp)} span{'' if len(sp) == 1 else 's'} ({shown}): {what}")
+    return notes
+
+
+def _flags_caption(v: HeadingView) -> str:
+    """The caption's words for the bands drawn by :func:`_flag_spans` ("" without flags)."""
+    if v.flags is None:
+        return ""
+    drawn = [f"{name} bands mark heading_flags {bit} ({short})" for bit, _, name, short, _ in FLAG_BANDS
+             if np.any(v.flags & bit)]
+    text = "; ".join(drawn)
+    return f" {text[:1].upper()}{text[1:]}: rows whose fused heading may be less right than the rest."
 
 
 def heading_figure(v: HeadingView) -> Figure:
@@ -143,11 +191,12 @@ def heading_figure(v: HeadingView) -> Figure:
     n = _disturbed_spans(v, p)
     notes = [f"disturbed: {n} spans, {100 * float(np.mean(v.disturbed)):.1f} % of the samples ({v.disturbed_how})"
              if v.disturbed is not None else f"disturbed: {v.disturbed_how}"]
+    notes += _flag_spans(v, p)
     return Figure("heading", "Heading over time",
                   ("Fused heading in blue, the per-sample compass in grey: " if fused else
                    "Per-sample compass heading (no gyro fusion): ")
                   + "orange bands are spans where the magnetometer was flagged as disturbed; headings there are "
-                    "suspect.", [p], notes=notes)
+                    "suspect." + _flags_caption(v), [p], notes=notes)
 
 
 def attitude_figure(v: HeadingView) -> Figure:
@@ -177,6 +226,7 @@ def error_figure(v: HeadingView) -> Figure | None:
                        Trace("points", "compared", "#1f77b4", v.t[gi], e[gi], size=2)],
                hlines=[(stats.offset, "#000000", "constant offset")] if stats.n else [])
     _disturbed_spans(v, ts)
+    _flag_spans(v, ts)
     lo, hi = (np.percentile(e[gate], [0.5, 99.5]) if gate.any() else (-10, 10))
     c, n, w = fd.histogram(e[gate], 60, (min(lo, -1), max(hi, 1)))
     hist = Panel("2d", "histogram (compared samples)", xlabel="heading - reference (deg)", ylabel="samples",
@@ -185,10 +235,17 @@ def error_figure(v: HeadingView) -> Figure | None:
     if v.per_sample_heading_deg is not None:
         ps = heading_error(v.per_sample_heading_deg, v.reference_deg, v.gate)
         notes.append("per-sample heading: " + (ps.line() if ps.n else "no sample"))
+    for bit, _, _, short, _ in FLAG_BANDS if v.flags is not None and stats.n else ():
+        # How much less right the flagged rows are: against the whole run's offset, not one of their own.
+        on = gate & ((v.flags & bit) != 0)
+        if on.any():
+            rms = float(np.sqrt(np.mean(wrap180(e[on] - stats.offset) ** 2)))
+            notes.append(f"heading_flags {bit} ({short}): {int(on.sum())} compared samples, RMS {rms:.2f} deg "
+                         "after removing the constant offset of all compared samples")
     return Figure("error", "Error against the reference",
                   f"Compared only where the accelerometer measures gravity alone and +x is within "
                   f"{MAX_X_ELEVATION_DEG:.0f} deg of level (as ecompass.evaluate gates); a constant offset is "
-                  "the reference's own north.", [ts, hist], notes=notes)
+                  "the reference's own north." + _flags_caption(v), [ts, hist], notes=notes)
 
 
 def heading_figures(v: HeadingView) -> list:
