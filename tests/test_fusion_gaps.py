@@ -295,3 +295,70 @@ def test_px4_online_flags_only_its_start(tmp_path):
     note = [ln for ln in r.stderr.splitlines() if "time gap" in ln]
     assert len(note) == 1 and "6 time gaps" in note[0] and "bridged" in note[0] and "after 41.19 s (0.065 s)" in note[0]
     assert "restarts" not in note[0]
+
+
+def _bursty(n):
+    # 1 kHz in pairs of rows with a 60 ms pause after each pair (the median step 1 ms): each pause, bridged,
+    # is 59 filter steps, 29.5 per recorded row; turning at 20 deg/s, level, in a 0.5 G field dipping 60 deg.
+    t = np.concatenate([[0.0], np.cumsum(np.where(np.arange(n - 1) % 2 == 0, 0.001, 0.06))])
+    yaw, dip = np.radians(20.0) * t, np.radians(60.0)
+    mag = 0.5 * np.column_stack([np.cos(dip) * np.cos(yaw), -np.cos(dip) * np.sin(yaw), np.full(n, np.sin(dip))])
+    return t, np.tile([0.0, 0.0, 1.0], (n, 1)), mag, np.tile([0.0, 0.0, np.radians(20.0)], (n, 1))
+
+
+@pytest.mark.parametrize("mode", ["offline", "online"])
+def test_a_bursty_log_is_bridged_only_within_the_bound_and_says_so(monkeypatch, mode):
+    # Unbounded, 20 000 such rows fed the filter 609 941 rows in one run; bounded, at most 20 000 virtual rows: the
+    # 338 earliest pauses (all 60 ms: equal lengths go in time order) take 338 x 59 = 19 942, the other 9661 restart.
+    import vqf
+
+    from ecompass.fusion import BRIDGE_MAX_EXTRA
+
+    fed = []
+    if mode == "offline":
+        orig = vqf.offlineVQF
+        monkeypatch.setattr(vqf, "offlineVQF", lambda g, *a: (fed.append(len(g)), orig(g, *a))[1])
+    else:
+        cls = vqf.VQF
+
+        class Counted:                  # VQF's type is immutable: count through a stand-in
+            def __init__(self, *a, **k):
+                self._f = cls(*a, **k)
+
+            def updateBatch(self, g, *a):
+                fed.append(len(g))
+                return self._f.updateBatch(g, *a)
+
+        monkeypatch.setattr(vqf, "VQF", Counted)
+    n = 20000
+    t, down, mag, gyro = _bursty(n)
+    r = fuse(t, down, mag, gyro, mode=mode)
+    assert BRIDGE_MAX_EXTRA == 1.0
+    assert sum(fed) == n + 338 * 59 <= 2 * n and len(fed) == 9662
+    note = [m for m in r.messages if "time gap" in m]
+    assert len(note) == 3
+    assert note[0].startswith("fusion: 338 time gaps longer than 5 sample steps (5 ms) and at most 0.07 s bridged")
+    assert note[1].startswith("fusion: 9661 more time gaps of at most 0.07 s restarted after instead of bridged "
+                              "(after 20.62 s (0.060 s)")
+    assert ("bridging all 9999 would add 589941 filter steps to the 20000 rows" in note[1]
+            and "at most 20000 are added" in note[1] and "338 bridged with 19942 steps, 9661 restarted" in note[1])
+    assert note[2].startswith("fusion: the 9661 time gaps past the bound: the filter restarts after each")
+    # The bridged rows' heading goes on with the turn (the field's heading is the yaw), the first restart after 20.62 s.
+    early = t < 20.6
+    assert np.abs(wrap180(r.heading_deg[early] - np.degrees(np.radians(20.0) * t[early]) % 360)).max() < 2.0
+    if mode == "online":
+        restart = t[np.searchsorted(t, 20.65)]         # the row after the pause after 20.62 s
+        assert restart == pytest.approx(20.679) and np.array_equal(r.settling, (t < 20.0) | (t >= restart))
+
+
+def test_bridge_within_takes_the_shortest_gaps_first():
+    from ecompass.fusion import bridge_within
+
+    t = np.arange(100) * 0.01
+    after = np.array([20, 40, 60, 80])
+    for i, gap in zip(after, (0.05, 0.03, 0.07, 0.03)):     # 4, 2, 6 and 2 virtual rows
+        t[i:] += gap - 0.01
+    assert [x.tolist() for x in bridge_within(t, 0.01, after, 14)] == [[20, 40, 60, 80], []]
+    assert [x.tolist() for x in bridge_within(t, 0.01, after, 13)] == [[20, 40, 80], [60]]
+    assert [x.tolist() for x in bridge_within(t, 0.01, after, 7)] == [[40, 80], [20, 60]]
+    assert [x.tolist() for x in bridge_within(t, 0.01, after, 1)] == [[], [20, 40, 60, 80]]

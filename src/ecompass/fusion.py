@@ -260,6 +260,52 @@ def gap_starts(t: np.ndarray, ts: float) -> np.ndarray:
 #: 01 are 1.64 times the uncut run's movement RMS (1.08 deg), past the 1.5 that ONLINE_SETTLE_S is measured
 #: against, at 0.07 s 1.31 times: so 0.07 s, and a bridged gap's rows are not flagged settling.
 BRIDGE_MAX_S = 0.07
+#: Most virtual rows :func:`bridge` adds, as a multiple of the filter's own rows; the gaps past it restart instead.
+#: Each virtual row costs what a recorded one does (the filter's input, state and output arrays): a log that
+#: arrives in bursts (1 kHz in pairs, a 60 ms pause after each, ``bench/fusion_bursty.py``) would feed the
+#: filter 30.5 rows per recorded row, 10^6 rows offline 47 s and a 9.3 GB resident peak, unbounded; at 1.0 the
+#: filter's input at most doubles (7 s, 1.6 GB, most of it the 483 051 runs between the restarts; the same
+#: rows without pauses: 1.5 s, 0.38 GB). A recording with a few short gaps (the PX4 sample: 6 gaps, 47 virtual rows
+#: for its 17 070 IMU rows) stays far under it.
+BRIDGE_MAX_EXTRA = 1.0
+
+
+def _virtual_rows(dt: np.ndarray, ts: float) -> np.ndarray:
+    """Virtual rows :func:`bridge` fills into gaps of ``dt`` seconds at the step ``ts`` (seconds):
+    ``round(dt / ts) - 1``, at least 1."""
+    return np.maximum(np.rint(dt / ts).astype(np.intp) - 1, 1)
+
+
+def bridge_within(t: np.ndarray, ts: float, after: np.ndarray, max_rows: int):
+    """The gaps before rows ``after`` that :func:`bridge` fills with at most ``max_rows`` virtual rows, shortest first.
+
+    Shortest first bridges the most gaps for the rows, and the shorter a gap the closer to the uncut heading its
+    bridge is (``bench/fusion_gaps.py``).
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (N,)
+        The filter's row times, seconds.
+    ts : float
+        Its step, seconds.
+    after : numpy.ndarray of int
+        Rows that follow a gap short enough to bridge (sorted).
+    max_rows : int
+        Most virtual rows in all.
+
+    Returns
+    -------
+    bridged, over : numpy.ndarray of int
+        The rows of ``after`` to bridge and those past the bound (both sorted).
+    """
+    after = np.asarray(after, np.intp)
+    nv = _virtual_rows(t[after] - t[after - 1], ts)
+    if int(nv.sum()) <= max_rows:
+        return after, after[:0]
+    order = np.argsort(nv, kind="stable")      # equal lengths: the earlier gap first
+    keep = np.zeros(len(after), bool)
+    keep[order[np.cumsum(nv[order]) <= max_rows]] = True
+    return after[keep], after[~keep]
 
 
 def bridge(t: np.ndarray, ts: float, after: np.ndarray, gyr: np.ndarray, acc: np.ndarray, mag: np.ndarray,
@@ -297,7 +343,7 @@ def bridge(t: np.ndarray, ts: float, after: np.ndarray, gyr: np.ndarray, acc: np
     """
     after = np.asarray(after, np.intp)
     dt = t[after] - t[after - 1]
-    nv = np.maximum(np.rint(dt / ts).astype(np.intp) - 1, 1)
+    nv = _virtual_rows(dt, ts)
     # Row i moves down by the virtual rows of every bridged gap at or before it.
     shift = np.zeros(len(t) + 1, np.intp)
     np.add.at(shift, after, nv)
@@ -379,9 +425,12 @@ def _gap_list(t: np.ndarray, rows: np.ndarray, most: int = 8) -> str:
 
 
 def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline",
-              bridged: np.ndarray | None = None, bridge_s: float = BRIDGE_MAX_S) -> list:
-    """The notes on the gaps: those bridged (``bridged``, rows after each) and those restarted after (``starts``)."""
+              bridged: np.ndarray | None = None, bridge_s: float = BRIDGE_MAX_S,
+              over: np.ndarray | None = None, max_rows: int = 0) -> list:
+    """The notes on the gaps: those bridged (``bridged``, rows after each) and those restarted after (``starts``),
+    of which ``over`` were short enough to bridge but past the bound of ``max_rows`` virtual rows."""
     notes = []
+    over = np.zeros(0, np.intp) if over is None else over
     if bridged is not None and bridged.size:
         notes.append(
             f"fusion: {len(bridged)} time gap{'s' if len(bridged) > 1 else ''} longer than {GAP_STEPS:.0f} sample "
@@ -389,8 +438,19 @@ def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline
             "filter steps on through each at its own rate with the gyro rate interpolated across it (no accelerometer "
             "or magnetometer there), so the gap's rotation is integrated and the heading goes on (BROAD with gaps "
             "cut: as close to the uncut heading as a restart or closer, up to this length)")
+    if over.size:
+        nb = 0 if bridged is None else len(bridged)
+        used = int(_virtual_rows(t[bridged] - t[bridged - 1], ts).sum()) if nb else 0
+        want = used + int(_virtual_rows(t[over] - t[over - 1], ts).sum())
+        notes.append(
+            f"fusion: {len(over)} more time gap{'s' if len(over) > 1 else ''} of at most {bridge_s:g} s restarted "
+            f"after instead of bridged ({_gap_list(t, over)}): bridging all {nb + len(over)} would add {want} filter "
+            f"steps to the {len(t)} rows, and each costs the memory and time of a row, so at most {max_rows} are "
+            f"added ({BRIDGE_MAX_EXTRA:g} x the rows, BRIDGE_MAX_EXTRA), the shortest gaps first: {nb} bridged "
+            f"with {used} steps, {len(over)} restarted")
     if not starts.size:
         return notes
+    long = np.setdiff1d(starts, over, assume_unique=True) if over.size else starts
     dt = t[starts] - t[starts - 1]
     k = int(np.argmax(dt))
     settle = "" if mode != "online" else (
@@ -398,7 +458,11 @@ def _gap_note(t: np.ndarray, starts: np.ndarray, ts: float, mode: str = "offline
         f"{ONLINE_SETTLE_S:.0f} s: on BROAD 4-10 deg RMS off in the first 2 s (22 at worst) and 1.5-2.5 deg at "
         f"8-10 s, as from {t[starts[0]]:.2f} s to {t[starts[0]] + ONLINE_SETTLE_S:.2f} s; heading_flags marks "
         "those rows (--filter-mode offline filters each run backward too)")
-    if notes:
+    if over.size:
+        longer = (f"the {len(over)} time gap{'s' if len(over) > 1 else ''} past the bound" if not long.size else
+                  f"{len(long)} time gap{'s' if len(long) > 1 else ''} longer than {bridge_s:g} s "
+                  f"({_gap_list(t, long)}) and the {len(over)} past the bound")
+    elif notes:
         longer = (f"{len(starts)} time gap{'s' if len(starts) > 1 else ''} longer than {bridge_s:g} s "
                   f"({_gap_list(t, starts)})")
     else:
@@ -609,7 +673,12 @@ def fuse(t, down, mag, gyro, *, earth: str = "ned", mode: str = "offline", frame
     if starts.size:
         dt_gap = t_f[starts] - t_f[starts - 1]
         bridged, starts = starts[dt_gap <= bridge_s], starts[dt_gap > bridge_s]
-        messages.extend(_gap_note(t_f, starts, ts, mode, bridged, bridge_s))
+        # Bounded: each virtual row costs what a recorded one does, so past the bound a gap restarts instead.
+        max_rows = int(BRIDGE_MAX_EXTRA * len(t_f))
+        bridged, over = bridge_within(t_f, ts, bridged, max_rows)
+        if over.size:
+            starts = np.sort(np.concatenate([starts, over]))
+        messages.extend(_gap_note(t_f, starts, ts, mode, bridged, bridge_s, over, max_rows))
         if bridged.size:
             gyr_f, acc_f, mag_f, real = bridge(t_f, ts, bridged, gyr_f, acc_f, mag_f, interp_mag=mode == "offline")
     run_starts = starts if real is None else real[starts]
