@@ -98,3 +98,26 @@ def test_demo_runs_and_scores(tmp_path, capsys):
     # margin keeps the simpler model, and the report adds their 2.9 deg difference to the expected error).
     assert res.error_cal.rms < 3.6 and res.error_cal.rms <= res.error_raw.rms
     assert res.run.calibration.quality["expected_heading_error_deg"]["level"] > 1.0
+
+
+@pytest.mark.parametrize("extra, said", [
+    (["--filter-mode", "online", "--gyro-offset", "0.1"],
+     "--filter-mode online, --gyro-offset 0.1: these apply to the fused heading only, and there is no gyro to fuse"),
+    (["--fusion", "off", "--gyro", "GYR", "--apply-cal", "always"],
+     "--gyro GYR, --apply-cal always: these apply to the fused heading only, and --fusion off is given"),
+    ([], None),
+])
+def test_fusion_options_on_a_per_sample_heading_are_said_unused(tmp_path, capsys, extra, said):
+    """BROAD 01 without its gyro: options only the fused heading reads change nothing, and the note says so;
+    the rows are the per-sample heading's, the same as without the options."""
+    data, gyr = shared(BROAD01 + ".csv"), shared(BROAD01 + "_gyr.csv")
+    plain, out = tmp_path / "plain.csv", tmp_path / "out.csv"
+    assert main(["heading", data, "-o", str(plain)]) == 0
+    capsys.readouterr()
+    assert main(["heading", data, "-o", str(out), *[gyr if a == "GYR" else a for a in extra]]) == 0
+    err = capsys.readouterr().err.replace(gyr, "GYR")
+    if said is None:
+        assert "fused heading only" not in err
+    else:
+        assert said in err and "the heading is per sample" in err, err
+    assert out.read_bytes() == plain.read_bytes()

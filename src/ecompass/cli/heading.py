@@ -60,6 +60,25 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+#: The options that only the fused heading reads, with their defaults: given without a gyro to fuse, they
+#: would change nothing, and the per-sample heading says so rather than take them in silence.
+FUSED_ONLY = (("filter_mode", "offline", "--filter-mode"), ("gyro_units", None, "--gyro-units"),
+              ("gyro_axes", None, "--gyro-axes"), ("gyro_offset", "auto", "--gyro-offset"),
+              ("apply_cal", "auto", "--apply-cal"))
+
+
+def unused_fusion_options(args) -> str | None:
+    """The note for fusion options given to a per-sample heading, or None when none was."""
+    given = ([f"--gyro {args.gyro}"] if args.gyro else []) + [
+        f"{flag} {getattr(args, dest)}" for dest, default, flag in FUSED_ONLY if getattr(args, dest) != default]
+    if not given:
+        return None
+    why = "--fusion off is given" if args.fusion == "off" else "there is no gyro to fuse (give --gyro FILE)"
+    return (f"note: {', '.join(given)}: {'these apply' if len(given) > 1 else 'this applies'} to the fused heading "
+            f"only, and {why}; the heading is per sample, each row from its own accelerometer and magnetometer "
+            "sample")
+
+
 def run(args) -> int:
     check_output(args.output, inputs=(args.file, args.cal, args.gyro))
     check_output(args.report, inputs=(args.file, args.cal, args.output, args.gyro))
@@ -84,6 +103,9 @@ def run(args) -> int:
         # Per sample, chunk by chunk (ecompass.stream): bounded memory for a log of any length.
         if args.fusion != "off":
             pipeline.sidecar_note(args.file, say)
+        unused = unused_fusion_options(args)
+        if unused:
+            say(unused)
         res = stream_heading(args.file, args.output, cal, args.cal or "the calibration", inclination_deg=incl,
                              declination_deg=decl, say=say, inputs=(args.file, args.cal), earth=args.earth,
                              fusion=args.fusion, **opts)
