@@ -145,6 +145,12 @@ def spans(t: np.ndarray, flag: np.ndarray, merge_gap_s: float = MERGE_GAP_S) -> 
     return [(float(a), float(b)) for a, b in zip(t[starts[first]], t[stops[last]])]
 
 
+def span_list(sp: list, most: int = 4) -> str:
+    """``12.0-14.5 s, 20.1-20.3 s and 3 more``: the first ``most`` of :func:`spans`' ``(t0, t1)`` (seconds)."""
+    return (", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:most])
+            + (f" and {len(sp) - most} more" if len(sp) > most else ""))
+
+
 def dip_deg(down_unit: np.ndarray, mag: np.ndarray) -> np.ndarray:
     """Dip angle of the field below the horizontal, degrees (positive down).
 

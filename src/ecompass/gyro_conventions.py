@@ -722,9 +722,7 @@ def _held_rows_message(t, tau: float, out=None) -> str:
         :func:`held_rows` of ``t`` and ``tau``, when the caller has it.
     """
     t = np.asarray(t, float)
-    if len(t) == 0 or not np.isfinite(tau) or tau == 0.0:
-        return ""
-    out = held_rows(t, tau) if out is None else out
+    out = held_rows(t, tau) if out is None else out       # none for no rows, no offset or a NaN one
     k = int(np.count_nonzero(out))
     if k == 0:
         return ""

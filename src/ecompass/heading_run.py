@@ -15,7 +15,8 @@ from . import quaternion as quat
 from .conventions import STANDARD_GRAVITY, AccelConvention, AccelUnits, parse_axes
 from .errors import UserError
 from .median import median
-from .fusion import DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, dip_of_rows_deg, fuse, spans
+from .fusion import (DIP_TOLERANCE_DEG, NORM_TOLERANCE, FusionResult, dip_deg, dip_of_rows_deg, fuse, span_list,
+                     spans)
 from .normalise import Normalised
 from .rows import RowSizes, row_finite
 from .segment_calibration import calibrated_field
@@ -121,10 +122,7 @@ def _flags_note(t, flags) -> str:
         on = (flags & bit) != 0
         k = int(np.count_nonzero(on))
         if k:
-            sp = spans(t, on, merge_gap_s=0.0)
-            shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:4]) + (f" and {len(sp) - 4} more" if len(sp) > 4
-                                                                         else "")
-            parts.append(f"{bit}: {what}, {k} rows ({shown})")
+            parts.append(f"{bit}: {what}, {k} rows ({span_list(spans(t, on, merge_gap_s=0.0))})")
     return ("heading_flags (a bit field; 0 where the fused heading is as good as the rest): " + "; ".join(parts)
             + "; treat flagged rows as less right than the notes say of the recording")
 
@@ -155,8 +153,7 @@ def _describe_disturbance(t, flag, what="magnetometer flagged disturbed", no_sam
     since a slower magnetometer is no disturbance."""
     have = ~no_sample if no_sample is not None and no_sample.any() else None
     sp = spans(t, flag if have is None else flag & have)
-    shown = (" (" + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:6])
-             + (f" and {len(sp) - 6} more" if len(sp) > 6 else "") + ")") if sp else ""
+    shown = f" ({span_list(sp, 6)})" if sp else ""
     if have is None:
         return f"{what}: {100 * np.mean(flag):.1f} % of samples{shown}"
     share = 100 * np.count_nonzero(flag & have) / max(1, np.count_nonzero(have))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..evaluate import heading_error, quasi_static, wrap180
-from ..fusion import ONLINE_SETTLE_S
+from ..fusion import ONLINE_SETTLE_S, span_list
 from ..heading_run import FLAG_GYRO_HELD, FLAG_SETTLING
 from . import data as fd
 from .model import Figure, Panel, Trace
@@ -158,10 +158,8 @@ def _flag_spans(v: HeadingView, p: Panel) -> list:
         sp = fd.spans(v.t, on)
         for a, b in sp[:500]:
             p.spans.append((a, b, colour, f"heading_flags {bit}: {short}"))
-        shown = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in sp[:4]) + (f" and {len(sp) - 4} more" if len(sp) > 4
-                                                                     else "")
         notes.append(f"heading_flags {bit}: {k} rows, {100 * k / len(v.flags):.1f} % of the samples, "
-                     f"{len(sp)} span{'' if len(sp) == 1 else 's'} ({shown}): {what}")
+                     f"{len(sp)} span{'' if len(sp) == 1 else 's'} ({span_list(sp)}): {what}")
     return notes
 
 
