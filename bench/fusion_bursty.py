@@ -9,50 +9,25 @@ arrays; VQF's own C++ buffers are not traced, run under ``/usr/bin/time -v`` for
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 import tracemalloc
 
-import numpy as np
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "tests"))          # the log and the counter the bursty-log test uses
+sys.path.insert(0, os.path.join(ROOT, "src"))
 
-import vqf
+from synth import bursty_log, count_filter_rows  # noqa: E402
 
-from ecompass import fuse
-
-
-def bursty_log(n: int, pause_s: float = 0.06, ts: float = 0.001):
-    """``t, down, mag, gyro`` of ``n`` rows (``n`` even): steps ``ts, pause_s, ts, ...`` (the median ``ts``)."""
-    steps = np.where(np.arange(n - 1) % 2 == 0, ts, pause_s)
-    t = np.concatenate([[0.0], np.cumsum(steps)])
-    rate = np.radians(20.0)
-    yaw = rate * t
-    down = np.tile([0.0, 0.0, 1.0], (n, 1))
-    dip = np.radians(60.0)
-    mag = 0.5 * np.column_stack([np.cos(dip) * np.cos(-yaw), np.cos(dip) * np.sin(-yaw), np.full(n, np.sin(dip))])
-    gyro = np.tile([0.0, 0.0, rate], (n, 1))
-    return t, down, mag, gyro
+from ecompass import fuse  # noqa: E402
 
 
 def main(argv):
     n = int(float(argv[1])) if len(argv) > 1 else 100_000
     mode = argv[2] if len(argv) > 2 else "offline"
     t, down, mag, gyro = bursty_log(n)
-    fed = []
-    orig = vqf.offlineVQF
-    if mode == "offline":
-        vqf.offlineVQF = lambda g, *a: (fed.append(len(g)), orig(g, *a))[1]
-    else:
-        cls = vqf.VQF
-
-        class Counted:                      # VQF's type is immutable: count through a stand-in
-            def __init__(self, *a, **k):
-                self._f = cls(*a, **k)
-
-            def updateBatch(self, g, *a):
-                fed.append(len(g))
-                return self._f.updateBatch(g, *a)
-
-        vqf.VQF = Counted
+    fed = count_filter_rows(mode)
     t0 = time.perf_counter()
     r = fuse(t, down, mag, gyro, mode=mode)
     wall = time.perf_counter() - t0

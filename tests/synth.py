@@ -39,3 +39,40 @@ def distort(mag: np.ndarray, soft: np.ndarray, offset: np.ndarray, noise_g: floa
     """Raw readings ``soft @ m + offset + noise``; the true calibration is M = soft^-1, b = offset."""
     rng = np.random.default_rng(seed)
     return mag @ np.asarray(soft).T + offset + rng.normal(0.0, noise_g, mag.shape)
+
+
+def bursty_log(n: int, pause_s: float = 0.06, ts: float = 0.001):
+    """``t, down, mag, gyro`` of a log that arrives in bursts: ``n`` rows (``n`` even) at steps ``ts, pause_s,
+    ts, ...`` seconds (the median ``ts``), turning at 20 deg/s about body z, level, in a 0.5 G field dipping 60 deg."""
+    t = np.concatenate([[0.0], np.cumsum(np.where(np.arange(n - 1) % 2 == 0, ts, pause_s))])
+    yaw, dip = np.radians(20.0) * t, np.radians(60.0)
+    mag = 0.5 * np.column_stack([np.cos(dip) * np.cos(yaw), -np.cos(dip) * np.sin(yaw), np.full(n, np.sin(dip))])
+    return t, np.tile([0.0, 0.0, 1.0], (n, 1)), mag, np.tile([0.0, 0.0, np.radians(20.0)], (n, 1))
+
+
+def count_filter_rows(mode: str, set_attr=setattr) -> list:
+    """The rows of each run the fusion filter is fed, counted from now on: a list that each run appends to.
+
+    ``mode`` is fuse()'s (``offline``: ``vqf.offlineVQF``; ``online``: ``vqf.VQF.updateBatch``, through a
+    stand-in since VQF's type is immutable). ``set_attr`` replaces the attribute: ``monkeypatch.setattr`` in a
+    test (undone after it), ``setattr`` in a script.
+    """
+    import vqf
+
+    fed = []
+    if mode == "offline":
+        orig = vqf.offlineVQF
+        set_attr(vqf, "offlineVQF", lambda g, *a: (fed.append(len(g)), orig(g, *a))[1])
+    else:
+        cls = vqf.VQF
+
+        class Counted:
+            def __init__(self, *a, **k):
+                self._f = cls(*a, **k)
+
+            def updateBatch(self, g, *a):
+                fed.append(len(g))
+                return self._f.updateBatch(g, *a)
+
+        set_attr(vqf, "VQF", Counted)
+    return fed

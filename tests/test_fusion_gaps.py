@@ -297,41 +297,16 @@ def test_px4_online_flags_only_its_start(tmp_path):
     assert "restarts" not in note[0]
 
 
-def _bursty(n):
-    # 1 kHz in pairs of rows with a 60 ms pause after each pair (the median step 1 ms): each pause, bridged,
-    # is 59 filter steps, 29.5 per recorded row; turning at 20 deg/s, level, in a 0.5 G field dipping 60 deg.
-    t = np.concatenate([[0.0], np.cumsum(np.where(np.arange(n - 1) % 2 == 0, 0.001, 0.06))])
-    yaw, dip = np.radians(20.0) * t, np.radians(60.0)
-    mag = 0.5 * np.column_stack([np.cos(dip) * np.cos(yaw), -np.cos(dip) * np.sin(yaw), np.full(n, np.sin(dip))])
-    return t, np.tile([0.0, 0.0, 1.0], (n, 1)), mag, np.tile([0.0, 0.0, np.radians(20.0)], (n, 1))
-
-
 @pytest.mark.parametrize("mode", ["offline", "online"])
 def test_a_bursty_log_is_bridged_only_within_the_bound_and_says_so(monkeypatch, mode):
     # Unbounded, 20 000 such rows fed the filter 609 941 rows in one run; bounded, at most 20 000 virtual rows: the
     # 338 earliest pauses (all 60 ms: equal lengths go in time order) take 338 x 59 = 19 942, the other 9661 restart.
-    import vqf
-
     from ecompass.fusion import BRIDGE_MAX_EXTRA
+    from synth import bursty_log, count_filter_rows
 
-    fed = []
-    if mode == "offline":
-        orig = vqf.offlineVQF
-        monkeypatch.setattr(vqf, "offlineVQF", lambda g, *a: (fed.append(len(g)), orig(g, *a))[1])
-    else:
-        cls = vqf.VQF
-
-        class Counted:                  # VQF's type is immutable: count through a stand-in
-            def __init__(self, *a, **k):
-                self._f = cls(*a, **k)
-
-            def updateBatch(self, g, *a):
-                fed.append(len(g))
-                return self._f.updateBatch(g, *a)
-
-        monkeypatch.setattr(vqf, "VQF", Counted)
+    fed = count_filter_rows(mode, monkeypatch.setattr)
     n = 20000
-    t, down, mag, gyro = _bursty(n)
+    t, down, mag, gyro = bursty_log(n)
     r = fuse(t, down, mag, gyro, mode=mode)
     assert BRIDGE_MAX_EXTRA == 1.0
     assert sum(fed) == n + 338 * 59 <= 2 * n and len(fed) == 9662
