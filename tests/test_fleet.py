@@ -251,11 +251,15 @@ def _wait_for_worker(addr, timeout=60.0):
 
 def test_user_errors_are_one_line(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
+    (tmp_path / "one").mkdir()
+    (tmp_path / "one" / "x.ulg").write_bytes(b"ULog")
     f = tmp_path / "file.parquet"
     f.write_text("x")
     for argv, words in (([str(tmp_path / "empty"), "--out", str(tmp_path / "o")], "no logs"),
                         ([str(tmp_path / "nope"), "--out", str(tmp_path / "o")], "no such file"),
-                        ([str(tmp_path), "--out", str(f)], "is a file")):
+                        ([str(tmp_path), "--out", str(f)], "is a file"),
+                        ([str(tmp_path / "one"), "--out", str(tmp_path / "o"), "--workers", "0"],
+                         "--workers 0: give at least 1")):
         assert main(["fleet", *argv, "--no-progress"]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and words in err and "Traceback" not in err, err
@@ -264,8 +268,6 @@ def test_user_errors_are_one_line(tmp_path, capsys):
     out.mkdir()
     (out / "part-bad.parquet").write_bytes(b"not parquet")
     log_dir = tmp_path / "one"
-    log_dir.mkdir()
-    (log_dir / "x.ulg").write_bytes(b"ULog")
     assert main(["fleet", str(log_dir), "--out", str(out), "--no-progress", "--workers", "1"]) == 2
     err = capsys.readouterr().err.strip()
     assert "part-bad.parquet: not a readable fleet partition" in err and "delete it" in err

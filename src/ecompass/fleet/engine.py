@@ -141,7 +141,8 @@ def _client(scheduler: str | None, workers: int | None, client=None):
                             "and at least one 'dask worker' (or leave --scheduler out for a local cluster)") from None
         n = len(client.scheduler_info().get("workers", {}))
         return client, None, f"the cluster at {scheduler} ({n} workers)"
-    n = workers or os.cpu_count() or 1
+    # 0 is a number the user gave, not a missing one: refused below, not read as one per core.
+    n = (os.cpu_count() or 1) if workers is None else workers
     if n < 1:
         raise UserError(f"--workers {workers}: give at least 1")
     cluster, client = local_cluster(n)
